@@ -1,0 +1,446 @@
+"""Cell description: robots, end effectors and the skills they offer, objects, limits.
+
+The cell is a YAML file (docs/cell-format.md). It is read into typed dataclasses; every
+value keeps its line and column so that a mistake is reported where it is.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import yaml
+
+from demo2prog.diagnostics import DemoError, Location
+from demo2prog.ir.geometry import Pose, quat_from_rpy, quat_normalize
+from demo2prog.kb import resolve_ontology
+
+CELL_FORMAT = "demo2prog/cell@1"
+CONTROLLERS = ("abb", "ur")
+
+
+@dataclass
+class Limits:
+    max_tcp_speed: float  # m/s
+    workspace_min: tuple[float, float, float]  # world frame, m
+    workspace_max: tuple[float, float, float]
+
+
+@dataclass
+class Speeds:
+    transfer: float  # m/s, free moves between objects
+    approach: float  # m/s, the last centimetres to and from a part
+    joint: float  # rad/s, joint moves
+    blend: float  # m, blend radius of free moves
+
+
+@dataclass
+class SignalSpec:
+    name: str
+    kind: str  # "output" | "input"
+    controller_name: str  # RAPID signal name
+    index: int  # UR standard digital I/O
+
+
+@dataclass
+class Robot:
+    id: str
+    model: str
+    controller: str
+    base: Pose
+    home: tuple[float, ...]  # rad
+    skills: list[str]
+    tools: list[str]
+    limits: Limits
+    speeds: Speeds
+    signals: dict[str, SignalSpec]
+    line: int
+
+
+@dataclass
+class EndEffector:
+    id: str
+    owl_class: str
+    model: str
+    skills: list[str]
+    tcp: Pose  # in the flange frame
+    mass: float
+    max_width: float  # m, 0 for tools without fingers
+    max_payload: float  # kg
+    force: float  # N
+    run_time: float  # s a powered tool runs per use
+    signals: dict[str, SignalSpec]
+    line: int
+
+
+@dataclass
+class GraspSpec:
+    """How a robot end effector takes a part: TCP relative to the part frame."""
+
+    offset: Pose  # TCP in the object frame when grasped (z of the TCP points into the part)
+    approach: float  # m, stand-off along the TCP z axis before and after
+    width: float  # finger opening on the part, m
+
+
+@dataclass
+class ObjectSpec:
+    """What the cell knows about an object class or an object."""
+
+    size: tuple[float, float, float] | None = None  # bounding box, centred on the frame
+    mass: float | None = None
+    grasp: GraspSpec | None = None
+    tip: Pose | None = None  # working point of a hand tool, in its frame
+    place_offset: Pose | None = None  # TCP stand-off above a tool target (screw), object frame
+
+
+@dataclass
+class CellObject:
+    id: str
+    owl_class: str
+    pose: Pose | None  # fixtures: known pose; parts: None (pose comes from the recording)
+    spec: ObjectSpec
+    line: int
+
+
+@dataclass
+class Cell:
+    path: str  # as given by the user
+    name: str
+    world_frame: str
+    ontologies: list[Path]
+    robots: list[Robot]
+    end_effectors: list[EndEffector]
+    objects: list[CellObject]
+    class_specs: dict[str, ObjectSpec]
+    place_tolerance: float = 0.005
+    notes: list[str] = field(default_factory=list)
+
+    def robot(self, robot_id: str) -> Robot:
+        return next(r for r in self.robots if r.id == robot_id)
+
+    def end_effector(self, device_id: str) -> EndEffector:
+        return next(e for e in self.end_effectors if e.id == device_id)
+
+    def object(self, object_id: str) -> CellObject | None:
+        return next((o for o in self.objects if o.id == object_id), None)
+
+    def robot_of(self, device_id: str) -> Robot:
+        return next(r for r in self.robots if device_id in r.tools)
+
+    def spec_for(self, object_id: str, owl_classes: list[str]) -> ObjectSpec:
+        """Merge the object's own spec over its classes' (most specific class first)."""
+        merged = ObjectSpec()
+        layers = [self.class_specs[c] for c in reversed(owl_classes) if c in self.class_specs]
+        own = self.object(object_id)
+        if own is not None:
+            layers.append(own.spec)
+        for layer in layers:
+            for name in ("size", "mass", "grasp", "tip", "place_offset"):
+                if getattr(layer, name) is not None:
+                    setattr(merged, name, getattr(layer, name))
+        return merged
+
+
+# ---------------------------------------------------------------- YAML with marks
+
+
+class _Mapping(dict):
+    line: int = 0
+    column: int = 0
+    key_marks: dict[str, tuple[int, int]]
+
+
+class _Sequence(list):
+    line: int = 0
+    column: int = 0
+
+
+class _MarkedLoader(yaml.SafeLoader):
+    pass
+
+
+def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> _Mapping:
+    mapping = _Mapping()
+    mapping.line, mapping.column = node.start_mark.line + 1, node.start_mark.column + 1
+    mapping.key_marks = {}
+    loader.flatten_mapping(node)
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        mapping[key] = loader.construct_object(value_node, deep=True)
+        mapping.key_marks[str(key)] = (value_node.start_mark.line + 1, value_node.start_mark.column + 1)
+    return mapping
+
+
+def _construct_sequence(loader: _MarkedLoader, node: yaml.SequenceNode) -> _Sequence:
+    sequence = _Sequence(loader.construct_object(child, deep=True) for child in node.value)
+    sequence.line, sequence.column = node.start_mark.line + 1, node.start_mark.column + 1
+    return sequence
+
+
+_MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
+
+
+class _Reader:
+    """Typed access to the marked YAML tree; every failure names file, line and column."""
+
+    def __init__(self, path: str):
+        self.path = path
+
+    def fail(self, where: tuple[int, int] | _Mapping | _Sequence | None, message: str) -> DemoError:
+        if isinstance(where, (_Mapping, _Sequence)):
+            where = (where.line, where.column)
+        location = Location(line=where[0], column=where[1]) if where else None
+        return DemoError(self.path, message, location)
+
+    def mark(self, mapping: _Mapping, key: str) -> tuple[int, int]:
+        return mapping.key_marks.get(key, (mapping.line, mapping.column))
+
+    def mapping(self, parent: _Mapping, key: str, required: bool = False) -> _Mapping:
+        value = parent.get(key)
+        if value is None:
+            if required:
+                raise self.fail(parent, f"missing '{key}'")
+            empty = _Mapping()
+            empty.line, empty.column, empty.key_marks = parent.line, parent.column, {}
+            return empty
+        if not isinstance(value, dict):
+            raise self.fail(self.mark(parent, key), f"'{key}' must be a mapping")
+        return value
+
+    def value(self, parent: _Mapping, key: str, kind: Callable[[Any], Any], default: Any = ..., what: str = "") -> Any:
+        if key not in parent or parent[key] is None:
+            if default is ...:
+                raise self.fail(parent, f"missing '{key}'{what}")
+            return default
+        raw = parent[key]
+        try:
+            if kind is float and isinstance(raw, bool):
+                raise TypeError
+            return kind(raw)
+        except (TypeError, ValueError):
+            raise self.fail(self.mark(parent, key), f"'{key}' has an invalid value {raw!r}") from None
+
+    def positive(self, parent: _Mapping, key: str, default: Any = ...) -> float:
+        value = self.value(parent, key, float, default)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise self.fail(self.mark(parent, key), f"'{key}' must be a non-negative number, got {value}")
+        return value
+
+    def vector(self, parent: _Mapping, key: str, length: int | None, default: Any = ...) -> tuple[float, ...]:
+        """A list of finite numbers, of `length` items unless length is None."""
+        if key not in parent:
+            if default is ...:
+                raise self.fail(parent, f"missing '{key}'")
+            return default
+        raw = parent[key]
+        ok = isinstance(raw, list) and len(raw) > 0 and (length is None or len(raw) == length)
+        ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in raw)
+        if not ok:
+            count = f"{length} " if length else ""
+            raise self.fail(self.mark(parent, key), f"'{key}' must be a list of {count}numbers")
+        return tuple(float(v) for v in raw)
+
+    def strings(self, parent: _Mapping, key: str) -> list[str]:
+        raw = parent.get(key, [])
+        if not isinstance(raw, list) or not all(isinstance(v, str) for v in raw):
+            raise self.fail(self.mark(parent, key), f"'{key}' must be a list of names")
+        return list(raw)
+
+    def pose(self, parent: _Mapping, key: str, default: Any = ...) -> Pose:
+        if key not in parent:
+            if default is ...:
+                raise self.fail(parent, f"missing '{key}'")
+            return default
+        node = self.mapping(parent, key)
+        position = self.vector(node, "position", 3, (0.0, 0.0, 0.0))
+        if "orientation" in node and "rpy_deg" in node:
+            raise self.fail(node, "give either 'orientation' or 'rpy_deg', not both")
+        if "rpy_deg" in node:
+            roll, pitch, yaw = np.radians(self.vector(node, "rpy_deg", 3))
+            quat = quat_from_rpy(roll, pitch, yaw)
+        else:
+            quat = np.array(self.vector(node, "orientation", 4, (0.0, 0.0, 0.0, 1.0)))
+            if not np.isclose(np.linalg.norm(quat), 1.0, atol=1e-3):
+                raise self.fail(self.mark(node, "orientation"), "'orientation' must be a unit quaternion [x, y, z, w]")
+        return Pose.from_arrays(np.array(position), quat_normalize(quat)).rounded(9)
+
+    def signals(self, parent: _Mapping) -> dict[str, SignalSpec]:
+        node = self.mapping(parent, "signals")
+        out: dict[str, SignalSpec] = {}
+        for name, raw in node.items():
+            if not isinstance(raw, dict) or len([k for k in ("output", "input") if k in raw]) != 1:
+                raise self.fail(self.mark(node, name), f"signal '{name}' needs exactly one of 'output' or 'input'")
+            kind = "output" if "output" in raw else "input"
+            index = self.value(raw, kind, int)
+            if not 0 <= index <= 7:
+                raise self.fail(self.mark(raw, kind), f"signal '{name}': standard digital I/O index must be 0..7")
+            default_name = f"{'do' if kind == 'output' else 'di'}_{name}"
+            controller_name = self.value(raw, "abb_name", str, default_name)
+            out[name] = SignalSpec(name, kind, controller_name, index)
+        return out
+
+
+def load_cell(path: str) -> Cell:
+    """Read and check a cell description; raises DemoError naming file, line and column."""
+    file = Path(path)
+    reader = _Reader(path)
+    if not file.is_file():
+        raise DemoError(path, "no such cell description file")
+    try:
+        root = yaml.load(file.read_text(encoding="utf-8"), Loader=_MarkedLoader)
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark
+        where = Location(line=mark.line + 1, column=mark.column + 1) if mark else None
+        raise DemoError(path, f"not valid YAML: {error.problem}", where) from None
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        raise DemoError(path, f"not valid YAML: {error}") from None
+    if not isinstance(root, dict):
+        raise DemoError(path, "a cell description is a YAML mapping")
+    fmt = reader.value(root, "format", str, CELL_FORMAT)
+    if fmt != CELL_FORMAT:
+        raise reader.fail(reader.mark(root, "format"), f"unsupported cell format '{fmt}', expected '{CELL_FORMAT}'")
+
+    ontologies = []
+    for name in reader.strings(root, "ontologies"):
+        found = resolve_ontology(name, relative_to=file.parent)
+        if found is None:
+            raise reader.fail(
+                reader.mark(root, "ontologies"), f"ontology '{name}' is neither shipped with demo2prog nor a file next to the cell"
+            )
+        ontologies.append(found)
+
+    end_effectors = [_end_effector(reader, key, node) for key, node in _entries(reader, root, "end_effectors")]
+    robots = [_robot(reader, key, node) for key, node in _entries(reader, root, "robots")]
+    class_specs = {key: _object_spec(reader, node) for key, node in _entries(reader, root, "object_classes")}
+    objects = [_cell_object(reader, key, node) for key, node in _entries(reader, root, "objects")]
+    if not robots:
+        raise reader.fail(root, "the cell needs at least one robot under 'robots'")
+    _check_references(reader, root, robots, end_effectors)
+    return Cell(
+        path=path,
+        name=reader.value(root, "name", str, file.stem),
+        world_frame=reader.value(root, "world_frame", str, "world"),
+        ontologies=ontologies,
+        robots=robots,
+        end_effectors=end_effectors,
+        objects=objects,
+        class_specs=class_specs,
+        place_tolerance=reader.positive(root, "place_tolerance", 0.005),
+    )
+
+
+def _entries(reader: _Reader, root: _Mapping, key: str) -> list[tuple[str, _Mapping]]:
+    node = reader.mapping(root, key)
+    out = []
+    for name, value in node.items():
+        if not isinstance(name, str) or not name:
+            raise reader.fail(reader.mark(node, str(name)), f"names under '{key}' must be non-empty strings")
+        if not isinstance(value, dict):
+            raise reader.fail(reader.mark(node, name), f"'{key}.{name}' must be a mapping")
+        out.append((name, value))
+    return out
+
+
+def _robot(reader: _Reader, robot_id: str, node: _Mapping) -> Robot:
+    controller = reader.value(node, "controller", str)
+    if controller not in CONTROLLERS:
+        raise reader.fail(reader.mark(node, "controller"), f"controller must be one of {', '.join(CONTROLLERS)}")
+    limits_node = reader.mapping(node, "limits", required=True)
+    workspace = reader.mapping(limits_node, "workspace", required=True)
+    low, high = reader.vector(workspace, "min", 3), reader.vector(workspace, "max", 3)
+    if not all(a < b for a, b in zip(low, high)):
+        raise reader.fail(workspace, "workspace 'min' must be below 'max' on every axis")
+    limits = Limits(reader.positive(limits_node, "max_tcp_speed"), low, high)
+    speeds_node = reader.mapping(node, "speeds")
+    speeds = Speeds(
+        transfer=reader.positive(speeds_node, "transfer", 0.25),
+        approach=reader.positive(speeds_node, "approach", 0.05),
+        joint=reader.positive(speeds_node, "joint", 1.0),
+        blend=reader.positive(speeds_node, "blend", 0.01),
+    )
+    for name in ("transfer", "approach"):
+        value = getattr(speeds, name)
+        if value > limits.max_tcp_speed:
+            raise reader.fail(
+                reader.mark(speeds_node, name),
+                f"robot '{robot_id}': speed '{name}' {value} m/s is above the cell's max_tcp_speed "
+                f"{limits.max_tcp_speed} m/s",
+            )
+    home = reader.vector(node, "home_deg", None, (0.0,) * 6)
+    return Robot(
+        id=robot_id,
+        model=reader.value(node, "model", str),
+        controller=controller,
+        base=reader.pose(node, "base", Pose()),
+        home=tuple(math.radians(v) for v in home),
+        skills=reader.strings(node, "skills"),
+        tools=reader.strings(node, "end_effectors"),
+        limits=limits,
+        speeds=speeds,
+        signals=reader.signals(node),
+        line=node.line,
+    )
+
+
+def _end_effector(reader: _Reader, device_id: str, node: _Mapping) -> EndEffector:
+    return EndEffector(
+        id=device_id,
+        owl_class=reader.value(node, "class", str),
+        model=reader.value(node, "model", str, ""),
+        skills=reader.strings(node, "skills"),
+        tcp=reader.pose(node, "tcp", Pose()),
+        mass=reader.positive(node, "mass", 0.0),
+        max_width=reader.positive(node, "max_width", 0.0),
+        max_payload=reader.positive(node, "max_payload", 0.0),
+        force=reader.positive(node, "force", 0.0),
+        run_time=reader.positive(node, "run_time", 0.0),
+        signals=reader.signals(node),
+        line=node.line,
+    )
+
+
+def _object_spec(reader: _Reader, node: _Mapping) -> ObjectSpec:
+    grasp = None
+    if "grasp" in node:
+        grasp_node = reader.mapping(node, "grasp")
+        grasp = GraspSpec(
+            offset=reader.pose(grasp_node, "offset", Pose()),
+            approach=reader.positive(grasp_node, "approach", 0.05),
+            width=reader.positive(grasp_node, "width", 0.0),
+        )
+    size = reader.vector(node, "size", 3, None)
+    return ObjectSpec(
+        size=size,
+        mass=reader.positive(node, "mass", None),
+        grasp=grasp,
+        tip=reader.pose(node, "tip", None),
+        place_offset=reader.pose(node, "tool_offset", None),
+    )
+
+
+def _cell_object(reader: _Reader, object_id: str, node: _Mapping) -> CellObject:
+    return CellObject(
+        id=object_id,
+        owl_class=reader.value(node, "class", str),
+        pose=reader.pose(node, "pose", None),
+        spec=_object_spec(reader, node),
+        line=node.line,
+    )
+
+
+def _check_references(reader: _Reader, root: _Mapping, robots: list[Robot], tools: list[EndEffector]) -> None:
+    known = {t.id for t in tools}
+    owners: dict[str, str] = {}
+    robots_node = reader.mapping(root, "robots")
+    for robot in robots:
+        for tool in robot.tools:
+            where = reader.mark(reader.mapping(robots_node, robot.id), "end_effectors")
+            if tool not in known:
+                raise reader.fail(where, f"robot '{robot.id}' names an unknown end effector '{tool}'")
+            if tool in owners:
+                raise reader.fail(where, f"end effector '{tool}' is mounted on both '{owners[tool]}' and '{robot.id}'")
+            owners[tool] = robot.id

@@ -1,0 +1,64 @@
+"""Diagnostics: user errors carry a file and a location and become one line on stderr."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+EXIT_OK = 0
+EXIT_CHECK_FAILED = 1
+EXIT_BAD_INPUT = 2
+
+
+@dataclass
+class Location:
+    """Where in an input a problem is: a topic and time, or a line and column."""
+
+    topic: str | None = None
+    time_s: float | None = None
+    line: int | None = None
+    column: int | None = None
+    detail: str | None = None  # e.g. "a03 12.10-14.80s" for a demonstration segment
+
+    def __str__(self) -> str:
+        parts: list[str] = []
+        if self.line is not None:
+            parts.append(f"{self.line}:{self.column}" if self.column is not None else f"{self.line}")
+        if self.topic is not None:
+            parts.append(self.topic)
+        if self.time_s is not None:
+            parts.append(f"t={self.time_s:.3f}s")
+        if self.detail is not None:
+            parts.append(self.detail)
+        return " ".join(parts)
+
+
+class DemoError(Exception):
+    """A problem with the user's input: reported as `file:where: message`, exit status 2."""
+
+    exit_status = EXIT_BAD_INPUT
+
+    def __init__(self, file: str, message: str, where: Location | None = None):
+        super().__init__(message)
+        self.file = file
+        self.message = message
+        self.where = where
+
+    def __str__(self) -> str:
+        where = str(self.where) if self.where is not None else ""
+        prefix = f"{self.file}:{where}" if where else self.file
+        return f"{prefix}: {' '.join(self.message.split())}"
+
+
+class CheckFailed(DemoError):
+    """A check or validation found a difference or a violated limit: exit status 1."""
+
+    exit_status = EXIT_CHECK_FAILED
+
+
+def warn(message: str) -> None:
+    print(f"demo2prog: warning: {message}", file=sys.stderr)
+
+
+def note(message: str) -> None:
+    print(f"demo2prog: note: {message}", file=sys.stderr)

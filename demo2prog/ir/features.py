@@ -1,0 +1,55 @@
+"""Perception IR: per-frame hand features in the world frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from demo2prog.ir.recording import ObjectTrack
+
+NO_OBJECT = -1
+
+
+@dataclass
+class HandFeatures:
+    """Features of the frames of one hand that passed the confidence threshold."""
+
+    side: str
+    t_ns: np.ndarray  # (N,) int64
+    position: np.ndarray  # (N, 3) smoothed palm centre, world frame
+    orientation: np.ndarray  # (N, 4) palm frame, world frame
+    speed: np.ndarray  # (N,) m/s of the smoothed palm centre
+    grasp_point: np.ndarray  # (N, 3) between thumb and index tips
+    grasp: np.ndarray  # (N,) index into Features.grasp_classes
+    nearest_object: np.ndarray  # (N,) index into Features.object_ids, NO_OBJECT if none near
+    frames_total: int = 0  # frames this hand was reported in
+    frames_dropped: int = 0  # of those, under the confidence threshold
+
+    def __post_init__(self) -> None:
+        self.t_ns = np.asarray(self.t_ns, dtype=np.int64).reshape(-1)
+        n = len(self.t_ns)
+        self.position = np.asarray(self.position, dtype=np.float64).reshape(n, 3)
+        self.orientation = np.asarray(self.orientation, dtype=np.float64).reshape(n, 4)
+        self.speed = np.asarray(self.speed, dtype=np.float64).reshape(n)
+        self.grasp_point = np.asarray(self.grasp_point, dtype=np.float64).reshape(n, 3)
+        self.grasp = np.asarray(self.grasp, dtype=np.int64).reshape(n)
+        self.nearest_object = np.asarray(self.nearest_object, dtype=np.int64).reshape(n)
+
+
+@dataclass
+class Features:
+    source: str
+    start_ns: int
+    end_ns: int
+    grasp_classes: list[str]  # index 0 is NoGrasp
+    object_ids: list[str]
+    hands: list[HandFeatures] = field(default_factory=list)
+    objects: list[ObjectTrack] = field(default_factory=list)
+    classifier: str = ""  # which grasp classifier produced `grasp`
+
+    def hand(self, side: str) -> HandFeatures | None:
+        return next((h for h in self.hands if h.side == side), None)
+
+    def object(self, object_id: str) -> ObjectTrack | None:
+        return next((o for o in self.objects if o.id == object_id), None)

@@ -1,0 +1,110 @@
+"""Frontend IR: the decoded demonstration, as numpy arrays with nanosecond stamps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from demo2prog.ir.geometry import Pose
+
+LANDMARK_COUNT = 21
+
+
+@dataclass
+class HandTrack:
+    """One hand's tracker output, one row per camera frame in which it was seen."""
+
+    side: str  # "left" | "right"
+    t_ns: np.ndarray  # (N,) int64
+    landmarks: np.ndarray  # (N, 21, 3) metres, world frame
+    score: np.ndarray  # (N,) tracker confidence in [0, 1]
+
+    def __post_init__(self) -> None:
+        self.t_ns = np.asarray(self.t_ns, dtype=np.int64).reshape(-1)
+        self.landmarks = np.asarray(self.landmarks, dtype=np.float64).reshape(-1, LANDMARK_COUNT, 3)
+        self.score = np.asarray(self.score, dtype=np.float64).reshape(-1)
+
+
+@dataclass
+class ObjectTrack:
+    """Poses of one object over time, world frame."""
+
+    id: str
+    owl_class: str
+    t_ns: np.ndarray  # (M,) int64
+    position: np.ndarray  # (M, 3)
+    orientation: np.ndarray  # (M, 4) quaternion x, y, z, w
+    source: str = "/demo/objects"  # topic the poses came from
+
+    def __post_init__(self) -> None:
+        self.t_ns = np.asarray(self.t_ns, dtype=np.int64).reshape(-1)
+        self.position = np.asarray(self.position, dtype=np.float64).reshape(-1, 3)
+        self.orientation = np.asarray(self.orientation, dtype=np.float64).reshape(-1, 4)
+
+    def pose_at(self, t_ns: int) -> Pose:
+        """The last pose published at or before t_ns (the first one before the track starts)."""
+        index = max(int(np.searchsorted(self.t_ns, t_ns, side="right")) - 1, 0)
+        return Pose(tuple(self.position[index]), tuple(self.orientation[index]))
+
+    def positions_at(self, t_ns: np.ndarray) -> np.ndarray:
+        """Vectorised `pose_at(...).position` over many stamps: (K, 3)."""
+        index = np.clip(np.searchsorted(self.t_ns, t_ns, side="right") - 1, 0, len(self.t_ns) - 1)
+        return self.position[index]
+
+
+@dataclass
+class JointTrack:
+    """Robot joint positions from kinesthetic teaching (`/joint_states`)."""
+
+    names: list[str]
+    t_ns: np.ndarray  # (K,) int64
+    position: np.ndarray  # (K, J) radians or metres
+
+    def __post_init__(self) -> None:
+        self.t_ns = np.asarray(self.t_ns, dtype=np.int64).reshape(-1)
+        self.position = np.asarray(self.position, dtype=np.float64).reshape(len(self.t_ns), -1)
+
+
+@dataclass
+class GripperEvent:
+    t_ns: int
+    arm: str
+    state: str  # "open" | "closed"
+    width: float
+
+
+@dataclass
+class Label:
+    """Ground truth from `/demo/labels` (used by eval and tests, ignored by compile)."""
+
+    start_ns: int
+    end_ns: int
+    label: str
+    hand: str
+    level: str  # "action" | "primitive"
+
+
+@dataclass
+class Recording:
+    source: str  # the file name as given by the user, never an absolute path
+    world_frame: str
+    task: str
+    start_ns: int
+    end_ns: int
+    hands: list[HandTrack] = field(default_factory=list)
+    objects: list[ObjectTrack] = field(default_factory=list)
+    joints: JointTrack | None = None
+    gripper: list[GripperEvent] = field(default_factory=list)
+    labels: list[Label] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def seconds(self, t_ns: int) -> float:
+        """Time since the recording started, as used in every diagnostic and source map."""
+        return (t_ns - self.start_ns) / 1e9
+
+    def hand(self, side: str) -> HandTrack | None:
+        return next((h for h in self.hands if h.side == side), None)
+
+    def object(self, object_id: str) -> ObjectTrack | None:
+        return next((o for o in self.objects if o.id == object_id), None)

@@ -1,0 +1,52 @@
+"""Lowering IR: robot tasks constructed from classified actions through skills."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from demo2prog.ir.geometry import Pose
+
+
+@dataclass
+class TaskParameter:
+    name: str  # template parameter, e.g. "part"
+    value: str  # object id reused from the action
+    owl_class: str
+
+
+@dataclass
+class Task:
+    id: str
+    action_id: str
+    action_class: str
+    task_type: str  # e.g. "InsertTerminalBlockTask"
+    skill: str
+    template: str
+    motion_pattern: str  # how the task expands into primitives, e.g. "PickPlace"
+    robot: str
+    device: str  # gripper or tool offering the skill
+    parameters: list[TaskParameter]
+    place_pose: Pose  # world frame
+    start_ns: int
+    end_ns: int
+
+    def parameter(self, name: str) -> str | None:
+        return next((p.value for p in self.parameters if p.name == name), None)
+
+
+@dataclass
+class WorldFact:
+    """A ground atom of the symbolic world state, e.g. on(tb1, rail1)."""
+
+    predicate: str
+    arguments: list[str]
+
+
+@dataclass
+class Tasks:
+    source: str
+    start_ns: int
+    tasks: list[Task] = field(default_factory=list)
+    initial_state: list[WorldFact] = field(default_factory=list)
+    final_state: list[WorldFact] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)

@@ -1,0 +1,38 @@
+"""ROS 2 message definitions (ros2msg text) of the standard types demo2prog reads and writes."""
+
+_SEPARATOR = "=" * 80
+
+_TIME = "int32 sec\nuint32 nanosec\n"
+_HEADER = "builtin_interfaces/Time stamp\nstring frame_id\n"
+_VECTOR3 = "float64 x\nfloat64 y\nfloat64 z\n"
+_QUATERNION = "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"
+
+
+def _bundle(main: str, *dependencies: tuple[str, str]) -> str:
+    parts = [main]
+    for name, text in dependencies:
+        parts.append(f"{_SEPARATOR}\nMSG: {name}\n{text}")
+    return "\n".join(parts)
+
+
+TF_MESSAGE = _bundle(
+    "geometry_msgs/TransformStamped[] transforms\n",
+    ("geometry_msgs/TransformStamped", "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n"),
+    ("std_msgs/Header", _HEADER),
+    ("builtin_interfaces/Time", _TIME),
+    ("geometry_msgs/Transform", "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n"),
+    ("geometry_msgs/Vector3", _VECTOR3),
+    ("geometry_msgs/Quaternion", _QUATERNION),
+)
+
+JOINT_STATE = _bundle(
+    "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
+    ("std_msgs/Header", _HEADER),
+    ("builtin_interfaces/Time", _TIME),
+)
+
+DEFINITIONS = {"tf2_msgs/msg/TFMessage": TF_MESSAGE, "sensor_msgs/msg/JointState": JOINT_STATE}
+
+
+def stamp(t_ns: int) -> dict:
+    return {"sec": t_ns // 1_000_000_000, "nanosec": t_ns % 1_000_000_000}

@@ -1,0 +1,290 @@
+"""Segmentation: the hand-action finite-state machine of the kb-PbD paper, and PickAndPlace.
+
+Per frame, a hand is in one of the states Idle, Grasp, Move, Hold and Release:
+
+    Idle    --grasp type leaves NoGrasp-->            Grasp
+    Grasp   --speed > threshold-->                    Move
+    Move    --speed <= threshold-->                   Hold      (and back on speed)
+    Grasp/Move/Hold --grasp type returns to NoGrasp--> Release --> Idle
+
+The machine is evaluated with array operations: within a grasp episode the state only
+depends on whether the hand has been fast yet and whether it is fast now. Each grasp
+episode with its release becomes a PickAndPlace composite action whose parameters
+(picked object, place object, grasp type, poses, objects a hand tool worked on) are
+read from the features and the object tracks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from demo2prog.ir.features import NO_OBJECT, Features, HandFeatures
+from demo2prog.ir.geometry import Pose, quat_to_matrix
+from demo2prog.ir.recording import ObjectTrack
+from demo2prog.ir.segments import CompositeAction, Primitive, PrimitiveKind, Segments
+from demo2prog.perception import box_distance
+
+STATES = [PrimitiveKind.IDLE, PrimitiveKind.GRASP, PrimitiveKind.MOVE, PrimitiveKind.HOLD, PrimitiveKind.RELEASE]
+IDLE, GRASP, MOVE, HOLD, RELEASE = range(5)
+
+
+@dataclass(frozen=True)
+class ObjectGeometry:
+    size: tuple[float, float, float] | None
+    tip: tuple[float, float, float] | None  # working point of a hand tool, object frame
+
+
+@dataclass(frozen=True)
+class SegmentationOptions:
+    velocity_threshold: float = 0.3  # m/s (the paper's epsilon)
+    min_episode: float = 0.3  # s; shorter grasp episodes are tracker noise
+    release_time: float = 0.4  # s the Release state lasts at most after the hand opens
+    settle_time: float = 0.3  # s after the release at which the placed object's pose is read
+    support_gap: float = 0.02  # m between a placed object's bottom and its support's top
+    tool_contact: float = 0.01  # m from a tool's working point to the object it works on
+    grasp_distance: float = 0.03  # m from the grasp point to a picked object's box
+    moved_distance: float = 0.005  # m an object must move to count as carried
+
+
+def segment(features: Features, geometry: dict[str, ObjectGeometry], options: SegmentationOptions | None = None) -> Segments:
+    options = options or SegmentationOptions()
+    result = Segments(source=features.source, start_ns=features.start_ns, velocity_threshold=options.velocity_threshold)
+    for hand in sorted(features.hands, key=lambda h: h.side):
+        states = hand_states(hand, options)
+        primitives = _primitives(hand, states, features)
+        episodes = _episodes(states)
+        for first, last in episodes:
+            duration = (hand.t_ns[last] - hand.t_ns[first]) / 1e9
+            if duration < options.min_episode:
+                result.warnings.append(
+                    f"{hand.side} hand: ignored a {duration:.2f}s grasp at t={(hand.t_ns[first] - features.start_ns) / 1e9:.2f}s (too short)"
+                )
+                continue
+            action = _composite(hand, states, first, last, features, geometry, options, primitives)
+            if action is None:
+                result.warnings.append(
+                    f"{hand.side} hand: grasp at t={(hand.t_ns[first] - features.start_ns) / 1e9:.2f}s with no object near the fingers"
+                )
+                continue
+            result.actions.append(action)
+        result.primitives += primitives
+    _number(result)
+    return result
+
+
+def hand_states(hand: HandFeatures, options: SegmentationOptions) -> np.ndarray:
+    """(N,) state index per frame."""
+    holding = hand.grasp != 0
+    fast = hand.speed > options.velocity_threshold
+    run_id = np.cumsum(np.concatenate([[True], holding[1:] != holding[:-1]]))
+    fast_count = np.cumsum(fast & holding)
+    run_start = np.concatenate([[0], np.flatnonzero(run_id[1:] != run_id[:-1]) + 1])
+    count_before_run = np.where(run_start > 0, fast_count[np.maximum(run_start - 1, 0)], 0)
+    seen_fast = fast_count - np.repeat(count_before_run, np.diff(np.concatenate([run_start, [len(holding)]]))) > 0
+    states = np.where(~holding, IDLE, np.where(~seen_fast, GRASP, np.where(fast, MOVE, HOLD)))
+    # Release: the first frames after a grasp episode ends, while the hand is still slow.
+    t = (hand.t_ns - (hand.t_ns[0] if len(hand.t_ns) else 0)) / 1e9
+    for end in np.flatnonzero(holding[:-1] & ~holding[1:]) + 1:
+        k = end
+        while k < len(states) and states[k] == IDLE and t[k] - t[end] <= options.release_time and not fast[k]:
+            states[k] = RELEASE
+            k += 1
+        if k == end:  # the hand opened while moving: one Release frame marks it
+            states[end] = RELEASE
+    return states
+
+
+def _episodes(states: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) frame of each grasp episode including its Release frames."""
+    active = states != IDLE
+    edges = np.diff(np.concatenate([[0], active.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    episodes = []
+    for start, end in zip(starts, ends):
+        # A Release directly followed by a new Grasp splits into two episodes.
+        cut = np.flatnonzero((states[start:end] == RELEASE) & (states[start + 1 : end + 1] == GRASP)) + start
+        bounds = [start, *(cut + 1).tolist(), end + 1]
+        episodes += [(a, b - 1) for a, b in zip(bounds[:-1], bounds[1:])]
+    return episodes
+
+
+def _primitives(hand: HandFeatures, states: np.ndarray, features: Features) -> list[Primitive]:
+    if len(states) == 0:
+        return []
+    change = np.flatnonzero(states[1:] != states[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change - 1, [len(states) - 1]])
+    out = []
+    for first, last in zip(starts, ends):
+        state = int(states[first])
+        grasp = np.bincount(hand.grasp[first : last + 1], minlength=len(features.grasp_classes)).argmax()
+        near = hand.nearest_object[first : last + 1]
+        near = near[near != NO_OBJECT]
+        performs_on = features.object_ids[int(np.bincount(near).argmax())] if len(near) else None
+        out.append(
+            Primitive(
+                id="",
+                kind=STATES[state],
+                hand=hand.side,
+                start_ns=int(hand.t_ns[first]),
+                end_ns=int(hand.t_ns[last]),
+                grasp_type=features.grasp_classes[grasp],
+                performs_on=performs_on,
+                hand_pose=Pose.from_arrays(hand.position[last], hand.orientation[last]).rounded(),
+            )
+        )
+    return out
+
+
+def _composite(
+    hand: HandFeatures,
+    states: np.ndarray,
+    first: int,
+    last: int,
+    features: Features,
+    geometry: dict[str, ObjectGeometry],
+    options: SegmentationOptions,
+    primitives: list[Primitive],
+) -> CompositeAction | None:
+    pick_object = _picked_object(hand, first, last, features, geometry, options)
+    if pick_object is None:
+        return None
+    track = features.object(pick_object)
+    start_ns, end_ns = int(hand.t_ns[first]), int(hand.t_ns[last])
+    holding = states[first : last + 1] != RELEASE
+    grasps = hand.grasp[first : last + 1][holding]
+    grasp = features.grasp_classes[int(np.bincount(grasps, minlength=len(features.grasp_classes)).argmax())]
+    pick_pose = track.pose_at(start_ns)
+    place_pose = _place_pose(hand, first, last, track, options)
+    settle_ns = end_ns + int(options.settle_time * 1e9)
+    place_object = _support(pick_object, place_pose, settle_ns, features.objects, geometry, options)
+    acts_on = _tool_targets(hand, states, first, last, track, features, geometry, options)
+    for primitive in primitives:
+        if start_ns <= primitive.start_ns and primitive.end_ns <= end_ns and primitive.kind != PrimitiveKind.IDLE:
+            primitive.performs_on = pick_object
+    return CompositeAction(
+        id="",
+        hand=hand.side,
+        start_ns=start_ns,
+        end_ns=end_ns,
+        primitives=[],
+        grasp_type=grasp,
+        pick_object=pick_object,
+        place_object=place_object,
+        acts_on=[o for o in acts_on if o != place_object],
+        pick_pose=pick_pose.rounded(),
+        place_pose=place_pose.rounded(),
+        release_hand_pose=Pose.from_arrays(hand.position[last], hand.orientation[last]).rounded(),
+    )
+
+
+def _picked_object(
+    hand: HandFeatures, first: int, last: int, features: Features, geometry: dict[str, ObjectGeometry], options: SegmentationOptions
+) -> str | None:
+    """The object in the closing hand: of the objects at the grasp point when the hand
+    closed, the one that then moved with the hand (else simply the nearest one)."""
+    frames = np.arange(max(first - 3, 0), min(first + 6, last + 1))
+    t_ns = hand.t_ns[frames]
+    points = hand.grasp_point[frames][:, None]
+    candidates = []
+    for track in features.objects:
+        distance = float(box_distance(points, track, _geometry(geometry, track.id).size, t_ns).min())
+        if distance <= options.grasp_distance:
+            start, end = track.pose_at(int(hand.t_ns[first])), track.pose_at(int(hand.t_ns[last]))
+            moved = float(np.linalg.norm(end.p - start.p)) > options.moved_distance
+            candidates.append((not moved, distance, track.id))
+    return min(candidates)[2] if candidates else None
+
+
+def _place_pose(hand: HandFeatures, first: int, last: int, track: ObjectTrack, options: SegmentationOptions) -> Pose:
+    """Where the object came to rest: its tracked pose just after the release, or, if the
+    tracker did not follow it, its pick pose carried along by the hand."""
+    start_ns, end_ns = hand.t_ns[first], hand.t_ns[last]
+    settle_ns = int(end_ns + options.settle_time * 1e9)
+    followed = np.any((track.t_ns > start_ns) & (track.t_ns <= settle_ns))
+    if followed:
+        return track.pose_at(settle_ns)
+    hand_at_grasp = Pose.from_arrays(hand.position[first], hand.orientation[first])
+    hand_at_release = Pose.from_arrays(hand.position[last], hand.orientation[last])
+    return hand_at_release.compose(track.pose_at(int(start_ns)).relative_to(hand_at_grasp))
+
+
+def _support(
+    object_id: str,
+    pose: Pose,
+    t_ns: int,
+    objects: list[ObjectTrack],
+    geometry: dict[str, ObjectGeometry],
+    options: SegmentationOptions,
+) -> str | None:
+    """The object the placed object stands on: under its centre, top just below its bottom."""
+    own = _geometry(geometry, object_id).size
+    bottom = pose.p[2] - (own[2] / 2 if own else 0.0)
+    best, best_top = None, -np.inf
+    for track in objects:
+        size = _geometry(geometry, track.id).size
+        if track.id == object_id or size is None:
+            continue
+        other = track.pose_at(t_ns)
+        local = quat_to_matrix(other.q).T @ (pose.p - other.p)
+        inside = abs(local[0]) <= size[0] / 2 and abs(local[1]) <= size[1] / 2
+        top = other.p[2] + size[2] / 2
+        if inside and bottom - options.support_gap <= top <= pose.p[2] and top > best_top:
+            best, best_top = track.id, top
+    return best
+
+
+def _tool_targets(
+    hand: HandFeatures,
+    states: np.ndarray,
+    first: int,
+    last: int,
+    tool: ObjectTrack,
+    features: Features,
+    geometry: dict[str, ObjectGeometry],
+    options: SegmentationOptions,
+) -> list[str]:
+    """Objects a hand tool's working point touched while the hand held still."""
+    tip = _geometry(geometry, tool.id).tip
+    if tip is None:
+        return []
+    hold = np.flatnonzero(states[first : last + 1] == HOLD) + first
+    if len(hold) == 0:
+        return []
+    t_ns = hand.t_ns[hold]
+    index = np.clip(np.searchsorted(tool.t_ns, t_ns, side="right") - 1, 0, len(tool.t_ns) - 1)
+    tip_world = tool.position[index] + np.einsum("nij,j->ni", quat_to_matrix(tool.orientation[index]), np.asarray(tip))
+    touched: list[str] = []
+    others = [o for o in features.objects if o.id != tool.id]
+    if not others:
+        return []
+    surface = np.stack([box_distance(tip_world[:, None], o, _geometry(geometry, o.id).size, t_ns)[:, 0] for o in others], axis=1)
+    centre = np.stack([np.linalg.norm(tip_world - o.positions_at(t_ns), axis=1) for o in others], axis=1)
+    best = np.argmin(surface + 1e-3 * centre, axis=1)
+    contact = surface[np.arange(len(best)), best] <= options.tool_contact
+    for k in np.unique(best[contact]):
+        frames = int(np.count_nonzero(best[contact] == k))
+        if frames >= 3:  # a touch that lasts, not a brush past
+            touched.append(others[int(k)].id)
+    return sorted(touched)
+
+
+def _geometry(geometry: dict[str, ObjectGeometry], object_id: str) -> ObjectGeometry:
+    return geometry.get(object_id, ObjectGeometry(None, None))
+
+
+def _number(segments: Segments) -> None:
+    """Stable ids in time order, and each action's list of primitives."""
+    segments.primitives.sort(key=lambda p: (p.start_ns, p.hand))
+    segments.actions.sort(key=lambda a: (a.start_ns, a.hand))
+    for i, primitive in enumerate(segments.primitives, 1):
+        primitive.id = f"p{i:03d}"
+    for i, action in enumerate(segments.actions, 1):
+        action.id = f"a{i:02d}"
+        action.primitives = [
+            p.id
+            for p in segments.primitives
+            if p.hand == action.hand and action.start_ns <= p.start_ns and p.end_ns <= action.end_ns
+        ]

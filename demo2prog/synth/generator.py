@@ -1,0 +1,311 @@
+"""Turn a scenario into a seeded demonstration: hand landmarks, object poses, labels."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from demo2prog import handmodel
+from demo2prog.ir.geometry import Pose, quat_from_axis_angle, quat_from_matrix, quat_multiply, quat_to_matrix
+from demo2prog.synth.motion import HandPath, Phase, render_path
+from demo2prog.synth.scenarios import Scenario, SceneObject, Step
+
+FPS = 30.0
+START_NS = 1_700_000_000_000_000_000  # a fixed epoch keeps files byte-identical across runs
+LIFT = 0.06  # m above grasp and place poses
+AVERAGE_TRANSPORT_SPEED = 0.42  # m/s; minimum-jerk peaks at 1.875x this
+
+
+@dataclass
+class NoiseModel:
+    landmark_sigma: float = 0.0025  # m, x and y
+    depth_sigma: float = 0.004  # m, z
+    low_confidence_rate: float = 0.06  # fraction of frames in low-confidence bursts
+    low_confidence_sigma: float = 0.015
+    drop_rate: float = 0.03  # fraction of frames where the tracker lost the hand
+    object_sigma: float = 0.0004  # m, noise of tracked object poses while they move
+
+
+@dataclass
+class HandFrames:
+    side: str
+    t_ns: np.ndarray  # (N,)
+    landmarks: np.ndarray  # (N, 21, 3) with noise
+    score: np.ndarray  # (N,)
+    visible: np.ndarray  # (N,) bool
+
+
+@dataclass
+class ObjectPoseEvent:
+    t_ns: int
+    object_id: str
+    pose: Pose
+
+
+@dataclass
+class LabelSpan:
+    start_ns: int
+    end_ns: int
+    label: str
+    hand: str
+    level: str
+
+
+@dataclass
+class Demonstration:
+    scenario: Scenario
+    seed: int
+    hands: list[HandFrames]
+    object_events: list[ObjectPoseEvent]
+    labels: list[LabelSpan]
+    end_ns: int
+    hand_length: float
+    notes: list[str] = field(default_factory=list)
+
+
+def generate(scenario: Scenario, seed: int, noise: NoiseModel | None = None) -> Demonstration:
+    noise = noise or NoiseModel()
+    rng = np.random.default_rng(seed)
+    hand_length = float(rng.uniform(0.080, 0.100))  # wrist to middle-finger MCP
+    planner = _Planner(scenario, rng, hand_length)
+    path = render_path(scenario.right_rest, planner.phases(), FPS)
+    t_ns = START_NS + np.round(path.t * 1e9).astype(np.int64)
+
+    right_clean = _landmarks_world(path.wrist_position, path.wrist_orientation, path.angles, hand_length, "right")
+    left_clean = _resting_left_hand(scenario.left_rest, len(path.t), hand_length, rng)
+    hands = [
+        _tracker_output("right", t_ns, right_clean, noise, rng),
+        _tracker_output("left", t_ns, left_clean, noise, rng),
+    ]
+    events = _object_events(scenario, planner, path, t_ns, noise, rng)
+    labels = _labels(path, t_ns)
+    return Demonstration(scenario, seed, hands, events, labels, int(t_ns[-1]), hand_length)
+
+
+# ------------------------------------------------------------------------- planning
+
+
+@dataclass
+class _Carry:
+    """The object carried from frame `first` of the path, fixed in the wrist frame."""
+
+    object_id: str
+    wrist_to_object: Pose
+
+
+class _Planner:
+    """Builds the phase list of the right hand, step by step."""
+
+    def __init__(self, scenario: Scenario, rng: np.random.Generator, hand_length: float):
+        self.scenario = scenario
+        self.rng = rng
+        self.hand_length = hand_length
+        self.open_shape = self._jittered("NoGrasp")
+        self.wrist = scenario.right_rest
+        self.poses = {o.id: o.pose for o in scenario.objects}
+        self.carries: dict[int, _Carry] = {}  # phase index -> carried object
+        self._phases: list[Phase] = []
+
+    def phases(self) -> list[Phase]:
+        self._pause(0.8, 1.4)
+        for index, step in enumerate(self.scenario.steps):
+            self._step(index, step)
+            if step.rest_after:
+                self._move_free(self.scenario.right_rest, "Idle")
+                self._pause(0.6, 1.2)
+            else:
+                self._pause(0.15, 0.5)
+        self._move_free(self.scenario.right_rest, "Idle")
+        self._pause(0.8, 1.0)
+        return self._phases
+
+    # -- the parts of one step
+
+    def _step(self, index: int, step: Step) -> None:
+        obj = self.scenario.object(step.obj)
+        shape = self._jittered(obj.grasp_shape)
+        object_pose = self.poses[obj.id]
+        grasp_wrist = self._grasp_wrist(obj, object_pose, handmodel.GRASP_SHAPES[obj.grasp_shape])
+        wrist_to_object = object_pose.relative_to(grasp_wrist)
+        label = dict(action=step.label, action_index=index)
+
+        self._move_free(_raised(grasp_wrist), "Idle")
+        self._add(0.45, grasp_wrist, self.open_shape, self.open_shape, "Idle")
+        self._add(0.35, grasp_wrist, self.open_shape, shape, "Grasp", **label)
+        self._carry(obj.id, wrist_to_object)
+        self._add(0.45, _raised(grasp_wrist), shape, shape, "Grasp", **label)
+        if step.tool_target is not None:
+            self._use_tool(obj, step.tool_target, wrist_to_object, shape, label)
+        place_wrist = step.place.compose(wrist_to_object.inverse())
+        self._move_held(_raised(place_wrist), shape, label)
+        self._add(0.55, place_wrist, shape, shape, "Hold", **label)
+        self._add(0.35, place_wrist, shape, self.open_shape, "Release", **label)
+        self.poses[obj.id] = step.place
+        self._add(0.4, _raised(place_wrist), self.open_shape, self.open_shape, "Idle")
+
+    def _use_tool(self, tool: SceneObject, target_id: str, wrist_to_object: Pose, shape: np.ndarray, label: dict) -> None:
+        """Bring the tool tip onto the target, turn it, lift it off."""
+        target = self.poses[target_id]
+        target_obj = self.scenario.object(target_id)
+        tip_world = target.p + np.array([0, 0, target_obj.size[2] / 2])
+        tool_pose = self.poses[tool.id]
+        at_target = Pose.from_arrays(tip_world - np.asarray(tool.tip), tool_pose.q)
+        wrist_at_target = at_target.compose(wrist_to_object.inverse())
+        self._move_held(_raised(wrist_at_target, 0.05), shape, label)
+        self._add(0.6, wrist_at_target, shape, shape, "Hold", **label)
+        turns = float(self.rng.uniform(2.0, 2.8))
+        self._add(
+            turns, wrist_at_target, shape, shape, "Hold",
+            twist_axis=np.array([0.0, 0.0, 1.0]), twist_point=tip_world,
+            twist_amplitude=np.radians(35.0), twist_frequency=0.8, **label,
+        )
+        self._add(0.5, _raised(wrist_at_target, 0.05), shape, shape, "Hold", **label)
+
+    def _move_free(self, wrist: Pose, primitive: str) -> None:
+        self._add(self._transport_time(wrist), wrist, self.open_shape, self.open_shape, primitive)
+
+    def _move_held(self, wrist: Pose, shape: np.ndarray, label: dict) -> None:
+        self._add(self._transport_time(wrist), wrist, shape, shape, "Move", **label)
+
+    def _pause(self, low: float, high: float) -> None:
+        self._add(float(self.rng.uniform(low, high)), self.wrist, self.open_shape, self.open_shape, "Idle")
+
+    def _add(self, duration: float, wrist: Pose, shape_from: np.ndarray, shape_to: np.ndarray, primitive: str, **extra) -> None:
+        carrying = self.carries.get(len(self._phases) - 1)
+        if carrying is not None and primitive != "Idle":
+            self.carries[len(self._phases)] = carrying
+        self._phases.append(Phase(duration, wrist, shape_from, shape_to, primitive, **extra))
+        self.wrist = wrist
+
+    def _carry(self, object_id: str, wrist_to_object: Pose) -> None:
+        """The phase just added (closing the hand) ends with the object in the hand."""
+        self.carries[len(self._phases) - 1] = _Carry(object_id, wrist_to_object)
+
+    def _transport_time(self, target: Pose) -> float:
+        distance = float(np.linalg.norm(target.p - self.wrist.p))
+        speed = AVERAGE_TRANSPORT_SPEED * float(self.rng.uniform(0.85, 1.15))
+        return max(0.7, distance / speed)
+
+    # -- hand placement
+
+    def _jittered(self, grasp: str) -> np.ndarray:
+        return handmodel.GRASP_SHAPES[grasp].angles() + np.radians(self.rng.normal(0.0, 3.0, 20))
+
+    def _grasp_wrist(self, obj: SceneObject, object_pose: Pose, shape: handmodel.GraspShape) -> Pose:
+        """Wrist pose that puts the hand's grasp point on the object's grasp point."""
+        yaw = float(self.rng.normal(0.0, np.radians(8.0)))
+        if obj.grasp_style == "side":
+            # Thumb up around a vertical handle, palm facing +y.
+            palm = np.column_stack([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
+        else:
+            # Palm down, fingers forward (+x) and pitched towards the table.
+            palm = np.column_stack([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
+            pitch = np.radians(float(self.rng.uniform(25.0, 40.0)))
+            palm = quat_to_matrix(quat_from_axis_angle([0, 1, 0], pitch)) @ palm
+        object_yaw = _yaw_matrix(object_pose.q) if obj.grasp_style == "top" else np.eye(3)
+        rotation = quat_to_matrix(quat_from_axis_angle([0, 0, 1], yaw)) @ object_yaw @ palm
+        grasp_point = object_pose.compose(Pose(obj.grasp_point)).p
+        local = handmodel.grasp_point_local(shape) * self.hand_length
+        wrist = grasp_point - rotation @ local
+        return Pose.from_arrays(wrist, quat_from_matrix(rotation))
+
+
+def _raised(pose: Pose, height: float = LIFT) -> Pose:
+    return Pose(tuple(pose.p + np.array([0.0, 0.0, height])), pose.orientation)
+
+
+def _yaw_matrix(q: np.ndarray) -> np.ndarray:
+    m = quat_to_matrix(q)
+    yaw = np.arctan2(m[1, 0], m[0, 0])
+    return quat_to_matrix(quat_from_axis_angle([0, 0, 1], yaw))
+
+
+# ---------------------------------------------------------------------- rendering
+
+
+def _landmarks_world(position: np.ndarray, orientation: np.ndarray, angles: np.ndarray, hand_length: float, side: str) -> np.ndarray:
+    local = handmodel.landmarks_local(angles, side) * hand_length
+    rotations = quat_to_matrix(orientation)  # (N, 3, 3)
+    return position[:, None, :] + np.einsum("nij,nkj->nki", rotations, local)
+
+
+def _resting_left_hand(rest: Pose, frames: int, hand_length: float, rng: np.random.Generator) -> np.ndarray:
+    """The idle hand lies on the table and drifts a little."""
+    t = np.arange(frames) / FPS
+    drift = 0.01 * np.stack([np.sin(0.31 * t), np.sin(0.17 * t + 1.0), 0.3 * np.sin(0.23 * t)], axis=1)
+    position = rest.p + drift
+    palm = np.column_stack([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
+    q = quat_multiply(rest.q, quat_from_matrix(palm))
+    orientation = np.repeat(q[None], frames, axis=0)
+    angles = np.repeat(handmodel.GRASP_SHAPES[handmodel.NO_GRASP].angles()[None], frames, axis=0)
+    angles = angles + np.radians(rng.normal(0.0, 2.0, 20))[None]
+    return _landmarks_world(position, orientation, angles, hand_length, "left")
+
+
+def _bursts(rng: np.random.Generator, frames: int, rate: float, mean_length: float) -> np.ndarray:
+    """A boolean mask covering about `rate` of the frames in bursts of ~mean_length frames."""
+    mask = np.zeros(frames, dtype=bool)
+    count = int(round(rate * frames / mean_length))
+    starts = rng.integers(0, frames, count)
+    lengths = rng.integers(1, int(2 * mean_length), count)
+    for start, length in zip(starts, lengths):
+        mask[start : start + length] = True
+    return mask
+
+
+def _tracker_output(side: str, t_ns: np.ndarray, clean: np.ndarray, noise: NoiseModel, rng: np.random.Generator) -> HandFrames:
+    frames = len(t_ns)
+    sigma = np.array([noise.landmark_sigma, noise.landmark_sigma, noise.depth_sigma])
+    noisy = clean + rng.normal(0.0, 1.0, clean.shape) * sigma
+    low = _bursts(rng, frames, noise.low_confidence_rate, 4.0)
+    noisy[low] += rng.normal(0.0, noise.low_confidence_sigma, noisy[low].shape)
+    score = np.where(low, rng.uniform(0.15, 0.45, frames), rng.uniform(0.82, 0.99, frames))
+    visible = ~_bursts(rng, frames, noise.drop_rate, 3.0)
+    return HandFrames(side, t_ns, noisy, score, visible)
+
+
+def _object_events(
+    scenario: Scenario, planner: _Planner, path: HandPath, t_ns: np.ndarray, noise: NoiseModel, rng: np.random.Generator
+) -> list[ObjectPoseEvent]:
+    events = [ObjectPoseEvent(int(t_ns[0]), o.id, o.pose) for o in scenario.objects]
+    carried_frames = [k for k in range(len(t_ns)) if int(path.phase_index[k]) in planner.carries]
+    last_pose: dict[str, Pose] = {}
+    for k in carried_frames:
+        carry = planner.carries[int(path.phase_index[k])]
+        wrist = Pose.from_arrays(path.wrist_position[k], path.wrist_orientation[k])
+        pose = wrist.compose(carry.wrist_to_object)
+        last_pose[carry.object_id] = pose
+        jitter = rng.normal(0.0, noise.object_sigma, 3)
+        events.append(ObjectPoseEvent(int(t_ns[k]), carry.object_id, Pose(tuple(pose.p + jitter), pose.orientation)))
+    # Once released, each object rests where it was put: publish that pose exactly.
+    for index, phase in enumerate(path.phases):
+        if phase.primitive == "Release" and index - 1 in planner.carries:
+            object_id = planner.carries[index - 1].object_id
+            frame = int(np.searchsorted(path.phase_index, index + 1)) if index + 1 < len(path.phases) else len(t_ns) - 1
+            step = scenario.steps[phase.action_index]
+            events.append(ObjectPoseEvent(int(t_ns[min(frame, len(t_ns) - 1)]), object_id, step.place))
+    events.sort(key=lambda e: (e.t_ns, e.object_id))
+    return events
+
+
+def _labels(path: HandPath, t_ns: np.ndarray) -> list[LabelSpan]:
+    labels: list[LabelSpan] = []
+    frame_phase = path.phase_index
+    # Primitive level: runs of frames with the same primitive label.
+    primitive = np.array([path.phases[i].primitive for i in frame_phase])
+    labels += _runs(primitive, t_ns, "primitive")
+    action = np.array([path.phases[i].action or "" for i in frame_phase], dtype=object)
+    action_index = np.array([-1 if path.phases[i].action_index is None else path.phases[i].action_index for i in frame_phase])
+    for index in sorted(set(action_index.tolist()) - {-1}):
+        rows = np.flatnonzero(action_index == index)
+        labels.append(LabelSpan(int(t_ns[rows[0]]), int(t_ns[rows[-1]]), str(action[rows[0]]), "right", "action"))
+    labels.sort(key=lambda l: (l.start_ns, l.level))
+    return labels
+
+
+def _runs(values: np.ndarray, t_ns: np.ndarray, level: str) -> list[LabelSpan]:
+    change = np.flatnonzero(values[1:] != values[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change - 1, [len(values) - 1]])
+    return [LabelSpan(int(t_ns[s]), int(t_ns[e]), str(values[s]), "right", level) for s, e in zip(starts, ends)]

@@ -1,0 +1,93 @@
+"""Hand motion for generated demonstrations: phases of minimum-jerk wrist motion.
+
+A demonstration is a list of `Phase`s. Each moves the wrist from the previous pose to
+a new one along a minimum-jerk profile (straight line, slerped orientation), blends
+the hand shape between two grasp shapes, optionally oscillates the wrist about an axis
+(screw tightening), and carries the ground-truth primitive label of its frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from demo2prog.ir.geometry import Pose, quat_multiply, quat_normalize, rotate
+
+
+@dataclass
+class Phase:
+    duration: float  # s
+    wrist: Pose  # wrist pose at the end of the phase, world frame
+    shape_from: np.ndarray  # (20,) joint angles at the start
+    shape_to: np.ndarray  # (20,) joint angles at the end
+    primitive: str  # ground-truth primitive label
+    twist_axis: np.ndarray | None = None  # oscillation about this world axis ...
+    twist_point: np.ndarray | None = None  # ... through this point
+    twist_amplitude: float = 0.0  # rad
+    twist_frequency: float = 0.0  # Hz
+    holding: str | None = None  # object carried during the phase
+    action: str | None = None  # ground-truth action label this phase belongs to
+    action_index: int | None = None
+
+
+@dataclass
+class HandPath:
+    t: np.ndarray  # (N,) s
+    wrist_position: np.ndarray  # (N, 3)
+    wrist_orientation: np.ndarray  # (N, 4)
+    angles: np.ndarray  # (N, 20)
+    phase_index: np.ndarray  # (N,) which phase each frame belongs to
+    phases: list[Phase] = field(default_factory=list)
+
+
+def minimum_jerk(s: np.ndarray) -> np.ndarray:
+    """Position profile 10 s^3 - 15 s^4 + 6 s^5 on s in [0, 1]."""
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    q0, q1 = quat_normalize(q0), quat_normalize(q1)
+    dot = float(np.dot(q0, q1))
+    if dot < 0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        return quat_normalize(q0[None] + s[:, None] * (q1 - q0)[None])
+    theta = np.arccos(dot)
+    w0 = np.sin((1 - s) * theta) / np.sin(theta)
+    w1 = np.sin(s * theta) / np.sin(theta)
+    return w0[:, None] * q0[None] + w1[:, None] * q1[None]
+
+
+def render_path(start: Pose, phases: list[Phase], fps: float) -> HandPath:
+    """Sample the phases at `fps`; frame k is at time k / fps."""
+    boundaries = np.concatenate([[0.0], np.cumsum([p.duration for p in phases])])
+    t = np.arange(int(np.floor(boundaries[-1] * fps)) + 1) / fps
+    phase_index = np.clip(np.searchsorted(boundaries, t, side="right") - 1, 0, len(phases) - 1)
+    position = np.empty((len(t), 3))
+    orientation = np.empty((len(t), 4))
+    angles = np.empty((len(t), 20))
+    previous = start
+    for i, phase in enumerate(phases):
+        rows = phase_index == i
+        s = np.clip((t[rows] - boundaries[i]) / phase.duration, 0.0, 1.0)
+        blend = minimum_jerk(s)
+        position[rows] = previous.p + blend[:, None] * (phase.wrist.p - previous.p)
+        orientation[rows] = slerp(previous.q, phase.wrist.q, blend)
+        angles[rows] = phase.shape_from + blend[:, None] * (phase.shape_to - phase.shape_from)
+        if phase.twist_amplitude:
+            _apply_twist(phase, t[rows] - boundaries[i], position, orientation, rows)
+        previous = phase.wrist
+    return HandPath(t, position, orientation, angles, phase_index, phases)
+
+
+def _apply_twist(phase: Phase, local_t: np.ndarray, position: np.ndarray, orientation: np.ndarray, rows: np.ndarray) -> None:
+    """Oscillate the wrist about an axis through a point (a screwdriver turning a screw)."""
+    # A smooth envelope so the twist starts and ends at rest.
+    envelope = np.sin(np.pi * np.clip(local_t / phase.duration, 0, 1)) ** 2
+    angle = phase.twist_amplitude * envelope * np.sin(2 * np.pi * phase.twist_frequency * local_t)
+    axis = phase.twist_axis / np.linalg.norm(phase.twist_axis)
+    rotations = np.concatenate([axis[None] * np.sin(angle / 2)[:, None], np.cos(angle / 2)[:, None]], axis=1)
+    offsets = position[rows] - phase.twist_point
+    position[rows] = phase.twist_point + rotate(rotations, offsets)
+    orientation[rows] = quat_multiply(rotations, orientation[rows])
