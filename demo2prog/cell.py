@@ -72,6 +72,7 @@ class EndEffector:
     max_payload: float  # kg
     force: float  # N
     run_time: float  # s a powered tool runs per use
+    actuation_time: float  # s a gripper needs to open or close
     signals: dict[str, SignalSpec]
     line: int
 
@@ -398,6 +399,7 @@ def _end_effector(reader: _Reader, device_id: str, node: _Mapping) -> EndEffecto
         max_payload=reader.positive(node, "max_payload", 0.0),
         force=reader.positive(node, "force", 0.0),
         run_time=reader.positive(node, "run_time", 0.0),
+        actuation_time=reader.positive(node, "actuation_time", 0.5),
         signals=reader.signals(node),
         line=node.line,
     )

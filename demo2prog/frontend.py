@@ -393,7 +393,7 @@ def _assemble(path: str, topics: TopicMap, collected: _Collected, object_classes
     handled = {getattr(topics, f.name) for f in fields(TopicMap)}
     notes = [f"ignored channel {topic} ({count} messages)" for topic, count in sorted(collected.counts.items()) if topic not in handled]
     return Recording(
-        source=path,
+        source=Path(path).name,
         world_frame=world,
         task=str(collected.info.get("task", "")),
         start_ns=start,

@@ -200,6 +200,10 @@ class KnowledgeBase:
     def object_id(self, individual: Any) -> str:
         return getattr(individual, "objectId", None) or individual.name
 
+    def object_class(self, object_id: str) -> str:
+        """The most specific class of a cell or recording object."""
+        return self.most_specific_classes(self._objects[object_id])[0]
+
     def action_individual(self, action_id: str) -> Any:
         return self._actions[action_id]
 

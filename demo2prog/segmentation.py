@@ -160,6 +160,7 @@ def _composite(
     place_pose = _place_pose(hand, first, last, track, options)
     settle_ns = end_ns + int(options.settle_time * 1e9)
     place_object = _support(pick_object, place_pose, settle_ns, features.objects, geometry, options)
+    pick_support = _support(pick_object, pick_pose, start_ns, features.objects, geometry, options)
     acts_on = _tool_targets(hand, states, first, last, track, features, geometry, options)
     for primitive in primitives:
         if start_ns <= primitive.start_ns and primitive.end_ns <= end_ns and primitive.kind != PrimitiveKind.IDLE:
@@ -172,6 +173,7 @@ def _composite(
         primitives=[],
         grasp_type=grasp,
         pick_object=pick_object,
+        pick_support=pick_support,
         place_object=place_object,
         acts_on=[o for o in acts_on if o != place_object],
         pick_pose=pick_pose.rounded(),

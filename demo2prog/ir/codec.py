@@ -80,8 +80,29 @@ def _nan_to_none(nested: Any) -> Any:
 
 
 def dumps(value: Any) -> str:
-    """Serialise IR to canonical JSON text (sorted keys are not used: field order is the contract)."""
-    return json.dumps(to_jsonable(value), indent=1, ensure_ascii=False, allow_nan=False) + "\n"
+    """Serialise IR to canonical JSON text: objects indented one field per line, lists of
+    numbers on one line (field order is the dataclass order, not sorted)."""
+    return _dump(to_jsonable(value), 0) + "\n"
+
+
+def _dump(value: Any, depth: int) -> str:
+    if isinstance(value, dict):
+        if not value:
+            return "{}"
+        pad = " " * (depth + 1)
+        items = [f"{pad}{json.dumps(k)}: {_dump(v, depth + 1)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(items) + "\n" + " " * depth + "}"
+    if isinstance(value, list):
+        if _flat(value):
+            return json.dumps(value, ensure_ascii=False, allow_nan=False, separators=(",", ":"))
+        pad = " " * (depth + 1)
+        return "[\n" + ",\n".join(pad + _dump(v, depth + 1) for v in value) + "\n" + " " * depth + "]"
+    return json.dumps(value, ensure_ascii=False, allow_nan=False)
+
+
+def _flat(values: list) -> bool:
+    """Lists of scalars, or nested lists of scalars (arrays), print on one line."""
+    return all(not isinstance(v, dict) and (not isinstance(v, list) or _flat(v)) for v in values)
 
 
 def from_jsonable(cls: Any, data: Any) -> Any:

@@ -49,6 +49,16 @@ class Target:
 
 
 @dataclass
+class MoveAbsJ:
+    """Joint move to joint positions (home)."""
+
+    OP: ClassVar[str] = "MoveAbsJ"
+    joints: tuple[float, ...]  # rad
+    joint_speed: float  # rad/s
+    source: SourceRef
+
+
+@dataclass
 class MoveJ:
     OP: ClassVar[str] = "MoveJ"
     target: str
@@ -74,6 +84,7 @@ class GripperOpen:
     OP: ClassVar[str] = "GripperOpen"
     device: str
     width: float  # m
+    settle: float  # s to wait for the fingers
     source: SourceRef
 
 
@@ -83,14 +94,16 @@ class GripperClose:
     device: str
     width: float  # expected finger opening on the part, m
     force: float  # N
+    settle: float  # s to wait for the fingers
     source: SourceRef
 
 
 @dataclass
 class SetPayload:
     OP: ClassVar[str] = "SetPayload"
+    tool: str  # the tool carrying the payload
     mass: float  # kg carried in addition to the tool
-    cog: tuple[float, float, float]  # in the flange frame
+    cog: tuple[float, float, float]  # centre of gravity in the flange frame
     source: SourceRef
 
 
@@ -129,8 +142,8 @@ class AwaitTurn:
     source: SourceRef
 
 
-Instruction = Union[MoveJ, MoveL, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn]
-for _cls in (MoveJ, MoveL, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn):
+Instruction = Union[MoveAbsJ, MoveJ, MoveL, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn]
+for _cls in (MoveAbsJ, MoveJ, MoveL, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn):
     tagged(_cls)
 
 

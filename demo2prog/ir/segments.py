@@ -39,7 +39,8 @@ class CompositeAction:
     primitives: list[str]
     grasp_type: str  # the grasp held for most of the action
     pick_object: str
-    place_object: str | None  # what the object was put on, None if nothing was near
+    pick_support: str | None  # what the object stood on when it was picked
+    place_object: str | None  # what the object was put on, None if nothing was under it
     acts_on: list[str]  # objects the held object touched while the hand held still
     pick_pose: Pose  # picked object's pose at the grasp, world frame
     place_pose: Pose  # picked object's pose after the release, world frame

@@ -1,0 +1,194 @@
+"""Task construction: classified actions become robot tasks through skills (kb-PbD Fig. 6).
+
+Three SPARQL queries over the materialised KB do the matching:
+
+1. the skill each action performs, through the performsSkill restrictions of its
+   inferred classes, and the task templates that require that skill;
+2. the devices of the cell that offer each skill, and the robot each is mounted on;
+3. the template parameters each action can fill: the value of the action property the
+   parameter binds, when it is an instance of the parameter's type.
+
+An action whose skill no device offers, or whose parameters do not fit the template,
+falls back to the general PickAndPlace task with a warning.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+
+from demo2prog.cell import Cell
+from demo2prog.ir.actions import ClassifiedActions
+from demo2prog.ir.tasks import Task, TaskParameter, Tasks, WorldFact
+from demo2prog.kb import KnowledgeBase
+
+GENERAL_SKILL = "PickAndPlaceSkill"
+
+SKILL_QUERY = """
+SELECT ?action ?actionClass ?skillClass ?skill ?template ?taskType ?pattern WHERE {
+  ?action rdf:type act:CompositeAction .
+  ?action rdf:type ?actionClass .
+  ?actionClass rdfs:subClassOf* ?skillClass .
+  ?skillClass rdfs:subClassOf ?restriction .
+  ?restriction owl:onProperty skill:performsSkill .
+  ?restriction owl:hasValue ?skill .
+  ?template skill:requiresSkill ?skill .
+  ?template rdf:type ?taskType .
+  ?taskType rdfs:subClassOf task:Task .
+  ?template task:motionPattern ?pattern .
+}
+"""
+
+RESOURCE_QUERY = """
+SELECT ?deviceId ?robotId ?skill WHERE {
+  ?device skill:offersSkill ?skill .
+  ?device wc:objectId ?deviceId .
+  ?device wc:isSubDeviceOf ?robot .
+  ?robot wc:objectId ?robotId .
+}
+"""
+
+# owlready2's engine does not follow rdf:type/rdfs:subClassOf* between two variables
+# reliably, so the "value is an instance of the parameter type" test is made on the
+# returned individuals with the classified class hierarchy (isinstance).
+PARAMETER_QUERY = """
+SELECT ?action ?template ?name ?value ?type WHERE {
+  ?action rdf:type act:CompositeAction .
+  ?template task:hasParameter ?parameter .
+  ?parameter task:parameterName ?name .
+  ?parameter task:bindsActionProperty ?property .
+  ?parameter task:parameterType ?type .
+  ?action ?property ?value .
+}
+"""
+
+TEMPLATE_PARAMETERS_QUERY = """
+SELECT ?template ?name WHERE { ?template task:hasParameter ?parameter . ?parameter task:parameterName ?name . }
+"""
+
+
+@dataclass(frozen=True)
+class _SkillMatch:
+    action_class: str
+    skill_class: object  # owlready2 class, for specificity
+    skill: str
+    template: str
+    task_type: str
+    pattern: str
+
+
+def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell) -> Tasks:
+    matches = _skill_matches(kb)
+    offers = _resources(kb, cell)
+    bindings = _bindings(kb)
+    needed = _template_parameters(kb)
+    result = Tasks(source=classified.source, start_ns=classified.start_ns)
+    for item in classified.actions:
+        action = item.action
+        candidates = matches.get(item.individual, [])
+        choice = _choose(candidates, offers, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class)
+        if choice is None:
+            continue
+        match, device, robot = choice
+        values = bindings[item.individual][match.template]
+        parameters = [
+            TaskParameter(name, values[name], kb.object_class(values[name]))
+            for name in sorted(values)
+        ]
+        result.tasks.append(
+            Task(
+                id=f"t{len(result.tasks) + 1:02d}",
+                action_id=action.id,
+                action_class=item.owl_class,
+                task_type=match.task_type,
+                skill=match.skill,
+                template=match.template,
+                motion_pattern=match.pattern,
+                robot=robot,
+                device=device,
+                parameters=parameters,
+                place_pose=action.place_pose,
+                start_ns=action.start_ns,
+                end_ns=action.end_ns,
+            )
+        )
+    result.initial_state, result.final_state = world_states(classified, result.tasks)
+    return result
+
+
+def _skill_matches(kb: KnowledgeBase) -> dict[str, list[_SkillMatch]]:
+    """Per action individual: every (skill, template) reachable from its inferred class."""
+    out: dict[str, list[_SkillMatch]] = defaultdict(list)
+    for action, action_class, skill_class, skill, template, task_type, pattern in kb.sparql(SKILL_QUERY):
+        out[action.name].append(_SkillMatch(action_class.name, skill_class, skill.name, template.name, task_type.name, str(pattern)))
+    return out
+
+
+def _resources(kb: KnowledgeBase, cell: Cell) -> dict[str, list[tuple[str, str]]]:
+    """Per skill: (device, robot) pairs that offer it, in the cell's robot order."""
+    order = {r.id: i for i, r in enumerate(cell.robots)}
+    out: dict[str, list[tuple[str, str]]] = defaultdict(list)
+    for device, robot, skill in kb.sparql(RESOURCE_QUERY):
+        out[skill.name].append((str(device), str(robot)))
+    for pairs in out.values():
+        pairs.sort(key=lambda pair: (order.get(pair[1], len(order)), pair[0]))
+    return out
+
+
+def _bindings(kb: KnowledgeBase) -> dict[str, dict[str, dict[str, str]]]:
+    """action individual -> template -> parameter name -> object id."""
+    out: dict[str, dict[str, dict[str, str]]] = defaultdict(lambda: defaultdict(dict))
+    for action, template, name, value, required_type in kb.sparql(PARAMETER_QUERY):
+        if not isinstance(value, required_type):
+            continue
+        current = out[action.name][template.name]
+        object_id = kb.object_id(value)
+        # Several values can fit one parameter (a tool touching two screws): keep the first by id.
+        if str(name) not in current or object_id < current[str(name)]:
+            current[str(name)] = object_id
+    return out
+
+
+def _template_parameters(kb: KnowledgeBase) -> dict[str, set[str]]:
+    out: dict[str, set[str]] = defaultdict(set)
+    for template, name in kb.sparql(TEMPLATE_PARAMETERS_QUERY):
+        out[template.name].add(str(name))
+    return out
+
+
+def _choose(candidates, offers, bound, needed, warnings, action_id, action_class):
+    """The most specific skill whose template is fully parameterised and that a device offers."""
+    ranked = sorted(candidates, key=lambda m: (-len(m.skill_class.ancestors()), m.skill, m.template))
+    for match in ranked:
+        complete = needed[match.template] <= set(bound.get(match.template, {}))
+        if not complete:
+            warnings.append(f"{action_id}: {action_class} does not fill every parameter of {match.template}; trying a more general task")
+            continue
+        if not offers.get(match.skill):
+            if match.skill != GENERAL_SKILL:
+                warnings.append(f"{action_id}: no device of the cell offers {match.skill}; reproducing it as a general PickAndPlace")
+            continue
+        device, robot = offers[match.skill][0]
+        return match, device, robot
+    warnings.append(f"{action_id}: no robot task can reproduce this {action_class}; it is left out of the program")
+    return None
+
+
+def world_states(classified: ClassifiedActions, tasks: list[Task]) -> tuple[list[WorldFact], list[WorldFact]]:
+    """The symbolic state before and after the demonstration: what stands on what, and
+    which tool skills were applied to which objects."""
+    initial: dict[str, str] = {}
+    final: dict[str, str] = {}
+    for item in classified.actions:
+        action = item.action
+        if action.pick_support is not None:
+            initial.setdefault(action.pick_object, action.pick_support)
+        if action.place_object is not None:
+            final[action.pick_object] = action.place_object
+    # Objects never picked keep their support; an object only put down keeps its first support.
+    for obj, support in initial.items():
+        final.setdefault(obj, support)
+    applied = sorted({(t.skill, t.parameter("target")) for t in tasks if t.motion_pattern == "ToolAtTarget" and t.parameter("target")})
+    start = [WorldFact("on", [o, s]) for o, s in sorted(initial.items())]
+    end = [WorldFact("on", [o, s]) for o, s in sorted(final.items())] + [WorldFact("applied", [k, o]) for k, o in applied]
+    return start, end

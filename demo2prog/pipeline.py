@@ -1,0 +1,217 @@
+"""The compiler driver: stage after stage, IR in and out, artifacts written atomically."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from demo2prog import backends, ir
+from demo2prog.cell import Cell, ObjectSpec, load_cell
+from demo2prog.diagnostics import DemoError, Location
+from demo2prog.frontend import TopicMap, read_recording
+from demo2prog.ir.actions import ClassifiedActions
+from demo2prog.ir.features import Features
+from demo2prog.ir.program import Programs
+from demo2prog.ir.recording import ObjectTrack, Recording
+from demo2prog.ir.segments import Segments
+from demo2prog.ir.tasks import Tasks
+from demo2prog.kb import KnowledgeBase, OntologySource, UnknownName, classify_actions
+from demo2prog.lowering.motions import expand
+from demo2prog.lowering.tasks import construct_tasks
+from demo2prog.passes import CheckCellLimits, run_passes
+from demo2prog.perception import PerceptionOptions, perceive
+from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, segment
+
+TARGETS = ("rapid", "urscript", "pddl", "crcl")
+IR_FILES = ("recording", "features", "segments", "actions", "tasks", "program")
+
+
+@dataclass
+class CompileOptions:
+    targets: tuple[str, ...] | None = None  # None: every target the cell's robots can take
+    emit_ir: bool = False
+    crcl_xml: bool = False
+    reasoner: str = "hermit"
+    topics: TopicMap = field(default_factory=TopicMap)
+    ontologies: tuple[str, ...] = ()
+    perception: PerceptionOptions = field(default_factory=PerceptionOptions)
+    segmentation: SegmentationOptions = field(default_factory=SegmentationOptions)
+
+
+@dataclass
+class CompileResult:
+    recording: Recording
+    features: Features
+    segments: Segments
+    actions: ClassifiedActions
+    tasks: Tasks
+    programs: Programs
+    artifacts: dict[str, str]  # relative path -> text
+    warnings: list[str]
+    stage_seconds: dict[str, float]
+
+    def ir_files(self) -> dict[str, str]:
+        stages = {
+            "recording": self.recording,
+            "features": self.features,
+            "segments": self.segments,
+            "actions": self.actions,
+            "tasks": self.tasks,
+            "program": self.programs,
+        }
+        return {f"ir/{name}.json": ir.dumps(value) for name, value in stages.items()}
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def run(self, name: str, work: Callable):
+        start = time.perf_counter()
+        result = work()
+        self.seconds[name] = time.perf_counter() - start
+        return result
+
+
+def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = None) -> CompileResult:
+    options = options or CompileOptions()
+    timer = _Timer()
+    cell = timer.run("cell", lambda: load_cell(cell_path))
+    targets = _targets(options.targets, cell)
+    kb = timer.run("ontologies", lambda: KnowledgeBase(_ontology_sources(cell, options.ontologies)))
+    cell_classes = {o.id: o.owl_class for o in cell.objects}
+    recording = timer.run("frontend", lambda: read_recording(demo, options.topics, cell_classes))
+    _resolve_objects(demo, recording, cell, kb)
+    specs = {o.id: cell.spec_for(o.id, _ancestors(kb, o.owl_class)) for o in recording.objects}
+    features = timer.run("perception", lambda: perceive(recording, {k: s.size for k, s in specs.items()}, options.perception))
+    geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
+    segments = timer.run("segmentation", lambda: segment(features, geometry, options.segmentation))
+
+    def populate_and_classify() -> ClassifiedActions:
+        _populate(kb, recording, cell)
+        kb.add_actions(segments)
+        return classify_actions(kb, segments, options.reasoner)
+
+    actions = timer.run("kb", populate_and_classify)
+    tasks = timer.run("tasks", lambda: construct_tasks(kb, actions, cell))
+    objects = {o.id: o for o in recording.objects}
+    programs = timer.run("lowering", lambda: expand(tasks, cell, objects, specs, demo))
+    programs = timer.run("passes", lambda: run_passes(programs, [CheckCellLimits(cell, demo)]))
+    context = backends.EmitContext(demo=demo, cell=cell, programs=programs, tasks=tasks, options={"crcl_xml": str(options.crcl_xml)})
+    artifacts: dict[str, str] = {}
+    for target in targets:
+        artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(context)))
+    warnings = recording.notes + segments.warnings + actions.warnings + tasks.warnings + programs.warnings
+    result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, timer.seconds)
+    if options.emit_ir:
+        result.artifacts.update(result.ir_files())
+    return result
+
+
+def _targets(requested: tuple[str, ...] | None, cell: Cell) -> list[str]:
+    known = backends.available()
+    controllers = {r.controller for r in cell.robots}
+    if requested is None:
+        return [t for t in known if t in TARGETS and _applies(t, controllers)]
+    for target in requested:
+        if target not in known:
+            raise DemoError("--target", f"unknown target '{target}'; available: {', '.join(known)}")
+        if not _applies(target, controllers):
+            wanted = ", ".join(backends.load(target).controllers)
+            raise DemoError(cell.path, f"target '{target}' writes programs for {wanted} controllers and the cell has no such robot")
+    return list(dict.fromkeys(requested))
+
+
+def _applies(target: str, controllers: set[str]) -> bool:
+    wanted = backends.load(target).controllers
+    return not wanted or bool(controllers & set(wanted))
+
+
+def _ontology_sources(cell: Cell, extra: tuple[str, ...]) -> list[OntologySource]:
+    from demo2prog.kb import resolve_ontology
+
+    sources = [OntologySource(path, cell.path) for path in cell.ontologies]
+    for name in extra:
+        path = resolve_ontology(name)
+        if path is None:
+            raise DemoError(name, "no such ontology file (and no ontology of that name ships with demo2prog)")
+        sources.append(OntologySource(path, "--ontology"))
+    return sources
+
+
+def _ancestors(kb: KnowledgeBase, owl_class: str) -> list[str]:
+    return [c.name for c in kb.owl_class(owl_class).mro() if hasattr(c, "iri")]
+
+
+def _resolve_objects(demo: str, recording: Recording, cell: Cell, kb: KnowledgeBase) -> None:
+    """Give every object its class (recording first, then cell) and check the ontology knows it;
+    add the cell's fixtures that the recording does not track."""
+    for track in recording.objects:
+        where = Location(topic=track.source, time_s=recording.seconds(int(track.t_ns[0])))
+        cell_object = cell.object(track.id)
+        if not track.owl_class:
+            if cell_object is None:
+                raise DemoError(demo, f"object '{track.id}' has no class here or in the cell", where)
+            track.owl_class = cell_object.owl_class
+        try:
+            kb.owl_class(track.owl_class)
+        except UnknownName as problem:
+            raise DemoError(demo, f"object '{track.id}': {problem}", where) from None
+    tracked = {o.id for o in recording.objects}
+    for cell_object in cell.objects:
+        try:
+            kb.owl_class(cell_object.owl_class)
+        except UnknownName as problem:
+            raise DemoError(cell.path, f"object '{cell_object.id}': {problem}", Location(line=cell_object.line)) from None
+        if cell_object.id not in tracked and cell_object.pose is not None:
+            pose = cell_object.pose
+            recording.objects.append(
+                ObjectTrack(cell_object.id, cell_object.owl_class, np.array([recording.start_ns]), np.array([pose.position]), np.array([pose.orientation]), source="cell")
+            )
+
+
+def _populate(kb: KnowledgeBase, recording: Recording, cell: Cell) -> None:
+    for track in recording.objects:
+        kb.add_object(track.id, track.owl_class)
+    for robot in cell.robots:
+        try:
+            kb.add_device(robot.id, "Robot", robot.skills, None)
+            for device in robot.tools:
+                tool = cell.end_effector(device)
+                kb.add_device(tool.id, tool.owl_class, tool.skills, robot.id)
+        except UnknownName as problem:
+            raise DemoError(cell.path, str(problem), Location(line=robot.line)) from None
+
+
+# ------------------------------------------------------------------------ output
+
+
+def write_tree(files: dict[str, str], out: str | os.PathLike) -> None:
+    """Write all files under `out` or none: build a sibling temporary directory, then swap it in."""
+    target = Path(out)
+    if target.exists() and not target.is_dir():
+        raise DemoError(str(out), "output path exists and is not a directory")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        for relative, text in sorted(files.items()):
+            path = staging / relative
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8", newline="\n")
+        if target.exists():
+            retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+            os.replace(target, retired / "previous")
+            os.replace(staging, target)
+            shutil.rmtree(retired, ignore_errors=True)
+        else:
+            os.replace(staging, target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
