@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass
 
@@ -54,6 +55,13 @@ class CheckFailed(DemoError):
     """A check or validation found a difference or a violated limit: exit status 1."""
 
     exit_status = EXIT_CHECK_FAILED
+
+
+def current_umask() -> int:
+    """The process umask (files the compiler writes get the usual permissions)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def warn(message: str) -> None:

@@ -200,6 +200,13 @@ class KnowledgeBase:
     def object_id(self, individual: Any) -> str:
         return getattr(individual, "objectId", None) or individual.name
 
+    def object_ids(self) -> set[str]:
+        return set(self._objects)
+
+    def ancestors(self, class_name: str) -> list[str]:
+        """The class and its named ancestors, most specific first (method resolution order)."""
+        return [c.name for c in self.owl_class(class_name).mro() if isinstance(c, self._owl.ThingClass) and c is not self._owl.Thing]
+
     def object_class(self, object_id: str) -> str:
         """The most specific class of a cell or recording object."""
         return self.most_specific_classes(self._objects[object_id])[0]

@@ -14,7 +14,7 @@ import numpy as np
 
 from demo2prog import backends, ir
 from demo2prog.cell import Cell, ObjectSpec, load_cell
-from demo2prog.diagnostics import DemoError, Location
+from demo2prog.diagnostics import DemoError, Location, current_umask
 from demo2prog.frontend import TopicMap, read_recording
 from demo2prog.ir.actions import ClassifiedActions
 from demo2prog.ir.features import Features
@@ -89,7 +89,7 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
     cell_classes = {o.id: o.owl_class for o in cell.objects}
     recording = timer.run("frontend", lambda: read_recording(demo, options.topics, cell_classes))
     _resolve_objects(demo, recording, cell, kb)
-    specs = {o.id: cell.spec_for(o.id, _ancestors(kb, o.owl_class)) for o in recording.objects}
+    specs = {o.id: cell.spec_for(o.id, kb.ancestors(o.owl_class)) for o in recording.objects}
     features = timer.run("perception", lambda: perceive(recording, {k: s.size for k, s in specs.items()}, options.perception))
     geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
     segments = timer.run("segmentation", lambda: segment(features, geometry, options.segmentation))
@@ -146,10 +146,6 @@ def _ontology_sources(cell: Cell, extra: tuple[str, ...]) -> list[OntologySource
     return sources
 
 
-def _ancestors(kb: KnowledgeBase, owl_class: str) -> list[str]:
-    return [c.name for c in kb.owl_class(owl_class).mro() if hasattr(c, "iri")]
-
-
 def _resolve_objects(demo: str, recording: Recording, cell: Cell, kb: KnowledgeBase) -> None:
     """Give every object its class (recording first, then cell) and check the ontology knows it;
     add the cell's fixtures that the recording does not track."""
@@ -200,6 +196,7 @@ def write_tree(files: dict[str, str], out: str | os.PathLike) -> None:
         raise DemoError(str(out), "output path exists and is not a directory")
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    os.chmod(staging, 0o777 & ~current_umask())
     try:
         for relative, text in sorted(files.items()):
             path = staging / relative

@@ -43,10 +43,27 @@ class WorldFact:
 
 
 @dataclass
+class Typed:
+    """An object or template parameter with its class and the class's ancestors."""
+
+    name: str  # object id, or "Template.parameter"
+    owl_class: str
+    ancestors: list[str]  # most specific first, ending at the root class
+
+
+@dataclass
 class Tasks:
     source: str
     start_ns: int
     tasks: list[Task] = field(default_factory=list)
     initial_state: list[WorldFact] = field(default_factory=list)
     final_state: list[WorldFact] = field(default_factory=list)
+    objects: list[Typed] = field(default_factory=list)  # everything the world state mentions
+    parameter_types: list[Typed] = field(default_factory=list)  # of the templates used
     warnings: list[str] = field(default_factory=list)
+
+    def object_class(self, object_id: str) -> Typed | None:
+        return next((o for o in self.objects if o.name == object_id), None)
+
+    def parameter_type(self, template: str, parameter: str) -> Typed | None:
+        return next((p for p in self.parameter_types if p.name == f"{template}.{parameter}"), None)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from demo2prog.cell import Cell
 from demo2prog.ir.actions import ClassifiedActions
-from demo2prog.ir.tasks import Task, TaskParameter, Tasks, WorldFact
+from demo2prog.ir.tasks import Task, TaskParameter, Tasks, Typed, WorldFact
 from demo2prog.kb import KnowledgeBase
 
 GENERAL_SKILL = "PickAndPlaceSkill"
@@ -63,7 +63,11 @@ SELECT ?action ?template ?name ?value ?type WHERE {
 """
 
 TEMPLATE_PARAMETERS_QUERY = """
-SELECT ?template ?name WHERE { ?template task:hasParameter ?parameter . ?parameter task:parameterName ?name . }
+SELECT ?template ?name ?type WHERE {
+  ?template task:hasParameter ?parameter .
+  ?parameter task:parameterName ?name .
+  ?parameter task:parameterType ?type .
+}
 """
 
 
@@ -113,6 +117,14 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
             )
         )
     result.initial_state, result.final_state = world_states(classified, result.tasks)
+    mentioned = sorted({a for f in result.initial_state + result.final_state for a in f.arguments if a in kb.object_ids()})
+    result.objects = [Typed(o, kb.object_class(o), kb.ancestors(kb.object_class(o))) for o in mentioned]
+    used = sorted({t.template for t in result.tasks})
+    result.parameter_types = [
+        Typed(f"{template}.{name}", owl_type, kb.ancestors(owl_type))
+        for template in used
+        for name, owl_type in sorted(needed[template].items())
+    ]
     return result
 
 
@@ -149,10 +161,11 @@ def _bindings(kb: KnowledgeBase) -> dict[str, dict[str, dict[str, str]]]:
     return out
 
 
-def _template_parameters(kb: KnowledgeBase) -> dict[str, set[str]]:
-    out: dict[str, set[str]] = defaultdict(set)
-    for template, name in kb.sparql(TEMPLATE_PARAMETERS_QUERY):
-        out[template.name].add(str(name))
+def _template_parameters(kb: KnowledgeBase) -> dict[str, dict[str, str]]:
+    """template -> parameter name -> parameter type (class name)."""
+    out: dict[str, dict[str, str]] = defaultdict(dict)
+    for template, name, owl_type in kb.sparql(TEMPLATE_PARAMETERS_QUERY):
+        out[template.name][str(name)] = owl_type.name
     return out
 
 
@@ -160,7 +173,7 @@ def _choose(candidates, offers, bound, needed, warnings, action_id, action_class
     """The most specific skill whose template is fully parameterised and that a device offers."""
     ranked = sorted(candidates, key=lambda m: (-len(m.skill_class.ancestors()), m.skill, m.template))
     for match in ranked:
-        complete = needed[match.template] <= set(bound.get(match.template, {}))
+        complete = set(needed[match.template]) <= set(bound.get(match.template, {}))
         if not complete:
             warnings.append(f"{action_id}: {action_class} does not fill every parameter of {match.template}; trying a more general task")
             continue

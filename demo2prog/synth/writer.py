@@ -12,6 +12,7 @@ from mcap.writer import CompressionType, Writer
 from mcap_ros2._dynamic import serialize_dynamic
 
 from demo2prog import ros_msgs
+from demo2prog.diagnostics import current_umask
 from demo2prog.ir.geometry import Pose
 from demo2prog.synth.generator import Demonstration
 
@@ -135,6 +136,7 @@ def write_demonstration(demo: Demonstration, path: str | os.PathLike, object_cha
     try:
         with os.fdopen(handle, "wb") as stream:
             _write(demo, stream, object_channel)
+        os.chmod(temporary, 0o666 & ~current_umask())
         os.replace(temporary, target)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
