@@ -40,12 +40,13 @@ class ObjectGeometry:
 class SegmentationOptions:
     velocity_threshold: float = 0.3  # m/s (the paper's epsilon)
     min_episode: float = 0.3  # s; shorter grasp episodes are tracker noise
-    release_time: float = 0.4  # s the Release state lasts at most after the hand opens
+    release_time: float = 0.2  # s the Release state lasts at most after the hand reads as open
     settle_time: float = 0.3  # s after the release at which the placed object's pose is read
     support_gap: float = 0.02  # m between a placed object's bottom and its support's top
     tool_contact: float = 0.01  # m from a tool's working point to the object it works on
     grasp_distance: float = 0.03  # m from the grasp point to a picked object's box
     moved_distance: float = 0.005  # m an object must move to count as carried
+    rest_window: float = 0.5  # s of tracked poses averaged for the pose a part was picked at
 
 
 def segment(features: Features, geometry: dict[str, ObjectGeometry], options: SegmentationOptions | None = None) -> Segments:
@@ -156,7 +157,7 @@ def _composite(
     holding = states[first : last + 1] != RELEASE
     grasps = hand.grasp[first : last + 1][holding]
     grasp = features.grasp_classes[int(np.bincount(grasps, minlength=len(features.grasp_classes)).argmax())]
-    pick_pose = track.pose_at(start_ns)
+    pick_pose = _resting_pose(track, start_ns, options.rest_window)
     place_pose = _place_pose(hand, first, last, track, options)
     settle_ns = end_ns + int(options.settle_time * 1e9)
     place_object = _support(pick_object, place_pose, settle_ns, features.objects, geometry, options)
@@ -198,6 +199,17 @@ def _picked_object(
             moved = float(np.linalg.norm(end.p - start.p)) > options.moved_distance
             candidates.append((not moved, distance, track.id))
     return min(candidates)[2] if candidates else None
+
+
+def _resting_pose(track: ObjectTrack, t_ns: int, window: float) -> Pose:
+    """The object's pose at t_ns, averaged over the samples of the `window` seconds before
+    it (tracker noise on an object at rest averages out)."""
+    rows = (track.t_ns >= t_ns - int(window * 1e9)) & (track.t_ns <= t_ns)
+    if rows.sum() < 2:
+        return track.pose_at(t_ns)
+    quaternions = track.orientation[rows]
+    quaternions = quaternions * np.sign(quaternions @ quaternions[-1])[:, None]  # one hemisphere
+    return Pose.from_arrays(track.position[rows].mean(axis=0), quaternions.mean(axis=0))
 
 
 def _place_pose(hand: HandFeatures, first: int, last: int, track: ObjectTrack, options: SegmentationOptions) -> Pose:

@@ -26,7 +26,8 @@ class Task:
     robot: str
     device: str  # gripper or tool offering the skill
     parameters: list[TaskParameter]
-    place_pose: Pose  # world frame
+    pick_pose: Pose  # the picked object's pose when it was picked, world frame
+    place_pose: Pose  # and where it was put, world frame
     start_ns: int
     end_ns: int
 

@@ -201,9 +201,7 @@ def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef
         )
     speeds = builder.robot.speeds
     tool = f"tool_{gripper.id}"
-    track = objects[part]
-    pick_pose = track.pose_at(task.start_ns)
-    pick_wobj = builder.wobj(part, pick_pose)
+    pick_wobj = builder.wobj(part, task.pick_pose)
     place_frame_pose = objects[destination].pose_at(task.end_ns) if destination in objects else Pose()
     place_wobj = builder.wobj(destination, place_frame_pose) if destination in objects else builder.wobj("world", Pose())
     place_tcp = task.place_pose.compose(grasp.offset).relative_to(place_frame_pose)

@@ -111,6 +111,7 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
                 robot=robot,
                 device=device,
                 parameters=parameters,
+                pick_pose=action.pick_pose,
                 place_pose=action.place_pose,
                 start_ns=action.start_ns,
                 end_ns=action.end_ns,

@@ -1,0 +1,31 @@
+# The commands the README gives. `make setup` once, then `make run` / `make test`.
+PYTHON ?= python3.11
+VENV ?= .venv
+BIN = $(VENV)/bin
+EXAMPLE = examples/control_cabinet
+
+.PHONY: setup run test examples goldens check-goldens benchmarks
+
+setup:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -c constraints.txt -e '.[dev]'
+
+run:
+	$(BIN)/demo2prog compile $(EXAMPLE)/demo.mcap --cell $(EXAMPLE)/cell.yaml -o out/control_cabinet
+
+test:
+	$(BIN)/python -m pytest
+
+# Regenerate the bundled recordings (deterministic: same seed, same bytes).
+examples:
+	$(BIN)/demo2prog synth control-cabinet -o $(EXAMPLE)/demo.mcap --seed 1
+
+# Rewrite the golden files from the current compiler. Review `git diff golden/` before committing.
+goldens:
+	$(BIN)/demo2prog check $(EXAMPLE)/demo.mcap --cell $(EXAMPLE)/cell.yaml --golden golden/control_cabinet --update
+
+check-goldens:
+	$(BIN)/demo2prog check $(EXAMPLE)/demo.mcap --cell $(EXAMPLE)/cell.yaml --golden golden/control_cabinet
+
+benchmarks:
+	$(BIN)/python benchmarks/run.py

@@ -1,0 +1,262 @@
+"""NIST CRCL backend: one robot-independent CRCL program per robot program.
+
+Every program becomes `crcl/<name>.json` and, with the option crcl_xml=True, also
+`crcl/<name>.xml`, an instance of the CRCLProgram element of CRCLProgramInstance.xsd.
+
+The JSON is the XML document, one to one; `json_to_xml` is the whole conversion:
+
+- The JSON is an object with one key, the root element: {"CRCLProgram": {...}}.
+- An object is an element's content. Its keys are the child elements' names in the order
+  the schema's xs:sequence gives them (DataThingType's optional Name first, then
+  CommandID, then the type's own elements).
+- A key that starts with "xsi:" is an attribute of the element, not a child:
+  {"xsi:type": "MoveToType"} gives <MiddleCommand xsi:type="MoveToType">. The root declares
+  the xsi namespace.
+- A list is a repeated element: "MiddleCommand": [a, b] gives two <MiddleCommand>
+  elements; "ActuateJoint": [...] likewise.
+- A scalar is the element's text: strings as they are (XML-escaped), true/false as the
+  xs:boolean literals, integers as digits, other numbers in plain decimal notation.
+
+Translation of the IR: InitCanon (CommandID 1), SetLengthUnits meter, SetAngleUnits
+radian, then per instruction: MoveJ/MoveL -> MoveTo (MoveStraight false/true) to the TCP
+pose in the robot base frame (work object pose composed with the target pose), preceded
+by SetTransSpeed (absolute, m/s) whenever the speed changes; MoveAbsJ -> ActuateJoints
+(one ActuateJoint per joint with its JointSpeed); GripperOpen/GripperClose ->
+SetEndEffector (1 = open; closed = expected width / the gripper's maximum opening);
+WaitTime -> Dwell. CRCL has neither payloads nor digital I/O: SetPayload, SetOutput,
+HandOver and AwaitTurn become Message commands that describe the step (a CRCL runner does
+not wait on them). Blend zones have no CRCL equivalent and are dropped: a MoveTo ends at
+its EndPosition within the end pose tolerance. EndCanon comes last; CommandIDs count up
+by one. Each command made from an instruction carries its source in its Name, e.g.
+"a01 2.33-9.6s t01".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from decimal import Decimal
+from xml.sax.saxutils import escape, quoteattr
+
+from demo2prog.backends.base import EmitContext, number
+from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.ir.geometry import Pose
+from demo2prog.ir.program import (
+    AwaitTurn,
+    GripperClose,
+    GripperOpen,
+    HandOver,
+    Instruction,
+    MoveAbsJ,
+    MoveJ,
+    MoveL,
+    Program,
+    SetOutput,
+    SetPayload,
+    WaitTime,
+)
+
+MAX_FILE_NAME = 64
+XSI = "http://www.w3.org/2001/XMLSchema-instance"
+JSONValue = dict | list | str | int | float | bool
+
+
+def _num(value: float, decimals: int) -> int | float:
+    """number()'s rounding, kept as a JSON number."""
+    text = number(value, decimals)
+    return float(text) if "." in text else int(text)
+
+
+def _text(value: str) -> str:
+    """Printable ASCII on one line: safe in JSON and in XML 1.0 text."""
+    return quote_comment(value)
+
+
+def pose_type(pose: Pose) -> dict:
+    """CRCL PoseType: Point, XAxis, ZAxis (the frame's x and z axes in the parent frame)."""
+    m = pose.matrix()
+    return {
+        "Point": {k: _num(v, 6) for k, v in zip("XYZ", pose.position)},
+        "XAxis": _vector_type(m[:3, 0]),
+        "ZAxis": _vector_type(m[:3, 2]),
+    }
+
+
+def _vector_type(v) -> dict:
+    return {k: _num(c, 6) for k, c in zip("IJK", v)}
+
+
+def _on(value: bool) -> str:
+    return "on" if value else "off"
+
+
+class CRCLBackend:
+    name = "crcl"
+    controllers = ()
+
+    def emit(self, context: EmitContext) -> dict[str, str]:
+        out = {}
+        file_names = Mangler(MAX_FILE_NAME, frozenset(), case_sensitive=False)
+        xml = context.options.get("crcl_xml") == "True"
+        for program in context.programs.programs:
+            name = file_names(program.name)
+            data = program_json(context, program)
+            out[f"crcl/{name}.json"] = json.dumps(data, indent=2) + "\n"
+            if xml:
+                out[f"crcl/{name}.xml"] = json_to_xml(data, comment=context.header)
+        return out
+
+
+def program_json(context: EmitContext, program: Program) -> dict:
+    """The CRCLProgram of one robot program, as JSON data (see the module docstring)."""
+    translate = _Translator(context, program)
+    middle = [{"xsi:type": "SetLengthUnitsType", "UnitName": "meter"}, {"xsi:type": "SetAngleUnitsType", "UnitName": "radian"}]
+    for instruction in program.instructions:
+        middle += translate(instruction)
+    return {
+        "CRCLProgram": {
+            "Name": _text(program.name),
+            "InitCanon": {"CommandID": 1},
+            "MiddleCommand": [_numbered(c, n) for n, c in enumerate(middle, start=2)],
+            "EndCanon": {"CommandID": len(middle) + 2},
+        }
+    }
+
+
+def _numbered(command: dict, command_id: int) -> dict:
+    """Insert CommandID where CRCLCommandType has it: after xsi:type and Name."""
+    head = {k: command[k] for k in ("xsi:type", "Name") if k in command}
+    rest = {k: v for k, v in command.items() if k not in head}
+    return {**head, "CommandID": command_id, **rest}
+
+
+class _Translator:
+    """CRCL middle commands (without CommandID) per IR instruction; remembers the speed."""
+
+    def __init__(self, context: EmitContext, program: Program):
+        self.context = context
+        self.program = program
+        wobjs = {w.name: w.pose for w in program.wobjs}
+        self.base_poses = {t.name: wobjs[t.wobj].compose(t.pose) for t in program.targets}
+        self.speed: float | None = None
+
+    def __call__(self, i: Instruction) -> list[dict]:
+        name = _source_map(i)
+        return [{"xsi:type": c.pop("xsi:type"), "Name": name, **c} for c in self._commands(i)]
+
+    def _commands(self, i: Instruction) -> list[dict]:
+        if isinstance(i, MoveAbsJ):
+            return [self._actuate_joints(i)]
+        if isinstance(i, (MoveJ, MoveL)):
+            return self._speed(i.tcp_speed) + [
+                {"xsi:type": "MoveToType", "MoveStraight": isinstance(i, MoveL), "EndPosition": pose_type(self.base_poses[i.target])}
+            ]
+        if isinstance(i, GripperOpen):
+            return [{"xsi:type": "SetEndEffectorType", "Setting": 1}]
+        if isinstance(i, GripperClose):
+            return [{"xsi:type": "SetEndEffectorType", "Setting": self._closed_fraction(i)}]
+        if isinstance(i, WaitTime):
+            return [{"xsi:type": "DwellType", "DwellTime": _num(i.seconds, 3)}]
+        if isinstance(i, (SetPayload, SetOutput, HandOver, AwaitTurn)):
+            return [{"xsi:type": "MessageType", "Message": _text(self._describe(i))}]
+        raise NotImplementedError(f"CRCL backend: no translation for {type(i).__name__}")
+
+    def _actuate_joints(self, i: MoveAbsJ) -> dict:
+        joints = [
+            {
+                "JointNumber": n,
+                "JointPosition": _num(q, 6),
+                "JointDetails": {"xsi:type": "JointSpeedAccelType", "JointSpeed": _num(i.joint_speed, 3)},
+            }
+            for n, q in enumerate(i.joints, start=1)
+        ]
+        return {"xsi:type": "ActuateJointsType", "ActuateJoint": joints}
+
+    def _speed(self, speed: float) -> list[dict]:
+        if speed == self.speed:
+            return []
+        self.speed = speed
+        return [{"xsi:type": "SetTransSpeedType", "TransSpeed": {"xsi:type": "TransSpeedAbsoluteType", "Setting": _num(speed, 3)}}]
+
+    def _closed_fraction(self, i: GripperClose) -> int | float:
+        gripper = next((e for e in self.context.cell.end_effectors if e.id == i.device), None)
+        if gripper is None or gripper.max_width <= 0:
+            return 0
+        return _num(min(max(i.width / gripper.max_width, 0.0), 1.0), 4)
+
+    def _describe(self, i: SetPayload | SetOutput | HandOver | AwaitTurn) -> str:
+        if isinstance(i, SetPayload):
+            if i.mass <= 0:
+                return f"payload: none carried by {i.tool}"
+            cog = ", ".join(number(v, 6) for v in i.cog)
+            return f"payload: {number(i.mass, 3)} kg carried by {i.tool}, centre of gravity [{cog}] m in the flange frame"
+        if isinstance(i, SetOutput):
+            return f"digital output {i.signal}: {_on(i.value)}"
+        if isinstance(i, HandOver):
+            return f"hand over turn {i.count} to {i.partner}: digital output turn_out {_on(i.count % 2 == 1)}"
+        return f"await turn {i.count} from {i.partner}: wait until digital input turn_in is {_on(i.count % 2 == 1)}"
+
+
+def _source_map(i: Instruction) -> str:
+    s = i.source
+    return _text(f"{s.segment} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {s.task}")
+
+
+# ------------------------------------------------------------------ JSON -> XML
+
+_XML_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
+
+
+def json_to_xml(data: dict, comment: str | None = None) -> str:
+    """The XML document a CRCL JSON document stands for (rules in the module docstring)."""
+    if not isinstance(data, dict) or len(data) != 1:
+        raise ValueError("a CRCL JSON document is an object with exactly one key, the root element")
+    ((root, content),) = data.items()
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>']
+    if comment:
+        lines.append(f"<!-- {_text(comment).replace('--', '- -')} -->")
+    _element(lines, root, content, 0, namespaces=f" xmlns:xsi={quoteattr(XSI)}")
+    return "\n".join(lines) + "\n"
+
+
+def _element(lines: list[str], name: str, value: JSONValue, depth: int, namespaces: str = "") -> None:
+    if not _XML_NAME.match(name):
+        raise ValueError(f"not an XML element name: {name!r}")
+    if isinstance(value, list):
+        for item in value:
+            if isinstance(item, list):
+                raise ValueError(f"{name}: a list of lists has no XML form")
+            _element(lines, name, item, depth, namespaces)
+        return
+    indent = "  " * depth
+    if not isinstance(value, dict):
+        lines.append(f"{indent}<{name}{namespaces}>{_scalar(value)}</{name}>")
+        return
+    attributes = "".join(f" {k}={quoteattr(_scalar(v))}" for k, v in value.items() if k.startswith("xsi:"))
+    children = [(k, v) for k, v in value.items() if not k.startswith("xsi:")]
+    if not children:
+        lines.append(f"{indent}<{name}{namespaces}{attributes}/>")
+        return
+    lines.append(f"{indent}<{name}{namespaces}{attributes}>")
+    for key, child in children:
+        _element(lines, key, child, depth + 1)
+    lines.append(f"{indent}</{name}>")
+
+
+def _scalar(value: JSONValue) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"xs:double text for {value!r} is not written")
+        text = format(Decimal(repr(value)), "f")
+        return text.rstrip("0").rstrip(".") if "." in text else text
+    if isinstance(value, str):
+        return escape(value)
+    raise ValueError(f"no XML text for {type(value).__name__} {value!r}")
+
+
+BACKEND = CRCLBackend()

@@ -1,0 +1,35 @@
+"""Shared fixtures: the bundled example, compiled once per test session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLE = ROOT / "examples" / "control_cabinet"
+DEMO = EXAMPLE / "demo.mcap"
+CELL = EXAMPLE / "cell.yaml"
+GOLDEN = ROOT / "golden" / "control_cabinet"
+
+
+@pytest.fixture(scope="session")
+def compiled():
+    """The bundled example compiled with every target and the IR."""
+    from demo2prog.pipeline import CompileOptions, compile_demo
+
+    return compile_demo(str(DEMO), str(CELL), CompileOptions(emit_ir=True, crcl_xml=True))
+
+
+@pytest.fixture(scope="session")
+def recording():
+    from demo2prog.frontend import read_recording
+
+    return read_recording(str(DEMO))
+
+
+@pytest.fixture(scope="session")
+def scenario():
+    from demo2prog.synth import SCENARIOS
+
+    return SCENARIOS["control-cabinet"]()

@@ -1,0 +1,88 @@
+"""RAPID: module structure, units, mangling and source maps."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from demo2prog.backends.mangle import Mangler
+from demo2prog.backends.rapid import MAX_IDENTIFIER, RESERVED, RapidBackend
+from demo2prog.passes import target_in_world
+
+
+@pytest.fixture(scope="module")
+def module(compiled):
+    (path,) = [p for p in compiled.artifacts if p.startswith("rapid/")]
+    return compiled.artifacts[path]
+
+
+def test_module_shape(module):
+    lines = module.splitlines()
+    assert lines[0] == "MODULE control_cabinet_irb120" and lines[-1] == "ENDMODULE"
+    assert module.count("PROC main()") == 1 and module.count("ENDPROC") == 1
+    assert re.search(r"TASK PERS tooldata tool_spindle := \[TRUE, \[\[0, 0, 200\], \[1, 0, 0, 0\]\]", module)
+
+
+def test_targets_in_mm_relative_to_their_work_object(module, compiled):
+    irb = next(p for p in compiled.programs.programs if p.robot == "irb120")
+    target = irb.targets[0]
+    match = re.search(rf"CONST robtarget {target.name} := \[\[([^\]]+)\], \[([^\]]+)\]", module)
+    position = np.array([float(v) for v in match.group(1).split(",")])
+    assert position == pytest.approx(np.array(target.pose.position) * 1000, abs=0.01)
+    q1, q2, q3, q4 = (float(v) for v in match.group(2).split(","))
+    x, y, z, w = target.pose.rounded(6).orientation
+    assert (q1, q2, q3, q4) == pytest.approx((w, x, y, z), abs=1e-6)
+    wobj = irb.wobj(target.wobj)
+    frame = re.search(rf'TASK PERS wobjdata {wobj.name} := \[FALSE, TRUE, "", \[\[([^\]]+)\]', module)
+    assert np.array([float(v) for v in frame.group(1).split(",")]) == pytest.approx(np.array(wobj.pose.position) * 1000, abs=0.01)
+    # The screw the spindle goes to is where the recording says it is (world -> IRB base).
+    screw = compiled.recording.object("s1").pose_at(compiled.recording.start_ns)
+    on_screw = target_in_world(irb, "t01_tool_on")
+    assert on_screw.p == pytest.approx(screw.p + [0, 0, 0.002], abs=1e-6)
+
+
+def test_every_instruction_has_a_source_comment(module):
+    body = module.split("PROC main()")[1].split("ENDPROC")[0]
+    lines = [l for l in body.splitlines() if l.strip() and not l.strip().startswith("Conf")]
+    assert lines and all(re.search(r";  ! a\d\d [\d.]+-[\d.]+s t\d\d$", l) for l in lines)
+
+
+def test_turn_taking_signals(module):
+    assert "SetDO do_turn_out, 0;" in module  # cleared at start
+    assert module.index("SetDO do_turn_out, 1;") < module.index("WaitDI di_turn_in, 1;")
+
+
+def test_identifiers_follow_rapid_rules():
+    names = Mangler(MAX_IDENTIFIER, RESERVED, case_sensitive=False)
+    hostile = ['t1"; Stop; !', "MODULE", "module", "9lives", "a" * 60, "a" * 60 + "b", "wobj_x", "WOBJ_X"]
+    mangled = [names(n) for n in hostile]
+    assert len(set(m.lower() for m in mangled)) == len(hostile)
+    for m in mangled:
+        assert re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,31}", m), m
+        assert m.upper() not in {r.upper() for r in RESERVED}
+    assert names.original(mangled[0]) == hostile[0]
+
+
+def test_hostile_cell_names_cannot_inject(compiled):
+    from dataclasses import replace
+
+    from demo2prog.backends.base import EmitContext
+
+    program = next(p for p in compiled.programs.programs if p.robot == "irb120")
+    evil = replace(program, name='x"; ENDMODULE', wobjs=[replace(w, object_id="s1\nStop;") for w in program.wobjs])
+    context = EmitContext("demo.mcap", _cell_with_name(compiled, "c\nStop;"), replace(compiled.programs, programs=[evil]), compiled.tasks)
+    (text,) = RapidBackend().emit(context).values()
+    lines = [line.strip() for line in text.splitlines()]
+    assert lines.count("ENDMODULE") == 1 and lines[0].startswith("MODULE x_ENDMODULE")
+    assert "Stop;" not in lines and not any(line.startswith("Stop") for line in lines)
+
+
+def _cell_with_name(compiled, name):
+    from dataclasses import replace
+
+    from demo2prog.cell import load_cell
+    from conftest import CELL
+
+    return replace(load_cell(str(CELL)), name=name)

@@ -1,0 +1,351 @@
+"""URScript backend: the control-cabinet program synth_compiled from a synthetic demonstration,
+and small hand-built programs for names and blends."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demo2prog.backends.base import EmitContext, number
+from demo2prog.backends.urscript import BACKEND, RESERVED, rotation_vector
+from demo2prog.cell import load_cell
+from demo2prog.diagnostics import DemoError
+from demo2prog.ir.geometry import Pose, quat_from_axis_angle, quat_to_matrix
+from demo2prog.ir.program import (
+    AwaitTurn,
+    GripperClose,
+    HandOver,
+    MoveAbsJ,
+    MoveJ,
+    MoveL,
+    Program,
+    Programs,
+    SetOutput,
+    Signal,
+    SourceRef,
+    Target,
+    ToolFrame,
+    WaitTime,
+    WorkObject,
+)
+from demo2prog.ir.tasks import Tasks
+from demo2prog.pipeline import CompileOptions, compile_demo
+from demo2prog.synth import SCENARIOS, generate, write_demonstration
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "examples" / "control_cabinet" / "cell.yaml"
+SOURCE_COMMENT = re.compile(r"  # \S+ \d+(\.\d+)?-\d+(\.\d+)?s \S+$")
+DECLARATION = re.compile(r"^\s*([A-Za-z]\w*) = p\[([^\]]*)\]")
+MOVE = re.compile(r"^\s*(movej|movel)\((pose_trans\((\w+), (\w+)\)|\[[^\]]*\]), a=[\d.]+, v=[\d.]+(?:, r=([\d.]+))?\)")
+POSITION_TOLERANCE = 2e-6  # poses are printed with 6 decimals: wobj and target rounding add up
+
+
+@pytest.fixture(scope="module")
+def synth_compiled(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("urscript")
+    demo = directory / "cc.mcap"
+    write_demonstration(generate(SCENARIOS["control-cabinet"](), 1), str(demo))
+    return compile_demo(str(demo), str(CELL), CompileOptions(targets=("urscript",)))
+
+
+@pytest.fixture(scope="module")
+def ur_program(synth_compiled) -> Program:
+    return next(p for p in synth_compiled.programs.programs if p.controller == "ur")
+
+
+@pytest.fixture(scope="module")
+def script(synth_compiled) -> str:
+    assert list(synth_compiled.artifacts) == ["urscript/control_cabinet_ur5e.script"]
+    return synth_compiled.artifacts["urscript/control_cabinet_ur5e.script"]
+
+
+# ------------------------------------------------------------------ helpers
+
+
+def rotvec_matrix(rv: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula, written independently of the backend."""
+    angle = float(np.linalg.norm(rv))
+    if angle < 1e-15:
+        return np.eye(3)
+    k = np.asarray(rv) / angle
+    skew = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * skew + (1 - math.cos(angle)) * skew @ skew
+
+
+def ur_pose(values: list[float]) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rotvec_matrix(np.array(values[3:]))
+    m[:3, 3] = values[:3]
+    return m
+
+
+def declarations(text: str) -> dict[str, np.ndarray]:
+    out = {}
+    for line in text.splitlines():
+        match = DECLARATION.match(line)
+        if match:
+            out[match.group(1)] = ur_pose([float(v) for v in match.group(2).split(",")])
+    return out
+
+
+def code(line: str) -> str:
+    return line.split("#", 1)[0].strip()
+
+
+def body(text: str) -> list[str]:
+    """Instruction lines: the program body without declarations, comments and blank lines."""
+    lines = text.splitlines()
+    start = next(k for k, line in enumerate(lines) if line.startswith("def "))
+    end = len(lines) - 1 - lines[::-1].index("end")
+    return [line for line in lines[start + 1 : end] if code(line) and not DECLARATION.match(line)]
+
+
+def motions(text: str) -> list[tuple[int, np.ndarray | None, float]]:
+    """(index in body, TCP position in the base frame or None for joint targets, r) per move."""
+    poses = declarations(text)
+    out = []
+    for k, line in enumerate(body(text)):
+        match = MOVE.match(line)
+        if match:
+            position = (poses[match.group(3)] @ poses[match.group(4)])[:3, 3] if match.group(3) else None
+            out.append((k, position, float(match.group(5) or 0.0)))
+    return out
+
+
+def source(segment: str = "a01", task: str = "t01") -> SourceRef:
+    return SourceRef(segment, task, 1.0, 2.5)
+
+
+def context_for(program: Program) -> EmitContext:
+    cell = load_cell(str(CELL))
+    return EmitContext(demo="hand.mcap", cell=cell, programs=Programs("hand.mcap", cell.name, [program]), tasks=Tasks("hand.mcap", 0))
+
+
+def small_program(name: str, targets: list[Target], instructions: list, wobjs: list[WorkObject] | None = None) -> Program:
+    signals = [
+        Signal("gripper_close", "output", "do_close", 0),
+        Signal("gripper_open", "output", "do_open", 1),
+        Signal("turn_in", "input", "di_turn_in", 4),
+        Signal("turn_out", "output", "do_turn_out", 4),
+    ]
+    return Program(
+        name=name,
+        robot="ur5e",
+        controller="ur",
+        base=Pose(),
+        home=(0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0),
+        tools=[ToolFrame("tool_gripper", "gripper", Pose((0.0, 0.0, 0.174)), 0.925, (0.0, 0.0, 0.087))],
+        wobjs=wobjs or [WorkObject("wobj_a", "a", Pose((0.4, -0.2, 0.05), tuple(quat_from_axis_angle([0, 0, 1], 0.5))))],
+        targets=targets,
+        signals=signals,
+        instructions=instructions,
+    )
+
+
+# ------------------------------------------------------------------ the synth_compiled program
+
+
+def test_defines_and_calls_the_program(script):
+    lines = script.splitlines()
+    assert "def control_cabinet_ur5e():" in lines
+    assert lines[-1] == "control_cabinet_ur5e()"
+    assert lines.count("end") == 1  # the def's own end; loops are indented
+    assert script.startswith("# Generated by demo2prog")
+    assert "Units: metres, radians, seconds" in script
+
+
+def test_rotation_vector_matches_quaternion_including_half_turns():
+    rng = np.random.default_rng(7)
+    axes = [rng.normal(size=3) for _ in range(20)] + [np.array([1.0, 1.0, 0.0]), np.array([0.0, 0.0, -1.0])]
+    angles = [0.0, 1e-9, 0.3, 2.0, math.pi - 1e-9, math.pi, math.pi + 1e-9, 5.0]
+    for axis in axes:
+        for angle in angles:
+            q = quat_from_axis_angle(axis, angle)
+            for sign in (1.0, -1.0):  # q and -q are the same rotation
+                rv = rotation_vector(sign * q)
+                assert np.linalg.norm(rv) <= math.pi + 1e-12
+                np.testing.assert_allclose(rotvec_matrix(rv), quat_to_matrix(q), atol=1e-9)
+
+
+def test_half_turn_prints_one_vector():
+    assert np.allclose(rotation_vector([0.0, -1.0, 0.0, 0.0]), [0.0, math.pi, 0.0])
+    assert np.allclose(rotation_vector([0.707107, 0.707107, 0.0, 0.0]), [math.pi / math.sqrt(2)] * 2 + [0.0], atol=1e-6)
+
+
+def test_every_move_reaches_the_ir_pose(script, ur_program):
+    poses = declarations(script)
+    wobjs = {w.name: w.pose for w in ur_program.wobjs}
+    expected = {t.name: wobjs[t.wobj].compose(t.pose).matrix() for t in ur_program.targets}
+    checked = 0
+    for line in body(script):
+        match = MOVE.match(line)
+        if match and match.group(3):
+            wobj, target = match.group(3), match.group(4)
+            assert ur_program.target(target).wobj == wobj  # the IR names are identifiers already
+            reached = poses[wobj] @ poses[target]
+            np.testing.assert_allclose(reached[:3, 3], expected[target][:3, 3], atol=POSITION_TOLERANCE)
+            np.testing.assert_allclose(reached[:3, :3], expected[target][:3, :3], atol=1e-5)
+            checked += 1
+    assert checked == sum(isinstance(i, (MoveJ, MoveL)) for i in ur_program.instructions)
+
+
+def test_one_target_in_detail(script, ur_program):
+    """t10_pick sits in the marker strip's frame, which is turned 90 degrees: not a pure offset."""
+    target = ur_program.target("t10_pick")
+    wobj = ur_program.wobj(target.wobj)
+    assert abs(wobj.pose.orientation[2]) > 0.5
+    poses = declarations(script)
+    reached = (poses[wobj.name] @ poses[target.name])[:3, 3]
+    assert np.linalg.norm(reached - wobj.pose.compose(target.pose).p) < 1e-6
+
+
+def test_moves_use_speeds_and_accelerations(script, ur_program):
+    moves = [i for i in ur_program.instructions if isinstance(i, (MoveAbsJ, MoveJ, MoveL))]
+    lines = [line for line in body(script) if MOVE.match(line)]
+    assert len(lines) == len(moves)
+    for instruction, line in zip(moves, lines):
+        if isinstance(instruction, MoveL):
+            assert line.lstrip().startswith("movel(pose_trans(") and ", a=1.2, " in line
+            assert f"v={instruction.tcp_speed:g}," in line
+        else:
+            assert line.lstrip().startswith("movej(") and ", a=1.4, " in line
+            speed = instruction.joint_speed
+            assert f"v={speed:g}" in line
+        if isinstance(instruction, MoveAbsJ):
+            joints = [float(v) for v in re.search(r"movej\(\[([^\]]*)\]", line).group(1).split(",")]
+            np.testing.assert_allclose(joints, instruction.joints, atol=1e-6)
+
+
+def test_blend_radii_never_overlap(script):
+    steps = body(script)
+    moves = motions(script)
+    blended = 0
+    for n, (k, position, radius) in enumerate(moves):
+        if radius == 0:
+            continue
+        blended += 1
+        assert MOVE.match(steps[k + 1]), f"blended into a non-move: {steps[k + 1]}"
+        previous, following = moves[n - 1][1], moves[n + 1][1]
+        assert n > 0 and previous is not None and position is not None and following is not None
+        assert radius <= np.linalg.norm(position - previous) / 2 + 1e-9
+        assert radius <= np.linalg.norm(following - position) / 2 + 1e-9
+    assert blended > 0
+
+
+def test_no_blend_before_gripper_io_or_wait(script):
+    steps = body(script)
+    for k, line in enumerate(steps[:-1]):
+        following = code(steps[k + 1])
+        if MOVE.match(line) and not MOVE.match(steps[k + 1]):
+            assert ", r=" not in line or line.split("#")[0].rstrip().endswith("r=0)"), f"{line} before {following}"
+
+
+def test_every_instruction_line_has_its_source(script, ur_program):
+    steps = body(script)
+    assert steps
+    for line in steps:
+        assert SOURCE_COMMENT.search(line), line
+    comments = {line.rsplit("  # ", 1)[1] for line in steps}
+    expected = {f"{s.segment} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {s.task}" for s in (i.source for i in ur_program.instructions)}
+    assert comments == expected
+    assert len(expected) > 5
+
+
+def test_tool_is_set_before_the_first_cartesian_move_only(script):
+    steps = [code(line) for line in body(script)]
+    tcp = [k for k, line in enumerate(steps) if line.startswith("set_tcp(")]
+    assert [steps[k] for k in tcp] == ["set_tcp(p[0, 0, 0.174, 0, 0, 0])"]
+    first_cartesian = next(k for k, line in enumerate(steps) if "pose_trans(" in line)
+    assert tcp[0] < first_cartesian
+
+
+def test_gripper_payload_and_interlock(script, ur_program, synth_compiled):
+    steps = [code(line) for line in body(script)]
+    close = steps.index("set_standard_digital_out(0, True)")
+    assert steps[close - 1] == "set_standard_digital_out(1, False)"
+    assert steps[close + 1] == "sleep(0.5)"
+    # set_payload is the total on the flange: the gripper (0.925 kg, cog z 0.087) plus the block (0.012 kg at the TCP)
+    assert steps[close + 2] == f"set_payload(0.937, [0, 0, {round((0.925 * 0.087 + 0.012 * 0.174) / 0.937, 6):g}])"
+    assert "set_payload(0.925, [0, 0, 0.087])" in steps
+    awaits = [i for i in ur_program.instructions if isinstance(i, AwaitTurn)]
+    loops = [k for k, line in enumerate(steps) if line.startswith("while get_standard_digital_in(4) != ")]
+    assert len(loops) == len(awaits)
+    for k, instruction in zip(loops, awaits):
+        assert steps[k].endswith(f"!= {instruction.count % 2 == 1}:")
+        assert steps[k + 1 : k + 3] == ["sync()", "end"]
+    handovers = [i for i in ur_program.instructions if isinstance(i, HandOver)]
+    assert handovers and f"set_standard_digital_out(4, {handovers[0].count % 2 == 1})" in steps
+
+
+def test_only_ur_programs_and_deterministic(synth_compiled):
+    context = EmitContext(demo=synth_compiled.programs.source, cell=load_cell(str(CELL)), programs=synth_compiled.programs, tasks=synth_compiled.tasks)
+    first, second = BACKEND.emit(context), BACKEND.emit(context)
+    assert first == second
+    assert list(first) == ["urscript/control_cabinet_ur5e.script"]
+    text = first["urscript/control_cabinet_ur5e.script"]
+    assert str(ROOT) not in text and "/tmp" not in text and "/" not in text.splitlines()[0]
+
+
+# ------------------------------------------------------------------ hand-built programs
+
+
+def test_hostile_names_are_mangled():
+    evil_target = 'x"; popup("pwned")'
+    evil_wobj = "wobj\nhalt"
+    targets = [Target(evil_target, evil_wobj, Pose((0.0, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0))), Target("movej", evil_wobj, Pose((0.0, 0.05, 0.1)))]
+    wobjs = [WorkObject(evil_wobj, 'obj\n  popup("object")', Pose((0.4, 0.0, 0.02)))]
+    instructions = [
+        MoveJ(evil_target, "tool_gripper", 0.5, 1.0, 0.02, source('a"\nhalt', "t1")),
+        MoveL("movej", "tool_gripper", 0.05, 0.0, source()),
+    ]
+    program = small_program('def"\nprog', targets, instructions, wobjs)
+    (path, text), = BACKEND.emit(context_for(program)).items()
+    assert path == "urscript/def_prog.script"
+    for line in text.splitlines():
+        statement = code(line)
+        assert '"' not in statement and "popup(" not in statement and statement != "halt", line
+    statements = [code(line) for line in text.splitlines()]
+    assert "def def_prog():" in statements and statements[-1] == "def_prog()"
+    assert "x_popup_pwned = p[0, 0, 0.1, 3.141593, 0, 0]" in statements
+    assert "movej_ = p[0, 0.05, 0.1, 0, 0, 0]" in statements
+    assert "movej(pose_trans(wobj_halt, x_popup_pwned), a=1.4, v=1, r=0)" in statements
+    assert "movel(pose_trans(wobj_halt, movej_), a=1.2, v=0.05, r=0)" in statements
+    identifiers = {m.group(1) for line in statements for m in [DECLARATION.match(line)] if m}
+    assert not identifiers & RESERVED
+
+
+def test_blend_radius_is_clamped_to_half_the_neighbour_distance():
+    targets = [Target(f"t{k}", "wobj_a", Pose((0.02 * k, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0))) for k in range(4)]
+    instructions = [MoveL(t.name, "tool_gripper", 0.1, 0.05, source()) for t in targets] + [WaitTime(0.5, source())]
+    text = next(iter(BACKEND.emit(context_for(small_program("blends", targets, instructions))).values()))
+    radii = [r for _, _, r in motions(text)]
+    assert radii == [0.0, 0.01, 0.01, 0.0]  # first: comes from nowhere; last: a wait follows
+
+
+def test_tool_change_sets_the_tcp_and_stops_first():
+    targets = [Target(f"t{k}", "wobj_a", Pose((0.1 * k, 0.0, 0.1))) for k in range(4)]
+    tools = ["tool_gripper", "tool_gripper", "tool_probe", "tool_probe"]
+    instructions = [MoveL(t.name, tool, 0.1, 0.02, source()) for t, tool in zip(targets, tools)]
+    program = small_program("tools", targets, instructions)
+    probe_tcp = Pose((0.0, 0.05, 0.1), tuple(quat_from_axis_angle([1, 0, 0], math.pi)))
+    program.tools.append(ToolFrame("tool_probe", "probe", probe_tcp, 0.2, (0.0, 0.0, 0.05)))
+    text = next(iter(BACKEND.emit(context_for(program)).values()))
+    steps = [code(line) for line in body(text)]
+    assert [s for s in steps if s.startswith("set_tcp(")] == ["set_tcp(p[0, 0, 0.174, 0, 0, 0])", "set_tcp(p[0, 0.05, 0.1, 3.141593, 0, 0])"]
+    assert steps.index("set_tcp(p[0, 0.05, 0.1, 3.141593, 0, 0])") == 3
+    assert [r for _, _, r in motions(text)] == [0.0, 0.0, 0.02, 0.0]  # no blend across the tool change
+
+
+def test_a_missing_or_wrong_signal_is_an_error():
+    targets = [Target("t0", "wobj_a", Pose((0.0, 0.0, 0.1)))]
+    program = small_program("signals", targets, [GripperClose("gripper", 0.01, 40.0, 0.3, source())])
+    program.signals = [s for s in program.signals if s.name != "gripper_open"]
+    with pytest.raises(DemoError, match="needs a signal 'gripper_open'"):
+        BACKEND.emit(context_for(program))
+    program = small_program("signals", targets, [SetOutput("turn_in", True, source())])
+    with pytest.raises(DemoError, match="standard digital output"):
+        BACKEND.emit(context_for(program))
