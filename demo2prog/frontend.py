@@ -127,7 +127,7 @@ class _Reader:
                 elif isinstance(record, Message):
                     self._message(record)
                     last = (self.channels[record.channel_id].topic, record.log_time)
-        except (EndOfFile, struct.error) as error:
+        except (EndOfFile, struct.error):
             raise DemoError(self.path, "truncated MCAP file: it ends in the middle of a record" + self._after(last)) from None
         except CRCValidationError:
             raise DemoError(self.path, "corrupt MCAP file: a chunk fails its CRC check" + self._after(last)) from None

@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from demo2prog import backends, ir
-from demo2prog.cell import Cell, ObjectSpec, load_cell
+from demo2prog.cell import Cell, load_cell
 from demo2prog.diagnostics import DemoError, Location, current_umask
 from demo2prog.frontend import TopicMap, read_recording
 from demo2prog.ir.actions import ClassifiedActions

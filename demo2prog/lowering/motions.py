@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from demo2prog.cell import Cell, EndEffector, ObjectSpec, Robot
 from demo2prog.diagnostics import DemoError, Location
