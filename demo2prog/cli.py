@@ -13,7 +13,7 @@ from typing import Any, Callable
 import click
 
 from demo2prog import __version__
-from demo2prog.diagnostics import DemoError, warn
+from demo2prog.diagnostics import DemoError, note, warn
 
 TARGET_NAMES = ("rapid", "urscript", "pddl", "crcl")
 
@@ -125,6 +125,8 @@ def compile_command(demo, cell, target, reasoner, topic, ontology, confidence, v
         return result
 
     result = _guarded(work)
+    for message in result.notes:
+        note(message)
     for message in result.warnings:
         warn(message)
     if time_stages:
@@ -156,6 +158,7 @@ def _summary(result, output: str) -> dict:
         ],
         "tasks": [{"id": t.id, "type": t.task_type, "robot": t.robot, "device": t.device} for t in result.tasks.tasks],
         "warnings": result.warnings,
+        "notes": result.notes,
     }
 
 

@@ -55,6 +55,7 @@ class CompileResult:
     programs: Programs
     artifacts: dict[str, str]  # relative path -> text
     warnings: list[str]
+    notes: list[str]  # informational, e.g. channels the frontend ignored
     stage_seconds: dict[str, float]
 
     def ir_files(self) -> dict[str, str]:
@@ -108,8 +109,8 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
     artifacts: dict[str, str] = {}
     for target in targets:
         artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(context)))
-    warnings = recording.notes + segments.warnings + actions.warnings + tasks.warnings + programs.warnings
-    result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, timer.seconds)
+    warnings = segments.warnings + actions.warnings + tasks.warnings + programs.warnings
+    result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
     if options.emit_ir:
         result.artifacts.update(result.ir_files())
     return result

@@ -37,8 +37,6 @@ from demo2prog.ir.program import (
     WorkObject,
 )
 from demo2prog.ir.tasks import Tasks
-from demo2prog.pipeline import CompileOptions, compile_demo
-from demo2prog.synth import SCENARIOS, generate, write_demonstration
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "examples" / "control_cabinet" / "cell.yaml"
@@ -53,11 +51,9 @@ def schema() -> xmlschema.XMLSchema:
 
 
 @pytest.fixture(scope="module")
-def synth_compiled(tmp_path_factory):
-    directory = tmp_path_factory.mktemp("crcl")
-    demo = directory / "cc.mcap"
-    write_demonstration(generate(SCENARIOS["control-cabinet"](), 1), str(demo))
-    return compile_demo(str(demo), str(CELL), CompileOptions(targets=("crcl",), crcl_xml=True))
+def synth_compiled(compiled):
+    """The bundled example, compiled once for the whole session (conftest.py)."""
+    return compiled
 
 
 def documents(synth_compiled, name: str) -> tuple[dict, str]:
@@ -85,7 +81,8 @@ def context_for(program: Program, **options: str) -> EmitContext:
 
 
 def test_one_program_per_robot_of_any_controller(synth_compiled):
-    assert sorted(synth_compiled.artifacts) == sorted(f"crcl/{n}.{ext}" for n in NAMES for ext in ("json", "xml"))
+    crcl = [path for path in synth_compiled.artifacts if path.startswith("crcl/")]
+    assert sorted(crcl) == sorted(f"crcl/{n}.{ext}" for n in NAMES for ext in ("json", "xml"))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -1,4 +1,4 @@
-"""URScript backend: the control-cabinet program synth_compiled from a synthetic demonstration,
+"""URScript backend: the bundled control-cabinet program,
 and small hand-built programs for names and blends."""
 
 from __future__ import annotations
@@ -33,8 +33,6 @@ from demo2prog.ir.program import (
     WorkObject,
 )
 from demo2prog.ir.tasks import Tasks
-from demo2prog.pipeline import CompileOptions, compile_demo
-from demo2prog.synth import SCENARIOS, generate, write_demonstration
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "examples" / "control_cabinet" / "cell.yaml"
@@ -45,11 +43,9 @@ POSITION_TOLERANCE = 2e-6  # poses are printed with 6 decimals: wobj and target 
 
 
 @pytest.fixture(scope="module")
-def synth_compiled(tmp_path_factory):
-    directory = tmp_path_factory.mktemp("urscript")
-    demo = directory / "cc.mcap"
-    write_demonstration(generate(SCENARIOS["control-cabinet"](), 1), str(demo))
-    return compile_demo(str(demo), str(CELL), CompileOptions(targets=("urscript",)))
+def synth_compiled(compiled):
+    """The bundled example, compiled once for the whole session (conftest.py)."""
+    return compiled
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +55,7 @@ def ur_program(synth_compiled) -> Program:
 
 @pytest.fixture(scope="module")
 def script(synth_compiled) -> str:
-    assert list(synth_compiled.artifacts) == ["urscript/control_cabinet_ur5e.script"]
+    assert [p for p in synth_compiled.artifacts if p.startswith("urscript/")] == ["urscript/control_cabinet_ur5e.script"]
     return synth_compiled.artifacts["urscript/control_cabinet_ur5e.script"]
 
 
