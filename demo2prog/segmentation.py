@@ -24,7 +24,7 @@ from demo2prog.ir.features import NO_OBJECT, Features, HandFeatures
 from demo2prog.ir.geometry import Pose, quat_to_matrix
 from demo2prog.ir.recording import ObjectTrack
 from demo2prog.ir.segments import CompositeAction, Primitive, PrimitiveKind, Segments
-from demo2prog.perception import box_distance
+from demo2prog.perception.interaction import box_distance
 
 STATES = [PrimitiveKind.IDLE, PrimitiveKind.GRASP, PrimitiveKind.MOVE, PrimitiveKind.HOLD, PrimitiveKind.RELEASE]
 IDLE, GRASP, MOVE, HOLD, RELEASE = range(5)

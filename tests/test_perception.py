@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from demo2prog import handmodel
-from demo2prog.grasp import default_classifier, majority_filter
+from demo2prog.perception.grasp import default_classifier, majority_filter
 from demo2prog.ir.recording import ObjectTrack
-from demo2prog.perception import PerceptionOptions, hampel, moving_average, nearest_objects, perceive
+from demo2prog.perception import PerceptionOptions, perceive
+from demo2prog.perception.filters import hampel, moving_average
+from demo2prog.perception.interaction import nearest_objects
 
 
 def test_hampel_replaces_outliers_and_keeps_the_rest():
