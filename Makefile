@@ -29,3 +29,4 @@ check-goldens:
 
 benchmarks:
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/perception.py

@@ -66,10 +66,47 @@ def synth(scenario: str, output: str, seed: int, objects_on: str) -> None:
     click.echo(f"{output}: {scenario}, seed {seed}, {actions} actions, {duration:.1f} s")
 
 
+# ------------------------------------------------------------------------- train
+
+
+@main.group()
+def train() -> None:
+    """Train the models that ship with demo2prog (on data the project generates)."""
+
+
+@train.command("grasp")
+@click.option("-o", "--output", default=None, help="Weights file (default: the shipped demo2prog/models/grasp_lstm.pt).")
+@click.option("--seed", default=7, show_default=True, type=int)
+@click.option("--epochs", default=14, show_default=True, type=click.IntRange(min=1))
+@click.option("--windows", default=24000, show_default=True, type=click.IntRange(min=100), help="Training windows of 30 frames.")
+def train_grasp(output: str | None, seed: int, epochs: int, windows: int) -> None:
+    """Train the grasp-type LSTM and write its weights and model card."""
+    from pathlib import Path
+
+    from demo2prog.perception.grasp_model import DEFAULT_WEIGHTS
+    from demo2prog.perception.grasp_training import TrainSpec, train
+
+    target = Path(output) if output else DEFAULT_WEIGHTS
+    spec = TrainSpec(seed=seed, epochs=epochs, train_windows=windows)
+    with click.progressbar(length=epochs, label="training", file=sys.stderr) as bar:
+
+        def report(epoch: int, loss: float, accuracy: float) -> None:
+            bar.label = f"epoch {epoch + 1}/{epochs}: loss {loss:.4f}, validation {accuracy:.2%}"
+            bar.update(1)
+
+        card = train(spec, target, report)
+    held = card["held_out"]
+    click.echo(
+        f"{target}: held-out accuracy {held['valid_frames']:.2%} on tracked frames "
+        f"({held['lost_frames_share']:.0%} lost; left {held['left_hands']:.2%}, right {held['right_hands']:.2%}, "
+        f"small {held['small_hands']:.2%}, large {held['large_hands']:.2%})"
+    )
+
+
 # ----------------------------------------------------------------------- compile
 
 
-def _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold):
+def _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier="lstm"):
     from demo2prog.frontend import TopicMap
     from demo2prog.perception import PerceptionOptions
     from demo2prog.pipeline import CompileOptions
@@ -85,7 +122,7 @@ def _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confi
         reasoner=reasoner,
         topics=TopicMap.from_options(topic),
         ontologies=tuple(ontology),
-        perception=PerceptionOptions(confidence_threshold=confidence),
+        perception=PerceptionOptions(grasp_classifier=grasp_classifier, confidence_threshold=confidence),
         segmentation=SegmentationOptions(velocity_threshold=velocity_threshold),
     )
 
@@ -99,6 +136,7 @@ def compile_options(function):
         click.option("--ontology", multiple=True, metavar="FILE", help="Extra OWL file with product-specific classes (repeatable)."),
         click.option("--confidence", default=0.5, show_default=True, type=click.FloatRange(0, 1), help="Hand frames below this tracker score are dropped."),
         click.option("--velocity-threshold", default=0.3, show_default=True, type=click.FloatRange(min=0, min_open=True), help="m/s separating Move from Grasp/Hold."),
+        click.option("--grasp-classifier", type=click.Choice(["lstm", "prototype"]), default="lstm", show_default=True, help="The shipped LSTM, or the per-frame prototype baseline."),
     ]
     for option in reversed(options):
         function = option(function)
@@ -113,13 +151,13 @@ def compile_options(function):
 @click.option("--crcl-xml", is_flag=True, help="Also write CRCL programs as XML (CRCLProgramInstance).")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary.")
 @click.option("--time-stages", is_flag=True, help="Print the time each stage took to stderr.")
-def compile_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, output, emit_ir, crcl_xml, as_json, time_stages):
+def compile_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, output, emit_ir, crcl_xml, as_json, time_stages):
     """Compile the demonstration DEMO (an MCAP file) into robot programs under OUTPUT."""
 
     def work():
         from demo2prog.pipeline import compile_demo, write_tree
 
-        options = _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold)
+        options = _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier)
         result = compile_demo(demo, cell, options)
         write_tree(result.artifacts, output)
         return result
@@ -170,14 +208,14 @@ def _summary(result, output: str) -> dict:
 @compile_options
 @click.option("--golden", required=True, help="Directory of expected artifacts and IR.")
 @click.option("--update", is_flag=True, help="Rewrite the golden directory from this compile (deliberately).")
-def check(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, golden, update):
+def check(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, golden, update):
     """Compile DEMO and compare every artifact and IR file with GOLDEN; exit 1 on any difference."""
 
     def work():
         from demo2prog.golden import compare, update_golden
         from demo2prog.pipeline import compile_demo
 
-        options = _compile_options(target, True, True, reasoner, topic, ontology, confidence, velocity_threshold)
+        options = _compile_options(target, True, True, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier)
         result = compile_demo(demo, cell, options)
         if update:
             update_golden(result, golden)

@@ -8,17 +8,21 @@ a right hand, +x towards the thumb. A left hand is the mirror image (x -> -x).
 
 A grasp type is a set of joint angles: per finger (MCP flexion, PIP, DIP, abduction)
 and for the thumb (abduction in the palm plane, opposition out of it, MCP and IP
-flexion). The values follow the shapes of the Feix taxonomy grasps used in the kb-PbD
-paper (IndexFingerExtension, SmallDiameter, Tripod, TipPinch) plus the open hand.
+flexion), kept in data/grasp_shapes.yaml. The values follow the shapes of the Feix
+taxonomy grasps used in the kb-PbD paper (IndexFingerExtension, SmallDiameter, Tripod,
+TipPinch), AdductedThumb, and the open hand.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import yaml
 
 NO_GRASP = "NoGrasp"
+SHAPES_FILE = Path(__file__).resolve().parent / "data" / "grasp_shapes.yaml"
 
 # MediaPipe landmark indices.
 WRIST = 0
@@ -49,16 +53,19 @@ class GraspShape:
         return np.radians(np.concatenate([np.ravel(self.fingers), self.thumb]))
 
 
-GRASP_SHAPES: dict[str, GraspShape] = {
-    shape.name: shape
-    for shape in (
-        GraspShape(NO_GRASP, ((5, 5, 3, 8), (5, 5, 3, 0), (5, 5, 3, -8), (5, 5, 3, -15)), (50, 10, 5, 5), (4, 8)),
-        GraspShape("SmallDiameter", ((55, 85, 45, 2), (60, 90, 50, 0), (65, 90, 50, -3), (70, 85, 45, -6)), (0, 39, 8, -6), (4, 7, 11)),
-        GraspShape("Tripod", ((50, 60, 25, 5), (55, 65, 25, -2), (70, 85, 45, -5), (75, 85, 45, -8)), (18, 48, 24, -2), (4, 8, 12)),
-        GraspShape("TipPinch", ((50, 70, 40, 5), (55, 75, 40, 0), (60, 80, 40, -5), (65, 80, 40, -10)), (33, 30, 44, 6), (4, 8)),
-        GraspShape("IndexFingerExtension", ((8, 8, 4, 0), (65, 95, 55, 0), (70, 95, 55, -3), (75, 90, 50, -6)), (6, 36, 24, -6), (4, 11, 15)),
-    )
-}
+def load_grasp_shapes(path: Path = SHAPES_FILE) -> dict[str, GraspShape]:
+    """The grasp types of the model, from the data file (NoGrasp first)."""
+    raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    shapes = {
+        name: GraspShape(name, tuple(tuple(f) for f in entry["fingers"]), tuple(entry["thumb"]), tuple(entry["contacts"]))
+        for name, entry in raw.items()
+    }
+    if next(iter(shapes)) != NO_GRASP:
+        raise ValueError(f"{path}: the first grasp type must be {NO_GRASP}")
+    return shapes
+
+
+GRASP_SHAPES: dict[str, GraspShape] = load_grasp_shapes()
 GRASP_NAMES: list[str] = list(GRASP_SHAPES)  # index 0 is NoGrasp
 
 

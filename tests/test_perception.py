@@ -68,3 +68,22 @@ def test_perceive_drops_low_confidence_frames(recording):
     # A resting hand is slow; a transporting hand exceeds the FSM's 0.3 m/s.
     assert np.median(features.hand("left").speed) < 0.05
     assert right.speed.max() > 0.6
+
+
+def test_interaction_hysteresis_and_lock_while_holding():
+    from demo2prog.perception.interaction import interacted_objects
+
+    n = 8
+    t = np.arange(n, dtype=np.int64)
+    a = ObjectTrack("a", "Part", t[:1], [[0.0, 0.0, 0.0]], [[0, 0, 0, 1]])
+    b = ObjectTrack("b", "Part", t[:1], [[0.3, 0.0, 0.0]], [[0, 0, 0, 1]])
+    x = np.array([0.06, 0.02, 0.045, 0.07, 0.045, 0.26, 0.28, 0.3])  # fingertip x
+    tips = np.stack([x, np.zeros(n), np.zeros(n)], axis=1)[:, None]
+    idle = np.zeros(n, bool)
+    got = interacted_objects(tips, t, [a, b], {}, idle, enter=0.03, leave=0.05)
+    # a: in at 2 cm, kept at 4.5 cm (between the thresholds), out at 7 cm, not back at 4.5 cm;
+    # b (a point: no size given): not yet at 4 cm, in from 2 cm
+    assert got.tolist() == [-1, 0, 0, -1, -1, -1, 1, 1]
+    holding = np.array([False, True, True, True, True, True, True, False])
+    locked = interacted_objects(tips, t, [a, b], {}, holding, enter=0.03, leave=0.05)
+    assert locked.tolist() == [-1, 0, 0, 0, 0, 0, 0, 1]

@@ -2,8 +2,9 @@
 
 For each hand, frames under the confidence threshold are abandoned; the palm centre is
 smoothed (Hampel filter, then a moving average) and differentiated over the real frame
-stamps; the grasp type comes from a classifier over the landmarks; the interacted
-object is the one nearest to the thumb and index tips.
+stamps; the grasp type comes from the trained LSTM over landmark windows (frames under
+the threshold are shown to it as lost); the interacted object is the one nearest to the
+thumb and index tips, with hysteresis.
 """
 
 from __future__ import annotations
@@ -16,29 +17,37 @@ from demo2prog import handmodel
 from demo2prog.ir.features import Features, HandFeatures
 from demo2prog.ir.recording import HandTrack, ObjectTrack, Recording
 from demo2prog.perception.filters import derivative, hampel, moving_average
-from demo2prog.perception.grasp import PrototypeGraspClassifier, default_classifier
-from demo2prog.perception.interaction import nearest_objects
+from demo2prog.perception.grasp import default_classifier
+from demo2prog.perception.interaction import interacted_objects
 
 PALM_POINTS = [0, 5, 9, 13, 17]
 
 
+GRASP_CLASSIFIERS = ("lstm", "prototype")
+
+
 @dataclass(frozen=True)
 class PerceptionOptions:
+    grasp_classifier: str = "lstm"  # the shipped LSTM, or the prototype baseline
     confidence_threshold: float = 0.5
     hampel_window: int = 15
     hampel_sigmas: float = 3.0
     average_window: int = 3
-    interaction_distance: float = 0.03  # m from a fingertip to an object's box
+    interaction_distance: float = 0.03  # m from a fingertip to an object's box to start interacting
+    release_distance: float = 0.05  # m beyond which the interaction ends
 
 
-def perceive(
-    recording: Recording,
-    object_sizes: dict[str, tuple[float, float, float]],
-    options: PerceptionOptions | None = None,
-    classifier: PrototypeGraspClassifier | None = None,
-) -> Features:
+def grasp_classifier(name: str):
+    if name == "prototype":
+        return default_classifier()
+    from demo2prog.perception.grasp_model import shipped_classifier
+
+    return shipped_classifier()
+
+
+def perceive(recording: Recording, object_sizes: dict[str, tuple[float, float, float]], options: PerceptionOptions | None = None) -> Features:
     options = options or PerceptionOptions()
-    classifier = classifier or default_classifier()
+    classifier = grasp_classifier(options.grasp_classifier)
     objects = recording.objects
     hands = [_hand_features(h, objects, object_sizes, options, classifier) for h in recording.hands]
     return Features(
@@ -58,7 +67,7 @@ def _hand_features(
     objects: list[ObjectTrack],
     sizes: dict[str, tuple[float, float, float]],
     options: PerceptionOptions,
-    classifier: PrototypeGraspClassifier,
+    classifier,
 ) -> HandFeatures:
     keep = track.score >= options.confidence_threshold
     t_ns = track.t_ns[keep]
@@ -67,6 +76,7 @@ def _hand_features(
     smoothed = moving_average(hampel(palm, options.hampel_window, options.hampel_sigmas), options.average_window)
     velocity = derivative(smoothed, t_ns)
     tips = landmarks[:, [handmodel.THUMB_TIP, handmodel.INDEX_TIP]]
+    grasp = classifier.predict_track(track.t_ns, track.landmarks, keep, track.side)[keep]
     return HandFeatures(
         side=track.side,
         t_ns=t_ns,
@@ -74,8 +84,10 @@ def _hand_features(
         orientation=_palm_quaternions(landmarks, track.side),
         speed=np.linalg.norm(velocity, axis=1),
         grasp_point=tips.mean(axis=1),
-        grasp=classifier.predict(landmarks),
-        nearest_object=nearest_objects(tips, t_ns, objects, sizes, options.interaction_distance),
+        grasp=grasp,
+        nearest_object=interacted_objects(
+            tips, t_ns, objects, sizes, grasp != 0, options.interaction_distance, options.release_distance
+        ),
         frames_total=int(len(track.t_ns)),
         frames_dropped=int((~keep).sum()),
     )

@@ -1,11 +1,11 @@
-"""Grasp-type classification from hand landmarks.
+"""A baseline grasp-type classifier, kept to measure the LSTM against.
 
 `PrototypeGraspClassifier` is a Gaussian classifier with a diagonal covariance over the
 hand-shape features of `handmodel.shape_features` (joint bend angles, fingertip
-distances). Its class statistics are estimated from seeded samples of the kinematic
-hand model (per-grasp joint angles with anatomical spread and tracker noise), so it
-needs no data files; the trained LSTM of a later stage can replace it behind the same
-`predict` interface. A short majority filter removes single-frame flicker.
+distances), one frame at a time. Its class statistics are estimated from seeded samples
+of the kinematic hand model, so it needs no data files. A short majority filter removes
+single-frame flicker. Compile uses the trained LSTM (grasp_model.py) unless asked for
+this one (`--grasp-classifier prototype`).
 """
 
 from __future__ import annotations
@@ -57,6 +57,13 @@ class PrototypeGraspClassifier:
         features = handmodel.shape_features(landmarks)
         diff = features[:, None, :] - self.mean[None]
         return -0.5 * np.einsum("ncf,cf->nc", diff * diff, self.inverse_variance) - self.log_norm[None]
+
+    def predict_track(self, t_ns: np.ndarray, landmarks: np.ndarray, valid: np.ndarray, side: str) -> np.ndarray:
+        """Class index per row of a hand track; rows that are not valid repeat the last valid one."""
+        out = np.zeros(len(landmarks), dtype=np.int64)
+        out[valid] = self.predict(landmarks[valid])
+        last_valid = np.maximum.accumulate(np.where(valid, np.arange(len(valid)), 0))
+        return out[last_valid]
 
     def predict(self, landmarks: np.ndarray) -> np.ndarray:
         """(N,) class indices, majority-filtered over time."""

@@ -31,13 +31,67 @@ def nearest_objects(
 
     Touching boxes tie at distance 0; the tie goes to the object whose centre is nearest.
     """
-    if not objects or len(t_ns) == 0:
+    surface, score = _distances(points, t_ns, objects, sizes)
+    if surface.shape[1] == 0:
         return np.full(len(t_ns), NO_OBJECT, dtype=np.int64)
-    surface = np.stack([box_distance(points, o, sizes.get(o.id), t_ns).min(axis=1) for o in objects], axis=1)
-    centre = np.stack(
-        [np.linalg.norm(points.mean(axis=1) - o.positions_at(t_ns), axis=1) for o in objects], axis=1
-    )
-    score = surface + 1e-3 * centre  # centre distance only breaks ties between touching boxes
     best = np.argmin(score, axis=1)
     within = surface[np.arange(len(best)), best] <= threshold
     return np.where(within, best, NO_OBJECT).astype(np.int64)
+
+
+def interacted_objects(
+    points: np.ndarray,
+    t_ns: np.ndarray,
+    objects: list[ObjectTrack],
+    sizes: dict[str, tuple[float, float, float]],
+    holding: np.ndarray,
+    enter: float,
+    leave: float,
+) -> np.ndarray:
+    """The object each frame's hand interacts with, with hysteresis.
+
+    An object becomes interacted when a fingertip comes within `enter` of its box and
+    stays so until the fingertips are further than `leave`; of several, the nearest wins.
+    While the hand holds a grasp, the object it closed on stays its object, however near
+    other objects come (a held part passing over a tray is still the held part).
+    """
+    surface, score = _distances(points, t_ns, objects, sizes)
+    n = len(t_ns)
+    if surface.shape[1] == 0 or n == 0:
+        return np.full(n, NO_OBJECT, dtype=np.int64)
+    engaged = _hysteresis(surface, enter, leave)  # (N, M)
+    best = np.argmin(np.where(engaged, score, np.inf), axis=1)
+    current = np.where(engaged.any(axis=1), best, NO_OBJECT).astype(np.int64)
+    return _lock_while_holding(current, holding)
+
+
+def _distances(points, t_ns, objects, sizes) -> tuple[np.ndarray, np.ndarray]:
+    """Surface distances (N, M) and a tie-breaking score (N, M)."""
+    if not objects or len(t_ns) == 0:
+        empty = np.zeros((len(t_ns), 0))
+        return empty, empty
+    surface = np.stack([box_distance(points, o, sizes.get(o.id), t_ns).min(axis=1) for o in objects], axis=1)
+    centre = np.stack([np.linalg.norm(points.mean(axis=1) - o.positions_at(t_ns), axis=1) for o in objects], axis=1)
+    return surface, surface + 1e-3 * centre  # centre distance only breaks ties between touching boxes
+
+
+def _hysteresis(distance: np.ndarray, enter: float, leave: float) -> np.ndarray:
+    """Per column: on below `enter`, off above `leave`, in between as the last decision."""
+    decision = np.where(distance <= enter, 1, np.where(distance > leave, 0, -1))
+    rows = np.arange(len(distance))[:, None]
+    last_decided = np.maximum.accumulate(np.where(decision >= 0, rows, -1), axis=0)
+    state = np.take_along_axis(decision, np.maximum(last_decided, 0), axis=0)
+    return (last_decided >= 0) & (state == 1)
+
+
+def _lock_while_holding(current: np.ndarray, holding: np.ndarray) -> np.ndarray:
+    """Within each run of holding frames, every frame takes the run's first object."""
+    out = current.copy()
+    starts = np.flatnonzero(holding & ~np.concatenate([[False], holding[:-1]]))
+    ends = np.flatnonzero(holding & ~np.concatenate([holding[1:], [False]]))
+    for start, end in zip(starts, ends):  # one iteration per grasp, not per frame
+        seen = current[start : end + 1]
+        found = seen[seen != NO_OBJECT]
+        if len(found):
+            out[start : end + 1] = found[0]
+    return out

@@ -14,7 +14,7 @@
     <UnitName>radian</UnitName>
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>4</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
@@ -60,19 +60,19 @@
     </ActuateJoint>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>5</CommandID>
     <Message>digital output turn_out: off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>6</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.4</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>7</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -94,14 +94,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>8</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.02</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>9</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -123,22 +123,22 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>10</CommandID>
     <Message>digital output spindle_run: on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="DwellType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>11</CommandID>
     <DwellTime>1.5</DwellTime>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>12</CommandID>
     <Message>digital output spindle_run: off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a01 2.33-9.4s t01</Name>
+    <Name>a01 2.3-9.4s t01</Name>
     <CommandID>13</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -160,14 +160,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>14</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.4</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>15</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -189,14 +189,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>16</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.02</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>17</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -218,22 +218,22 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>18</CommandID>
     <Message>digital output spindle_run: on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="DwellType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>19</CommandID>
     <DwellTime>1.5</DwellTime>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>20</CommandID>
     <Message>digital output spindle_run: off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>21</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -255,7 +255,7 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>22</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
@@ -301,7 +301,7 @@
     </ActuateJoint>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a02 11.4-18.27s t02</Name>
+    <Name>a02 11.33-18.3s t02</Name>
     <CommandID>23</CommandID>
     <Message>hand over turn 1 to ur5e: digital output turn_out on</Message>
   </MiddleCommand>
@@ -406,14 +406,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>33</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.4</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>34</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -435,14 +435,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>35</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.02</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>36</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -464,22 +464,22 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>37</CommandID>
     <Message>digital output spindle_run: on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="DwellType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>38</CommandID>
     <DwellTime>1.5</DwellTime>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>39</CommandID>
     <Message>digital output spindle_run: off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>40</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -501,7 +501,7 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>41</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
@@ -547,7 +547,7 @@
     </ActuateJoint>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a13 76.13-83.1s t13</Name>
+    <Name>a13 76.1-83.1s t13</Name>
     <CommandID>42</CommandID>
     <Message>hand over turn 2 to ur5e: digital output turn_out off</Message>
   </MiddleCommand>

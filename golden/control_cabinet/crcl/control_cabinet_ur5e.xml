@@ -14,7 +14,7 @@
     <UnitName>radian</UnitName>
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>4</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
@@ -60,31 +60,31 @@
     </ActuateJoint>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>5</CommandID>
     <Message>digital output turn_out: off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>6</CommandID>
     <Message>await turn 1 from irb120: wait until digital input turn_in is on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>7</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>8</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.270139</X>
-        <Y>-0.359903</Y>
-        <Z>0.107966</Z>
+        <X>0.270062</X>
+        <Y>-0.359925</Y>
+        <Z>0.10797</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -99,26 +99,26 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>9</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>10</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>11</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.270139</X>
-        <Y>-0.359903</Y>
-        <Z>0.047966</Z>
+        <X>0.270062</X>
+        <Y>-0.359925</Y>
+        <Z>0.04797</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -133,24 +133,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>12</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>13</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>14</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.270139</X>
-        <Y>-0.359903</Y>
-        <Z>0.107966</Z>
+        <X>0.270062</X>
+        <Y>-0.359925</Y>
+        <Z>0.10797</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -165,14 +165,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>15</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>16</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -194,14 +194,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>17</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>18</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -223,14 +223,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>19</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>20</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -252,24 +252,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>21</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>22</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>23</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.63-23.9s t03</Name>
+    <Name>a03 21.6-23.93s t03</Name>
     <CommandID>24</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -291,21 +291,21 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>25</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>26</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.26998</X>
-        <Y>-0.319799</Y>
-        <Z>0.108139</Z>
+        <X>0.270057</X>
+        <Y>-0.319835</Y>
+        <Z>0.108068</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -320,26 +320,26 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>27</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>28</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>29</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.26998</X>
-        <Y>-0.319799</Y>
-        <Z>0.048139</Z>
+        <X>0.270057</X>
+        <Y>-0.319835</Y>
+        <Z>0.048068</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -354,24 +354,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>30</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>31</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>32</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.26998</X>
-        <Y>-0.319799</Y>
-        <Z>0.108139</Z>
+        <X>0.270057</X>
+        <Y>-0.319835</Y>
+        <Z>0.108068</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -386,14 +386,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>33</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>34</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -415,14 +415,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>35</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>36</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -444,14 +444,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>37</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>38</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -473,24 +473,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>39</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>40</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>41</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.13-28.43s t04</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>42</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -954,21 +954,21 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>79</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>80</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.329983</X>
-        <Y>-0.359957</Y>
-        <Z>0.10803</Z>
+        <X>0.330122</X>
+        <Y>-0.36033</Y>
+        <Z>0.108127</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -983,26 +983,26 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>81</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>82</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>83</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.329983</X>
-        <Y>-0.359957</Y>
-        <Z>0.04803</Z>
+        <X>0.330122</X>
+        <Y>-0.36033</Y>
+        <Z>0.048127</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -1017,24 +1017,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>84</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>85</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>86</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.329983</X>
-        <Y>-0.359957</Y>
-        <Z>0.10803</Z>
+        <X>0.330122</X>
+        <Y>-0.36033</Y>
+        <Z>0.108127</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -1049,14 +1049,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>87</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>88</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1078,14 +1078,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>89</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>90</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1107,14 +1107,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>91</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>92</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1136,24 +1136,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>93</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>94</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>95</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.9s t07</Name>
+    <Name>a07 40.63-42.97s t07</Name>
     <CommandID>96</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1175,14 +1175,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>97</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>98</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1204,19 +1204,19 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>99</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>100</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>101</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1238,17 +1238,17 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>102</CommandID>
     <Setting>0.0965</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>103</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>104</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1270,14 +1270,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>106</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1299,14 +1299,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>107</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>108</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1328,14 +1328,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>109</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1357,24 +1357,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>111</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>112</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>113</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a08 45.33-47.6s t08</Name>
     <CommandID>114</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1396,14 +1396,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>115</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>116</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1425,19 +1425,19 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>117</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>118</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>119</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1459,17 +1459,17 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>120</CommandID>
     <Setting>0.1059</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>121</CommandID>
     <Message>payload: 0.008 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>122</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1491,14 +1491,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>123</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>124</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1520,14 +1520,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>125</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>126</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1549,17 +1549,17 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>127</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>128</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.1s t09</Name>
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>129</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -2002,26 +2002,26 @@
     <Message>hand over turn 1 to irb120: digital output turn_out on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>162</CommandID>
     <Message>await turn 2 from irb120: wait until digital input turn_in is off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>163</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>164</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330095</X>
-        <Y>-0.280368</Y>
-        <Z>0.107837</Z>
+        <X>0.330112</X>
+        <Y>-0.280282</Y>
+        <Z>0.107962</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -2036,26 +2036,26 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>165</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>166</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>167</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330095</X>
-        <Y>-0.280368</Y>
-        <Z>0.047837</Z>
+        <X>0.330112</X>
+        <Y>-0.280282</Y>
+        <Z>0.047962</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -2070,24 +2070,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>168</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>169</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>170</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330095</X>
-        <Y>-0.280368</Y>
-        <Z>0.107837</Z>
+        <X>0.330112</X>
+        <Y>-0.280282</Y>
+        <Z>0.107962</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -2102,14 +2102,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>171</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>172</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -2131,14 +2131,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>173</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>174</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -2160,14 +2160,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>175</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>176</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -2189,24 +2189,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>177</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>178</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>179</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.43-87.67s t14</Name>
+    <Name>a14 85.4-87.67s t14</Name>
     <CommandID>180</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -2228,21 +2228,21 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>181</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>182</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330117</X>
-        <Y>-0.239908</Y>
-        <Z>0.108282</Z>
+        <X>0.330164</X>
+        <Y>-0.24001</Y>
+        <Z>0.10816</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -2257,26 +2257,26 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>183</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>184</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>185</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330117</X>
-        <Y>-0.239908</Y>
-        <Z>0.048282</Z>
+        <X>0.330164</X>
+        <Y>-0.24001</Y>
+        <Z>0.04816</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -2291,24 +2291,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>186</CommandID>
     <Setting>0.0965</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>187</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>188</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330117</X>
-        <Y>-0.239908</Y>
-        <Z>0.108282</Z>
+        <X>0.330164</X>
+        <Y>-0.24001</Y>
+        <Z>0.10816</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -2323,14 +2323,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>189</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>190</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -2352,14 +2352,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>191</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>192</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -2381,14 +2381,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>193</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>194</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -2410,24 +2410,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>195</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>196</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>197</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>198</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -2449,7 +2449,7 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
-    <Name>a15 90.03-92.27s t15</Name>
+    <Name>a15 90-92.3s t15</Name>
     <CommandID>199</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>

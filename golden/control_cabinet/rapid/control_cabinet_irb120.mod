@@ -33,22 +33,22 @@ MODULE control_cabinet_irb120
   PROC main()
     ConfJ \Off;
     ConfL \Off;
-    MoveAbsJ home, v_400, fine, tool0;  ! a01 2.33-9.4s t01
-    SetDO do_turn_out, 0;  ! a01 2.33-9.4s t01
-    MoveJ t01_tool_above, v_400, z_10, tool_spindle \WObj:=wobj_s1;  ! a01 2.33-9.4s t01
-    MoveL t01_tool_on, v_20, fine, tool_spindle \WObj:=wobj_s1;  ! a01 2.33-9.4s t01
-    SetDO do_spindle_run, 1;  ! a01 2.33-9.4s t01
-    WaitTime 1.5;  ! a01 2.33-9.4s t01
-    SetDO do_spindle_run, 0;  ! a01 2.33-9.4s t01
-    MoveL t01_tool_above, v_20, z_5, tool_spindle \WObj:=wobj_s1;  ! a01 2.33-9.4s t01
-    MoveJ t02_tool_above, v_400, z_10, tool_spindle \WObj:=wobj_s2;  ! a02 11.4-18.27s t02
-    MoveL t02_tool_on, v_20, fine, tool_spindle \WObj:=wobj_s2;  ! a02 11.4-18.27s t02
-    SetDO do_spindle_run, 1;  ! a02 11.4-18.27s t02
-    WaitTime 1.5;  ! a02 11.4-18.27s t02
-    SetDO do_spindle_run, 0;  ! a02 11.4-18.27s t02
-    MoveL t02_tool_above, v_20, z_5, tool_spindle \WObj:=wobj_s2;  ! a02 11.4-18.27s t02
-    MoveAbsJ home, v_400, fine, tool0;  ! a02 11.4-18.27s t02
-    SetDO do_turn_out, 1;  ! a02 11.4-18.27s t02
+    MoveAbsJ home, v_400, fine, tool0;  ! a01 2.3-9.4s t01
+    SetDO do_turn_out, 0;  ! a01 2.3-9.4s t01
+    MoveJ t01_tool_above, v_400, z_10, tool_spindle \WObj:=wobj_s1;  ! a01 2.3-9.4s t01
+    MoveL t01_tool_on, v_20, fine, tool_spindle \WObj:=wobj_s1;  ! a01 2.3-9.4s t01
+    SetDO do_spindle_run, 1;  ! a01 2.3-9.4s t01
+    WaitTime 1.5;  ! a01 2.3-9.4s t01
+    SetDO do_spindle_run, 0;  ! a01 2.3-9.4s t01
+    MoveL t01_tool_above, v_20, z_5, tool_spindle \WObj:=wobj_s1;  ! a01 2.3-9.4s t01
+    MoveJ t02_tool_above, v_400, z_10, tool_spindle \WObj:=wobj_s2;  ! a02 11.33-18.3s t02
+    MoveL t02_tool_on, v_20, fine, tool_spindle \WObj:=wobj_s2;  ! a02 11.33-18.3s t02
+    SetDO do_spindle_run, 1;  ! a02 11.33-18.3s t02
+    WaitTime 1.5;  ! a02 11.33-18.3s t02
+    SetDO do_spindle_run, 0;  ! a02 11.33-18.3s t02
+    MoveL t02_tool_above, v_20, z_5, tool_spindle \WObj:=wobj_s2;  ! a02 11.33-18.3s t02
+    MoveAbsJ home, v_400, fine, tool0;  ! a02 11.33-18.3s t02
+    SetDO do_turn_out, 1;  ! a02 11.33-18.3s t02
     WaitDI di_turn_in, 1;  ! a12 66.43-73.93s t12
     MoveJ t12_tool_above, v_400, z_10, tool_spindle \WObj:=wobj_s3;  ! a12 66.43-73.93s t12
     MoveL t12_tool_on, v_20, fine, tool_spindle \WObj:=wobj_s3;  ! a12 66.43-73.93s t12
@@ -56,13 +56,13 @@ MODULE control_cabinet_irb120
     WaitTime 1.5;  ! a12 66.43-73.93s t12
     SetDO do_spindle_run, 0;  ! a12 66.43-73.93s t12
     MoveL t12_tool_above, v_20, z_5, tool_spindle \WObj:=wobj_s3;  ! a12 66.43-73.93s t12
-    MoveJ t13_tool_above, v_400, z_10, tool_spindle \WObj:=wobj_s4;  ! a13 76.13-83.1s t13
-    MoveL t13_tool_on, v_20, fine, tool_spindle \WObj:=wobj_s4;  ! a13 76.13-83.1s t13
-    SetDO do_spindle_run, 1;  ! a13 76.13-83.1s t13
-    WaitTime 1.5;  ! a13 76.13-83.1s t13
-    SetDO do_spindle_run, 0;  ! a13 76.13-83.1s t13
-    MoveL t13_tool_above, v_20, z_5, tool_spindle \WObj:=wobj_s4;  ! a13 76.13-83.1s t13
-    MoveAbsJ home, v_400, fine, tool0;  ! a13 76.13-83.1s t13
-    SetDO do_turn_out, 0;  ! a13 76.13-83.1s t13
+    MoveJ t13_tool_above, v_400, z_10, tool_spindle \WObj:=wobj_s4;  ! a13 76.1-83.1s t13
+    MoveL t13_tool_on, v_20, fine, tool_spindle \WObj:=wobj_s4;  ! a13 76.1-83.1s t13
+    SetDO do_spindle_run, 1;  ! a13 76.1-83.1s t13
+    WaitTime 1.5;  ! a13 76.1-83.1s t13
+    SetDO do_spindle_run, 0;  ! a13 76.1-83.1s t13
+    MoveL t13_tool_above, v_20, z_5, tool_spindle \WObj:=wobj_s4;  ! a13 76.1-83.1s t13
+    MoveAbsJ home, v_400, fine, tool0;  ! a13 76.1-83.1s t13
+    SetDO do_turn_out, 0;  ! a13 76.1-83.1s t13
   ENDPROC
 ENDMODULE
