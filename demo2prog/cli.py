@@ -200,6 +200,52 @@ def _summary(result, output: str) -> dict:
     }
 
 
+# -------------------------------------------------------------------------- eval
+
+
+@main.command("eval")
+@click.argument("demo")
+@compile_options
+@click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
+@click.option("--min-edit", type=float, default=None, help="Exit 1 if the action-level Edit score is below this.")
+@click.option("--min-f1", type=float, default=None, help="Exit 1 if the action-level F1@50 is below this.")
+def eval_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, as_json, min_edit, min_f1):
+    """Score the segmentation of DEMO against its /demo/labels: Edit and F1@{10,25,50}."""
+
+    def work():
+        from demo2prog.evaluation import evaluate
+        from demo2prog.pipeline import compile_demo
+
+        options = _compile_options("pddl", False, False, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier)
+        result = compile_demo(demo, cell, options)
+        if not result.recording.labels:
+            raise DemoError(demo, f"no ground truth: the recording has no messages on {options.topics.labels}")
+        return evaluate(result)
+
+    scores = _guarded(work)
+    if as_json:
+        click.echo(json.dumps([_scores_json(s) for s in scores], indent=2))
+    else:
+        click.echo(f"{'level':<10} {'Edit':>7} {'F1@10':>7} {'F1@25':>7} {'F1@50':>7} {'segments':>9} {'truth':>6}")
+        for s in scores:
+            click.echo(f"{s.level:<10} {s.edit:7.2f} {s.f1[10]:7.3f} {s.f1[25]:7.3f} {s.f1[50]:7.3f} {s.predicted:9d} {s.truth:6d}")
+    action = scores[0]
+    if (min_edit is not None and action.edit < min_edit) or (min_f1 is not None and action.f1[50] < min_f1):
+        click.echo(f"demo2prog: action-level scores below the thresholds (Edit {action.edit:.2f}, F1@50 {action.f1[50]:.3f})", err=True)
+        sys.exit(1)
+
+
+def _scores_json(scores) -> dict:
+    return {
+        "level": scores.level,
+        "edit": round(scores.edit, 3),
+        **{f"f1@{k}": round(v, 4) for k, v in scores.f1.items()},
+        "segments": scores.predicted,
+        "truth": scores.truth,
+        "per_hand": {h: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()} for h, d in scores.per_hand.items()},
+    }
+
+
 # ------------------------------------------------------------------------- check
 
 

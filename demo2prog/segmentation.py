@@ -4,7 +4,7 @@ Per frame, a hand is in one of the states Idle, Grasp, Move, Hold and Release:
 
     Idle    --grasp type leaves NoGrasp-->            Grasp
     Grasp   --speed > threshold-->                    Move
-    Move    --speed <= threshold-->                   Hold      (and back on speed)
+    Move    --speed < threshold - band-->             Hold      (and back on speed)
     Grasp/Move/Hold --grasp type returns to NoGrasp--> Release --> Idle
 
 The machine is evaluated with array operations: within a grasp episode the state only
@@ -24,6 +24,7 @@ from demo2prog.ir.features import NO_OBJECT, Features, HandFeatures
 from demo2prog.ir.geometry import Pose, quat_to_matrix
 from demo2prog.ir.recording import ObjectTrack
 from demo2prog.ir.segments import CompositeAction, Primitive, PrimitiveKind, Segments
+from demo2prog.perception.filters import drop_short_runs, schmitt
 from demo2prog.perception.interaction import box_distance
 
 STATES = [PrimitiveKind.IDLE, PrimitiveKind.GRASP, PrimitiveKind.MOVE, PrimitiveKind.HOLD, PrimitiveKind.RELEASE]
@@ -38,7 +39,9 @@ class ObjectGeometry:
 
 @dataclass(frozen=True)
 class SegmentationOptions:
-    velocity_threshold: float = 0.3  # m/s (the paper's epsilon)
+    velocity_threshold: float = 0.3  # m/s (the paper's epsilon): faster is Move
+    velocity_band: float = 0.05  # m/s below the threshold before a Move ends (hysteresis)
+    shortest_move: float = 0.1  # s; shorter bursts of speed are tracker noise
     min_episode: float = 0.3  # s; shorter grasp episodes are tracker noise
     release_time: float = 0.2  # s the Release state lasts at most after the hand reads as open
     settle_time: float = 0.3  # s after the release at which the placed object's pose is read
@@ -78,7 +81,10 @@ def segment(features: Features, geometry: dict[str, ObjectGeometry], options: Se
 def hand_states(hand: HandFeatures, options: SegmentationOptions) -> np.ndarray:
     """(N,) state index per frame."""
     holding = hand.grasp != 0
-    fast = hand.speed > options.velocity_threshold
+    t = (hand.t_ns - (hand.t_ns[0] if len(hand.t_ns) else 0)) / 1e9
+    threshold = options.velocity_threshold
+    fast = schmitt(hand.speed > threshold, hand.speed < threshold - options.velocity_band)
+    fast = drop_short_runs(fast, t, options.shortest_move)
     run_id = np.cumsum(np.concatenate([[True], holding[1:] != holding[:-1]]))
     fast_count = np.cumsum(fast & holding)
     run_start = np.concatenate([[0], np.flatnonzero(run_id[1:] != run_id[:-1]) + 1])
@@ -86,7 +92,6 @@ def hand_states(hand: HandFeatures, options: SegmentationOptions) -> np.ndarray:
     seen_fast = fast_count - np.repeat(count_before_run, np.diff(np.concatenate([run_start, [len(holding)]]))) > 0
     states = np.where(~holding, IDLE, np.where(~seen_fast, GRASP, np.where(fast, MOVE, HOLD)))
     # Release: the first frames after a grasp episode ends, while the hand is still slow.
-    t = (hand.t_ns - (hand.t_ns[0] if len(hand.t_ns) else 0)) / 1e9
     for end in np.flatnonzero(holding[:-1] & ~holding[1:]) + 1:
         k = end
         while k < len(states) and states[k] == IDLE and t[k] - t[end] <= options.release_time and not fast[k]:

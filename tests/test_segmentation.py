@@ -20,10 +20,13 @@ def _hand(grasp, speed, position=None) -> HandFeatures:
     return HandFeatures("right", t, position, orientation, np.asarray(speed, float), position, np.asarray(grasp), np.full(n, -1))
 
 
+EXACT = SegmentationOptions(velocity_band=0.0, shortest_move=0.0)  # the paper's plain threshold
+
+
 def test_fsm_states_hand_computed():
     grasp = [0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     speed = [0.5, 0.1, 0.1, 0.2, 0.5, 0.6, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.9, 0.9]
-    states = hand_states(_hand(grasp, speed), SegmentationOptions())
+    states = hand_states(_hand(grasp, speed), EXACT)
     expected = [IDLE, IDLE, GRASP, GRASP, MOVE, MOVE, HOLD, HOLD] + [RELEASE] * 7 + [IDLE] * 4
     # Release lasts 0.2 s (6 frames at 30 fps) after the hand reads as open.
     assert states.tolist() == expected
@@ -32,13 +35,22 @@ def test_fsm_states_hand_computed():
 def test_fsm_move_hold_move_then_release_while_moving():
     grasp = [1, 1, 1, 1, 1, 1, 0, 0]
     speed = [0.1, 0.4, 0.1, 0.4, 0.4, 0.4, 0.5, 0.5]
-    states = hand_states(_hand(grasp, speed), SegmentationOptions())
+    states = hand_states(_hand(grasp, speed), EXACT)
     assert states.tolist() == [GRASP, MOVE, HOLD, MOVE, MOVE, MOVE, RELEASE, IDLE]
 
 
 def test_threshold_is_an_option():
     grasp, speed = [1, 1, 1], [0.1, 0.25, 0.1]
-    assert hand_states(_hand(grasp, speed), SegmentationOptions(velocity_threshold=0.2)).tolist() == [GRASP, MOVE, HOLD]
+    options = SegmentationOptions(velocity_threshold=0.2, velocity_band=0.0, shortest_move=0.0)
+    assert hand_states(_hand(grasp, speed), options).tolist() == [GRASP, MOVE, HOLD]
+
+
+def test_speed_hysteresis_and_short_bursts():
+    grasp = [1] * 12
+    # a 2-frame burst (67 ms) is noise; then a move that dips to 0.27 m/s stays a move
+    speed = [0.1, 0.35, 0.35, 0.1, 0.1, 0.4, 0.4, 0.27, 0.4, 0.4, 0.1, 0.1]
+    states = hand_states(_hand(grasp, speed), SegmentationOptions())
+    assert states.tolist() == [GRASP] * 5 + [MOVE] * 5 + [HOLD] * 2
 
 
 def test_pick_and_place_parameters_from_object_tracks():

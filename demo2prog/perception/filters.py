@@ -32,3 +32,26 @@ def derivative(position: np.ndarray, t_ns: np.ndarray) -> np.ndarray:
         return np.zeros_like(position)
     t = (t_ns - t_ns[0]) / 1e9
     return np.gradient(position, t, axis=0)
+
+
+def schmitt(on: np.ndarray, off: np.ndarray) -> np.ndarray:
+    """Hysteresis along axis 0: true from an `on` sample until the next `off` sample.
+
+    Samples that are neither keep the last decision (false before any decision).
+    """
+    decision = np.where(on, 1, np.where(off, 0, -1))
+    rows = np.arange(len(decision)).reshape((-1,) + (1,) * (decision.ndim - 1))
+    last_decided = np.maximum.accumulate(np.where(decision >= 0, rows, -1), axis=0)
+    state = np.take_along_axis(decision, np.maximum(last_decided, 0), axis=0)
+    return (last_decided >= 0) & (state == 1)
+
+
+def drop_short_runs(mask: np.ndarray, t_s: np.ndarray, shortest: float) -> np.ndarray:
+    """Clear runs of true samples that last less than `shortest` seconds."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    out = mask.copy()
+    for start, end in zip(starts, ends):
+        if t_s[end] - t_s[start] < shortest:
+            out[start : end + 1] = False
+    return out

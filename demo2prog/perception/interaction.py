@@ -7,6 +7,7 @@ import numpy as np
 from demo2prog.ir.features import NO_OBJECT
 from demo2prog.ir.geometry import quat_to_matrix
 from demo2prog.ir.recording import ObjectTrack
+from demo2prog.perception.filters import schmitt
 
 
 def box_distance(points: np.ndarray, track: ObjectTrack, size: tuple[float, float, float] | None, t_ns: np.ndarray) -> np.ndarray:
@@ -77,11 +78,7 @@ def _distances(points, t_ns, objects, sizes) -> tuple[np.ndarray, np.ndarray]:
 
 def _hysteresis(distance: np.ndarray, enter: float, leave: float) -> np.ndarray:
     """Per column: on below `enter`, off above `leave`, in between as the last decision."""
-    decision = np.where(distance <= enter, 1, np.where(distance > leave, 0, -1))
-    rows = np.arange(len(distance))[:, None]
-    last_decided = np.maximum.accumulate(np.where(decision >= 0, rows, -1), axis=0)
-    state = np.take_along_axis(decision, np.maximum(last_decided, 0), axis=0)
-    return (last_decided >= 0) & (state == 1)
+    return schmitt(distance <= enter, distance > leave)
 
 
 def _lock_while_holding(current: np.ndarray, holding: np.ndarray) -> np.ndarray:

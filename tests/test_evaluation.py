@@ -1,0 +1,62 @@
+"""Edit score and F1@k on hand-computed cases (definitions of Lea et al.)."""
+
+from __future__ import annotations
+
+import pytest
+
+from demo2prog.evaluation import Segment as S
+from demo2prog.evaluation import edit_score, f1_at, overlap_counts, score_level
+
+
+def test_identical_sequences_score_perfectly():
+    truth = [S("a", 0, 10), S("b", 12, 20)]
+    assert edit_score(truth, truth) == 100.0
+    assert all(f1_at(truth, truth, k) == 1.0 for k in (10, 25, 50))
+
+
+def test_edit_counts_insertions_deletions_substitutions():
+    truth = [S("a", 0, 1), S("b", 2, 3), S("c", 4, 5)]
+    # one substitution (b -> x): 1 - 1/3
+    assert edit_score([S("a", 0, 1), S("x", 2, 3), S("c", 4, 5)], truth) == pytest.approx(100 * (1 - 1 / 3))
+    # one insertion: distance 1 over max(4, 3)
+    assert edit_score([S("a", 0, 1), S("a", 1.5, 1.8), S("b", 2, 3), S("c", 4, 5)], truth) == pytest.approx(75.0)
+    # one deletion: distance 1 over 3
+    assert edit_score([S("a", 0, 1), S("c", 4, 5)], truth) == pytest.approx(100 * (2 / 3))
+    # order matters, timing does not
+    assert edit_score([S("a", 0, 9), S("b", 9, 9.5), S("c", 9.5, 10)], truth) == 100.0
+
+
+def test_f1_thresholds_on_a_shifted_segment():
+    truth = [S("a", 0, 10)]
+    shifted = [S("a", 6, 16)]  # intersection 4, union 16: IoU 0.25
+    assert f1_at(shifted, truth, 10) == 1.0
+    assert f1_at(shifted, truth, 25) == 1.0
+    assert f1_at(shifted, truth, 50) == 0.0  # then 1 FP and 1 FN: F1 = 0
+
+
+def test_f1_duplicate_detections_and_wrong_labels():
+    truth = [S("a", 0, 10), S("b", 20, 30)]
+    predicted = [S("a", 0, 4), S("a", 5, 10), S("c", 20, 30)]
+    counts = overlap_counts(predicted, truth, 10)
+    # first "a" (IoU 0.4) matches; second "a" (IoU 0.5) finds its best match taken: FP; "c": FP
+    assert (counts.true_positives, counts.false_positives, counts.false_negatives) == (1, 2, 1)
+    precision, recall = 1 / 3, 1 / 2
+    assert counts.f1 == pytest.approx(2 * precision * recall / (precision + recall))  # 0.4
+
+
+def test_levels_sum_counts_over_hands_and_average_edit():
+    truth = {"left": [S("a", 0, 10)], "right": [S("b", 0, 10), S("c", 10, 20)]}
+    predicted = {"left": [S("a", 0, 10)], "right": [S("b", 0, 10)]}
+    scores = score_level("action", predicted, truth)
+    assert scores.edit == pytest.approx((100 + 50) / 2)
+    # TP 2, FP 0, FN 1 -> P 1, R 2/3, F1 0.8
+    assert scores.f1[50] == pytest.approx(0.8)
+    assert scores.per_hand["right"]["truth"] == 2
+
+
+def test_bundled_example_meets_the_action_level_targets(compiled):
+    from demo2prog.evaluation import evaluate
+
+    action, primitive = evaluate(compiled)
+    assert action.edit >= 98 and action.f1[50] >= 0.90
+    assert primitive.truth > action.truth
