@@ -19,13 +19,16 @@ test:
 # Regenerate the bundled recordings (deterministic: same seed, same bytes).
 examples:
 	$(BIN)/demo2prog synth control-cabinet -o $(EXAMPLE)/demo.mcap --seed 1
+	$(BIN)/demo2prog synth kitchen -o examples/kitchen/demo.mcap --seed 1
 
 # Rewrite the golden files from the current compiler. Review `git diff golden/` before committing.
+GOLDEN_EXAMPLES = control_cabinet kitchen
+
 goldens:
-	$(BIN)/demo2prog check $(EXAMPLE)/demo.mcap --cell $(EXAMPLE)/cell.yaml --golden golden/control_cabinet --update
+	for e in $(GOLDEN_EXAMPLES); do $(BIN)/demo2prog check examples/$$e/demo.mcap --cell examples/$$e/cell.yaml --golden golden/$$e --update || exit 1; done
 
 check-goldens:
-	$(BIN)/demo2prog check $(EXAMPLE)/demo.mcap --cell $(EXAMPLE)/cell.yaml --golden golden/control_cabinet
+	for e in $(GOLDEN_EXAMPLES); do $(BIN)/demo2prog check examples/$$e/demo.mcap --cell examples/$$e/cell.yaml --golden golden/$$e || exit 1; done
 
 benchmarks:
 	$(BIN)/python benchmarks/run.py

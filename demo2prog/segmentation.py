@@ -238,9 +238,11 @@ def _support(
     geometry: dict[str, ObjectGeometry],
     options: SegmentationOptions,
 ) -> str | None:
-    """The object the placed object stands on: under its centre, top just below its bottom."""
+    """Where the object was put: the smallest object whose box holds its centre (a mug,
+    a basin), else the object under its centre whose top is just below its bottom."""
     own = _geometry(geometry, object_id).size
     bottom = pose.p[2] - (own[2] / 2 if own else 0.0)
+    containers: list[tuple[float, str]] = []
     best, best_top = None, -np.inf
     for track in objects:
         size = _geometry(geometry, track.id).size
@@ -248,11 +250,15 @@ def _support(
             continue
         other = track.pose_at(t_ns)
         local = quat_to_matrix(other.q).T @ (pose.p - other.p)
-        inside = abs(local[0]) <= size[0] / 2 and abs(local[1]) <= size[1] / 2
-        top = other.p[2] + size[2] / 2
+        half = np.asarray(size) / 2
+        if np.all(np.abs(local) <= half):
+            containers.append((float(np.prod(size)), track.id))
+            continue
+        inside = abs(local[0]) <= half[0] and abs(local[1]) <= half[1]
+        top = other.p[2] + half[2]
         if inside and bottom - options.support_gap <= top <= pose.p[2] and top > best_top:
             best, best_top = track.id, top
-    return best
+    return min(containers)[1] if containers else best
 
 
 def _tool_targets(

@@ -11,6 +11,8 @@ EXAMPLE = ROOT / "examples" / "control_cabinet"
 DEMO = EXAMPLE / "demo.mcap"
 CELL = EXAMPLE / "cell.yaml"
 GOLDEN = ROOT / "golden" / "control_cabinet"
+# Every bundled example that has golden files: (name, scenario, seed).
+EXAMPLES = [("control_cabinet", "control-cabinet", 1), ("kitchen", "kitchen", 1)]
 
 
 @pytest.fixture(scope="session")

@@ -154,7 +154,7 @@ def test_bad_cell_reports_line_and_column(tmp_path):
 def test_unknown_target_and_unknown_scenario(tmp_path):
     done = run("compile", str(DEMO), "--cell", str(CELL), "-o", str(tmp_path / "o"), "--target", "kuka")
     assert done.returncode == 2 and "unknown target 'kuka'" in done.stderr
-    done = run("synth", "kitchen", "-o", str(tmp_path / "k.mcap"))
+    done = run("synth", "bakery", "-o", str(tmp_path / "k.mcap"))
     assert done.returncode == 2 and "unknown scenario" in done.stderr
 
 

@@ -1,7 +1,10 @@
 """Seeded demonstration generator: `demo2prog synth SCENARIO -o FILE --seed N`."""
 
 from demo2prog.synth.generator import Demonstration, NoiseModel, generate
-from demo2prog.synth.scenarios import SCENARIOS, Scenario
+from demo2prog.synth.kitchen import kitchen
+from demo2prog.synth.scenarios import Scenario, control_cabinet
 from demo2prog.synth.writer import write_demonstration
+
+SCENARIOS = {"control-cabinet": control_cabinet, "kitchen": kitchen}
 
 __all__ = ["SCENARIOS", "Scenario", "Demonstration", "NoiseModel", "generate", "write_demonstration"]

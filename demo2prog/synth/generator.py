@@ -124,9 +124,10 @@ class _Planner:
 
     def _step(self, index: int, step: Step) -> None:
         obj = self.scenario.object(step.obj)
-        shape = self._jittered(obj.grasp_shape)
+        grasp_shape = step.grasp_shape or obj.grasp_shape
+        shape = self._jittered(grasp_shape)
         object_pose = self.poses[obj.id]
-        grasp_wrist = self._grasp_wrist(obj, object_pose, handmodel.GRASP_SHAPES[obj.grasp_shape])
+        grasp_wrist = self._grasp_wrist(obj, object_pose, handmodel.GRASP_SHAPES[grasp_shape])
         wrist_to_object = object_pose.relative_to(grasp_wrist)
         label = dict(action=step.label, action_index=index)
 
@@ -139,6 +140,9 @@ class _Planner:
             self._use_tool(obj, step.tool_target, wrist_to_object, shape, label)
         place_wrist = step.place.compose(wrist_to_object.inverse())
         self._move_held(_raised(place_wrist), shape, label)
+        if step.scrub is not None:
+            self._add(0.5, _raised(place_wrist, 0.01), shape, shape, "Hold", **label)
+            self._add(2.0, _raised(place_wrist, 0.01), shape, shape, "Hold", scrub=np.array(step.scrub), scrub_frequency=1.0, **label)
         self._add(0.55, place_wrist, shape, shape, "Hold", **label)
         self._add(0.35, place_wrist, shape, self.open_shape, "Release", **label)
         self.poses[obj.id] = step.place

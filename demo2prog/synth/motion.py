@@ -26,6 +26,8 @@ class Phase:
     twist_point: np.ndarray | None = None  # ... through this point
     twist_amplitude: float = 0.0  # rad
     twist_frequency: float = 0.0  # Hz
+    scrub: np.ndarray | None = None  # back-and-forth translation: direction times amplitude (m)
+    scrub_frequency: float = 0.0  # Hz
     holding: str | None = None  # object carried during the phase
     action: str | None = None  # ground-truth action label this phase belongs to
     action_index: int | None = None
@@ -77,15 +79,22 @@ def render_path(start: Pose, phases: list[Phase], fps: float) -> HandPath:
         angles[rows] = phase.shape_from + blend[:, None] * (phase.shape_to - phase.shape_from)
         if phase.twist_amplitude:
             _apply_twist(phase, t[rows] - boundaries[i], position, orientation, rows)
+        if phase.scrub is not None:
+            local_t = t[rows] - boundaries[i]
+            wave = _envelope(local_t, phase.duration) * np.sin(2 * np.pi * phase.scrub_frequency * local_t)
+            position[rows] += wave[:, None] * np.asarray(phase.scrub)[None]
         previous = phase.wrist
     return HandPath(t, position, orientation, angles, phase_index, phases)
 
 
+def _envelope(local_t: np.ndarray, duration: float) -> np.ndarray:
+    """A smooth envelope so an oscillation starts and ends at rest."""
+    return np.sin(np.pi * np.clip(local_t / duration, 0, 1)) ** 2
+
+
 def _apply_twist(phase: Phase, local_t: np.ndarray, position: np.ndarray, orientation: np.ndarray, rows: np.ndarray) -> None:
     """Oscillate the wrist about an axis through a point (a screwdriver turning a screw)."""
-    # A smooth envelope so the twist starts and ends at rest.
-    envelope = np.sin(np.pi * np.clip(local_t / phase.duration, 0, 1)) ** 2
-    angle = phase.twist_amplitude * envelope * np.sin(2 * np.pi * phase.twist_frequency * local_t)
+    angle = phase.twist_amplitude * _envelope(local_t, phase.duration) * np.sin(2 * np.pi * phase.twist_frequency * local_t)
     axis = phase.twist_axis / np.linalg.norm(phase.twist_axis)
     rotations = np.concatenate([axis[None] * np.sin(angle / 2)[:, None], np.cos(angle / 2)[:, None]], axis=1)
     offsets = position[rows] - phase.twist_point

@@ -38,6 +38,8 @@ class Step:
     label: str  # ground-truth action class
     tool_target: str | None = None  # for tools: the object worked on (a screw)
     rest_after: bool = False  # return the hand to its rest pose afterwards
+    grasp_shape: str | None = None  # how the operator holds the object this time (default: the object's)
+    scrub: tuple[float, float, float] | None = None  # scrub over the place object first (direction x amplitude, m)
 
 
 @dataclass
@@ -157,5 +159,3 @@ def control_cabinet() -> Scenario:
         left_rest=_pose(0.30, 0.52, 0.06, -20.0),
     )
 
-
-SCENARIOS = {"control-cabinet": control_cabinet}
