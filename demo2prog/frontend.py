@@ -21,10 +21,13 @@ from mcap.stream_reader import CRCValidationError, StreamReader
 
 from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose
-from demo2prog.ir.recording import GripperEvent, HandTrack, JointTrack, Label, ObjectTrack, Recording
+from demo2prog.ir.recording import CameraStream, GripperEvent, HandTrack, JointTrack, Label, ObjectTrack, Recording
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 LANDMARKS = 21
+# sensor_msgs/Image encodings: colour ones become (H, W, 3) RGB, depth ones (H, W) metres.
+COLOR_ENCODINGS = {"rgb8": (3, [0, 1, 2]), "bgr8": (3, [2, 1, 0]), "rgba8": (4, [0, 1, 2]), "bgra8": (4, [2, 1, 0]), "mono8": (1, [0, 0, 0])}
+DEPTH_ENCODINGS = {"16UC1": (np.uint16, 0.001), "mono16": (np.uint16, 0.001), "32FC1": (np.float32, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,9 @@ class TopicMap:
     joint_states: str = "/joint_states"
     gripper: str = "/demo/gripper"
     labels: str = "/demo/labels"
+    color: str = "/camera/color/image_raw"
+    depth: str = "/camera/depth/image_raw"
+    camera_info: str = "/camera/color/camera_info"
 
     @classmethod
     def from_options(cls, options: list[str] | tuple[str, ...]) -> "TopicMap":
@@ -76,6 +82,9 @@ class _Collected:
     joints: list[tuple[int, list[str], list[float]]] = field(default_factory=list)
     gripper: list[GripperEvent] = field(default_factory=list)
     labels: list[Label] = field(default_factory=list)
+    color: list[tuple[int, str, np.ndarray]] = field(default_factory=list)  # (t_ns, frame_id, RGB)
+    depth: list[tuple[int, str, np.ndarray]] = field(default_factory=list)  # (t_ns, frame_id, metres)
+    camera_info: dict[str, Any] | None = None
     counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     first_ns: int | None = None
     last_ns: int | None = None
@@ -97,6 +106,27 @@ def read_recording(path: str, topics: TopicMap | None = None, object_classes: di
     return _assemble(path, topics, collected, object_classes or {})
 
 
+def read_camera_stream(path: str, topics: TopicMap | None = None) -> tuple[CameraStream, int]:
+    """Only the images of `path` (a calibration recording needs no hands or objects), and
+    the time of the recording's first message (ns), from which diagnostics count."""
+    topics = topics or TopicMap()
+    file = Path(path)
+    if not file.is_file():
+        raise DemoError(path, "no such file")
+    with file.open("rb") as stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise DemoError(path, "not an MCAP file (it does not start with the MCAP magic bytes)")
+        stream.seek(0)
+        collected = _Reader(path, topics).read(stream)
+    if collected.first_ns is None:
+        raise DemoError(path, "the recording contains no messages")
+    cameras = _cameras(path, topics, collected)
+    if not cameras:
+        present = ", ".join(sorted(collected.counts)) or "none"
+        raise DemoError(path, f"required channel missing: {topics.color} (colour images); topics present: {present}")
+    return cameras[0], collected.first_ns
+
+
 class _Reader:
     def __init__(self, path: str, topics: TopicMap):
         self.path = path
@@ -114,6 +144,9 @@ class _Reader:
             topics.joint_states: self._joints,
             topics.gripper: self._gripper,
             topics.labels: self._label,
+            topics.color: self._color,
+            topics.depth: self._depth,
+            topics.camera_info: self._camera_info,
         }
 
     def read(self, stream) -> _Collected:
@@ -309,6 +342,74 @@ class _Reader:
             raise _Bad(f"label 'level' must be 'action' or 'primitive', got {level!r}")
         self.collected.labels.append(Label(start, end, label, str(body.get("hand", "right")), level))
 
+    def _color(self, body: Any, log_time: int) -> None:
+        t_ns, frame, encoding, pixels = _image(body, log_time)
+        if encoding not in COLOR_ENCODINGS:
+            raise _Bad(f"colour image encoding '{encoding}' is not supported (use {', '.join(COLOR_ENCODINGS)})")
+        channels, order = COLOR_ENCODINGS[encoding]
+        rgb = np.ascontiguousarray(_pixels(pixels, np.uint8, channels)[..., order])
+        self.collected.color.append((t_ns, frame, rgb))
+
+    def _depth(self, body: Any, log_time: int) -> None:
+        t_ns, frame, encoding, pixels = _image(body, log_time)
+        if encoding not in DEPTH_ENCODINGS:
+            raise _Bad(f"depth image encoding '{encoding}' is not supported (use 16UC1 in mm or 32FC1 in m)")
+        dtype, scale = DEPTH_ENCODINGS[encoding]
+        raw = _pixels(pixels, dtype, 1)[..., 0]
+        metres = raw.astype(np.float32) * np.float32(scale)
+        metres[~np.isfinite(metres) | (metres <= 0)] = np.nan  # 0 / NaN / inf: no reading
+        self.collected.depth.append((t_ns, frame, metres))
+
+    def _camera_info(self, body: Any, log_time: int) -> None:
+        header = _field(body, "header")
+        k = _numbers(list(_field(body, "k")), (9,), "k").reshape(3, 3)
+        if not (k[0, 0] > 0 and k[1, 1] > 0 and k[2, 2] == 1.0):
+            raise _Bad("camera info 'k' is not a camera matrix (fx, fy > 0, k[8] = 1)")
+        d = list(_field(body, "d"))
+        info = {
+            "frame_id": str(_field(header, "frame_id")).lstrip("/"),
+            "width": int(_field(body, "width")),
+            "height": int(_field(body, "height")),
+            "k": k,
+            "model": str(_field(body, "distortion_model")) or "plumb_bob",
+            "d": _numbers(d, (len(d),), "d") if d else np.zeros(0),
+        }
+        known = self.collected.camera_info
+        if known is None:
+            self.collected.camera_info = info
+        elif (known["width"], known["height"], known["model"]) != (info["width"], info["height"], info["model"]) or not (
+            np.allclose(known["k"], info["k"]) and known["d"].shape == info["d"].shape and np.allclose(known["d"], info["d"])
+        ):
+            raise _Bad("camera info changes during the recording (one camera model per recording)")
+
+
+def _image(body: Any, log_time: int) -> tuple[int, str, str, tuple]:
+    """Check a sensor_msgs/Image: (stamp, frame, encoding, (data, height, width, step, big endian))."""
+    header = _field(body, "header")
+    stamp = _field(header, "stamp")
+    t_ns = int(_field(stamp, "sec")) * 1_000_000_000 + int(_field(stamp, "nanosec")) or log_time
+    height, width, step = int(_field(body, "height")), int(_field(body, "width")), int(_field(body, "step"))
+    data = _field(body, "data")
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise _Bad("image 'data' must be a byte array (a CDR sensor_msgs/msg/Image)")
+    if height <= 0 or width <= 0:
+        raise _Bad(f"image size {width}x{height} is empty")
+    if len(data) != height * step:
+        raise _Bad(f"image data has {len(data)} bytes, expected height {height} x step {step} = {height * step}")
+    frame = str(_field(header, "frame_id")).lstrip("/")
+    return t_ns, frame, str(_field(body, "encoding")), (data, height, width, step, bool(_field(body, "is_bigendian")))
+
+
+def _pixels(image: tuple, dtype: Any, channels: int) -> np.ndarray:
+    """The (H, W, channels) pixel array of an image, rows padded to `step` bytes allowed."""
+    data, height, width, step, big_endian = image
+    dtype = np.dtype(dtype).newbyteorder(">" if big_endian else "<")
+    row = width * channels * dtype.itemsize
+    if step < row:
+        raise _Bad(f"image step {step} is shorter than a row of {width} pixels ({row} bytes)")
+    rows = np.frombuffer(data, dtype=np.uint8).reshape(height, step)[:, :row]
+    return rows.copy().view(dtype).reshape(height, width, channels)
+
 
 def _numbers(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     try:
@@ -384,7 +485,8 @@ def _assemble(path: str, topics: TopicMap, collected: _Collected, object_classes
             f"required channel missing: {topics.hands} (hand demonstration) or {topics.joint_states} "
             f"(kinesthetic teaching); topics present: {present}",
         )
-    if hands and not objects:
+    cameras = _cameras(path, topics, collected, static)
+    if hands and not objects and not cameras:
         raise DemoError(
             path,
             f"required channel missing: {topics.objects} (or object frames on {topics.tf} that the cell names); "
@@ -392,6 +494,8 @@ def _assemble(path: str, topics: TopicMap, collected: _Collected, object_classes
         )
     handled = {getattr(topics, f.name) for f in fields(TopicMap)}
     notes = [f"ignored channel {topic} ({count} messages)" for topic, count in sorted(collected.counts.items()) if topic not in handled]
+    if collected.depth and not cameras:
+        notes.append(f"ignored {len(collected.depth)} depth images on {topics.depth}: there are no colour images on {topics.color}")
     return Recording(
         source=Path(path).name,
         world_frame=world,
@@ -404,7 +508,58 @@ def _assemble(path: str, topics: TopicMap, collected: _Collected, object_classes
         gripper=sorted(collected.gripper, key=lambda g: g.t_ns),
         labels=sorted(collected.labels, key=lambda l: (l.start_ns, l.level, l.label)),
         notes=notes,
+        cameras=cameras,
     )
+
+
+def _cameras(path: str, topics: TopicMap, collected: _Collected, static: dict[str, Pose] | None = None) -> list[CameraStream]:
+    """The camera stream of the recording, if it has colour images: the frames in time
+    order, the camera model from CameraInfo, depth frames that match the colour frames,
+    and the camera's pose in the world frame if the transforms give one."""
+    if not collected.color:
+        return []
+    start = collected.first_ns or 0
+    color = sorted(collected.color, key=lambda c: c[0])
+    height, width = color[0][2].shape[:2]
+    info = collected.camera_info
+    frame = (info["frame_id"] if info and info["frame_id"] else "") or color[0][1]
+    for t_ns, _, rgb in color:
+        if rgb.shape[:2] != (height, width):
+            where = Location(topic=topics.color, time_s=(t_ns - start) / 1e9)
+            raise DemoError(path, f"colour image size changes from {width}x{height} to {rgb.shape[1]}x{rgb.shape[0]}", where)
+    if info is not None and (info["width"], info["height"]) != (width, height):
+        raise DemoError(
+            path,
+            f"camera info is for {info['width']}x{info['height']} images, the colour images are {width}x{height}",
+            Location(topic=topics.camera_info),
+        )
+    depth = sorted(collected.depth, key=lambda d: d[0])
+    for t_ns, _, metres in depth:
+        if metres.shape != (height, width):
+            where = Location(topic=topics.depth, time_s=(t_ns - start) / 1e9)
+            raise DemoError(
+                path,
+                f"depth image is {metres.shape[1]}x{metres.shape[0]}, the colour images {width}x{height} "
+                "(depth must be registered to the colour camera)",
+                where,
+            )
+    return [
+        CameraStream(
+            topic=topics.color,
+            frame_id=frame,
+            width=int(width),
+            height=int(height),
+            intrinsics=None if info is None else info["k"],
+            distortion_model="plumb_bob" if info is None else info["model"],
+            distortion=np.zeros(5) if info is None else info["d"],
+            color_t_ns=np.array([c[0] for c in color], dtype=np.int64),
+            depth_topic=topics.depth if depth else "",
+            depth_t_ns=np.array([d[0] for d in depth], dtype=np.int64),
+            color=[c[2] for c in color],
+            depth=[d[2] for d in depth],
+            world_pose=(static or {}).get(frame),
+        )
+    ]
 
 
 def _static_frames(transforms: list[_Transform], world: str) -> dict[str, Pose]:

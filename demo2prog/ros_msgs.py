@@ -31,7 +31,26 @@ JOINT_STATE = _bundle(
     ("builtin_interfaces/Time", _TIME),
 )
 
-DEFINITIONS = {"tf2_msgs/msg/TFMessage": TF_MESSAGE, "sensor_msgs/msg/JointState": JOINT_STATE}
+IMAGE = _bundle(
+    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n",
+    ("std_msgs/Header", _HEADER),
+    ("builtin_interfaces/Time", _TIME),
+)
+
+CAMERA_INFO = _bundle(
+    "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\n"
+    "float64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n",
+    ("std_msgs/Header", _HEADER),
+    ("builtin_interfaces/Time", _TIME),
+    ("sensor_msgs/RegionOfInterest", "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"),
+)
+
+DEFINITIONS = {
+    "tf2_msgs/msg/TFMessage": TF_MESSAGE,
+    "sensor_msgs/msg/JointState": JOINT_STATE,
+    "sensor_msgs/msg/Image": IMAGE,
+    "sensor_msgs/msg/CameraInfo": CAMERA_INFO,
+}
 
 
 def stamp(t_ns: int) -> dict:

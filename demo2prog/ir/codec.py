@@ -4,6 +4,9 @@ Each stage's IR is a tree of frozen-ish dataclasses, numpy arrays, lists, dicts 
 scalars. `to_jsonable` turns it into plain JSON types with a fixed float precision so
 that the same IR always serialises to the same bytes; `from_jsonable` rebuilds it from
 the type hints. Polymorphic lists (program instructions) carry an ``op`` tag.
+
+A field declared with ``metadata={"ir": "skip"}`` (image pixels) is not serialised;
+when the IR is read back it takes its default.
 """
 
 from __future__ import annotations
@@ -47,7 +50,8 @@ def to_jsonable(value: Any) -> Any:
         if op:
             out["op"] = op
         for field in dataclasses.fields(value):
-            out[field.name] = to_jsonable(getattr(value, field.name))
+            if field.metadata.get("ir") != "skip":
+                out[field.name] = to_jsonable(getattr(value, field.name))
         return out
     if isinstance(value, np.ndarray):
         if value.dtype.kind == "f":

@@ -86,6 +86,44 @@ class Label:
 
 
 @dataclass
+class CameraStream:
+    """Colour images of one camera, with depth images registered to them if recorded.
+
+    The pixels stay in memory (`color`, `depth`); the JSON IR carries only the camera
+    model and the stamps (fields marked ``{"ir": "skip"}`` are left out by the codec).
+    """
+
+    topic: str  # the colour topic
+    frame_id: str  # optical frame of the camera (x right, y down, z forward)
+    width: int
+    height: int
+    intrinsics: np.ndarray | None  # (3, 3) camera matrix K from CameraInfo; None without CameraInfo
+    distortion_model: str  # "plumb_bob" (k1, k2, p1, p2, k3) or "rational_polynomial" (8 coefficients)
+    distortion: np.ndarray  # (n,) coefficients in OpenCV order
+    color_t_ns: np.ndarray  # (N,) int64 capture stamps of the colour frames
+    world_pose: Pose | None = None  # the optical frame in the world frame, from /tf_static, if given
+    depth_topic: str = ""
+    depth_t_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # (M,) int64
+    color: list[np.ndarray] = field(default_factory=list, metadata={"ir": "skip"})  # (H, W, 3) uint8 RGB each
+    depth: list[np.ndarray] = field(default_factory=list, metadata={"ir": "skip"})  # (H, W) float32 m, NaN: no reading
+
+    def __post_init__(self) -> None:
+        self.color_t_ns = np.asarray(self.color_t_ns, dtype=np.int64).reshape(-1)
+        self.depth_t_ns = np.asarray(self.depth_t_ns, dtype=np.int64).reshape(-1)
+        self.distortion = np.asarray(self.distortion, dtype=np.float64).reshape(-1)
+        if self.intrinsics is not None:
+            self.intrinsics = np.asarray(self.intrinsics, dtype=np.float64).reshape(3, 3)
+
+    def depth_for(self, index: int, tolerance_ns: int) -> np.ndarray | None:
+        """The depth image nearest in time to colour frame `index`, if within tolerance."""
+        if len(self.depth_t_ns) == 0:
+            return None
+        t_ns = self.color_t_ns[index]
+        nearest = int(np.argmin(np.abs(self.depth_t_ns - t_ns)))
+        return self.depth[nearest] if abs(int(self.depth_t_ns[nearest]) - int(t_ns)) <= tolerance_ns else None
+
+
+@dataclass
 class Recording:
     source: str  # the file name as given by the user, never an absolute path
     world_frame: str
@@ -98,6 +136,7 @@ class Recording:
     gripper: list[GripperEvent] = field(default_factory=list)
     labels: list[Label] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    cameras: list[CameraStream] = field(default_factory=list)  # images, for marker localisation
 
     def seconds(self, t_ns: int) -> float:
         """Time since the recording started, as used in every diagnostic and source map."""

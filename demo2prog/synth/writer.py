@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -128,14 +129,41 @@ def _tf(t_ns: int, parent: str, child: str, pose: Pose) -> dict[str, Any]:
     }
 
 
-def write_demonstration(demo: Demonstration, path: str | os.PathLike, object_channel: str = "objects") -> None:
-    """Write `demo` to `path` atomically; object poses go to /demo/objects or to /tf."""
+def write_demonstration(
+    demo: Demonstration, path: str | os.PathLike, object_channel: str = "objects", images: RenderedImages | None = None
+) -> None:
+    """Write `demo` to `path` atomically; object poses go to /demo/objects or to /tf.
+
+    With `images` (rendered frames of the demonstration) the recording also carries the
+    colour and depth images, the camera info and the camera's pose on /tf_static, and
+    the poses of objects with markers are left out: they are to be found in the images.
+    """
+    _atomic(path, lambda stream: _write(demo, stream, object_channel, images))
+
+
+def write_board_recording(images: RenderedImages, path: str | os.PathLike, task: str = "ChArUco board calibration views") -> None:
+    """A calibration recording: colour images and camera info only (no camera pose)."""
+
+    def write(stream: BinaryIO) -> None:
+        writer = RecordingWriter(stream)
+        writer.json_channel("/demo/info", "demo2prog/Info")
+        start = images.frames[0].t_ns
+        messages = [(start, 0, "/demo/info", {"format": RECORDING_FORMAT, "world_frame": "world", "task": task})]
+        messages += _image_messages(writer, images, depth=False)
+        for t_ns, _, topic, message in sorted(messages, key=lambda m: (m[0], m[1])):
+            writer.write(topic, t_ns, message)
+        writer.finish()
+
+    _atomic(path, write)
+
+
+def _atomic(path: str | os.PathLike, write) -> None:
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
     try:
         with os.fdopen(handle, "wb") as stream:
-            _write(demo, stream, object_channel)
+            write(stream)
         os.chmod(temporary, 0o666 & ~current_umask())
         os.replace(temporary, target)
     except BaseException:
@@ -143,7 +171,15 @@ def write_demonstration(demo: Demonstration, path: str | os.PathLike, object_cha
         raise
 
 
-def _write(demo: Demonstration, stream: BinaryIO, object_channel: str) -> None:
+@dataclass
+class RenderedImages:
+    """Frames rendered by `synth.render` and the camera that took them."""
+
+    camera: Any  # render.CameraSpec
+    frames: list  # render.Frame
+
+
+def _write(demo: Demonstration, stream: BinaryIO, object_channel: str, images: RenderedImages | None = None) -> None:
     writer = RecordingWriter(stream)
     writer.json_channel("/demo/info", "demo2prog/Info")
     writer.json_channel("/demo/hands", "demo2prog/Hands")
@@ -159,9 +195,15 @@ def _write(demo: Demonstration, stream: BinaryIO, object_channel: str) -> None:
     info = {"format": RECORDING_FORMAT, "world_frame": "world", "task": demo.scenario.task}
     messages.append((start, 0, "/demo/info", info))
     camera = Pose((0.45, 0.0, 1.1), (1.0, 0.0, 0.0, 0.0))  # overhead, looking down
-    messages.append((start, 1, "/tf_static", {"transforms": [_tf(start, "world", "camera_color_optical_frame", camera)]}))
+    camera_frame = "camera_color_optical_frame"
+    if images is not None:
+        camera, camera_frame = images.camera.pose, images.camera.frame_id
+    messages.append((start, 1, "/tf_static", {"transforms": [_tf(start, "world", camera_frame, camera)]}))
     messages += [(t, 3, "/demo/hands", m) for t, m in _hand_messages(demo)]
-    messages += _object_messages(demo, object_channel)
+    marked = {o.id for o in demo.scenario.objects if o.marker is not None} if images is not None else set()
+    messages += _object_messages(demo, object_channel, skip=marked)
+    if images is not None:
+        messages += _image_messages(writer, images, depth=True)
     for label in demo.labels:
         body = {"start_ns": label.start_ns, "end_ns": label.end_ns, "label": label.label, "hand": label.hand, "level": label.level}
         messages.append((label.end_ns, 4, "/demo/labels", body))
@@ -186,11 +228,12 @@ def _hand_messages(demo: Demonstration) -> list[tuple[int, dict[str, Any]]]:
     return out
 
 
-def _object_messages(demo: Demonstration, object_channel: str) -> list[tuple[int, int, str, Any]]:
+def _object_messages(demo: Demonstration, object_channel: str, skip: set[str] = frozenset()) -> list[tuple[int, int, str, Any]]:
     classes = {o.id: o.owl_class for o in demo.scenario.objects}
     by_time: dict[int, list] = {}
     for event in demo.object_events:
-        by_time.setdefault(event.t_ns, []).append(event)
+        if event.object_id not in skip:
+            by_time.setdefault(event.t_ns, []).append(event)
     out = []
     for t_ns, events in sorted(by_time.items()):
         if object_channel == "tf":
@@ -200,3 +243,42 @@ def _object_messages(demo: Demonstration, object_channel: str) -> list[tuple[int
             objects = [{"id": e.object_id, "class": classes[e.object_id], **_pose_json(e.pose)} for e in events]
             out.append((t_ns, 2, "/demo/objects", {"stamp_ns": t_ns, "frame_id": "world", "objects": objects}))
     return out
+
+
+COLOR_TOPIC, DEPTH_TOPIC, INFO_TOPIC = "/camera/color/image_raw", "/camera/depth/image_raw", "/camera/color/camera_info"
+
+
+def _image_messages(writer: RecordingWriter, images: RenderedImages, depth: bool) -> list[tuple[int, int, str, Any]]:
+    """Camera info and an rgb8 image per frame, and a 16UC1 depth image (mm, 0: no
+    reading) registered to it; the channels are registered on `writer`."""
+    import numpy as np
+
+    camera = images.camera
+    writer.ros2_channel(INFO_TOPIC, "sensor_msgs/msg/CameraInfo")
+    writer.ros2_channel(COLOR_TOPIC, "sensor_msgs/msg/Image")
+    if depth:
+        writer.ros2_channel(DEPTH_TOPIC, "sensor_msgs/msg/Image")
+    k = [float(v) for v in camera.intrinsics().reshape(-1)]
+    out = []
+    for frame in images.frames:
+        header = {"stamp": ros_msgs.stamp(frame.t_ns), "frame_id": camera.frame_id}
+        info = {
+            "header": header, "height": camera.height, "width": camera.width, "distortion_model": "plumb_bob",
+            "d": [0.0] * 5, "k": k, "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            "p": [k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0], "binning_x": 0, "binning_y": 0,
+            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+        }
+        out.append((frame.t_ns, 5, INFO_TOPIC, info))
+        out.append((frame.t_ns, 6, COLOR_TOPIC, _image(header, "rgb8", np.ascontiguousarray(frame.rgb, dtype=np.uint8))))
+        if depth:
+            millimetres = np.where(np.isfinite(frame.depth), np.round(frame.depth * 1000.0), 0.0)
+            out.append((frame.t_ns, 7, DEPTH_TOPIC, _image(header, "16UC1", np.clip(millimetres, 0, 65535).astype("<u2"))))
+    return out
+
+
+def _image(header: dict[str, Any], encoding: str, pixels) -> dict[str, Any]:
+    height, width = pixels.shape[:2]
+    return {
+        "header": header, "height": height, "width": width, "encoding": encoding, "is_bigendian": 0,
+        "step": pixels.strides[0], "data": pixels.tobytes(),
+    }

@@ -1,0 +1,316 @@
+"""Camera calibration from a recorded ChArUco board: `demo2prog calibrate` (docs/calibration.md).
+
+The camera stays fixed. The operator moves a ChArUco board through its view (tilted,
+near and far, into the corners of the image); every frame in which the board is found
+is a view for Zhang's method (`cv2.calibrateCamera`), which gives the intrinsics and
+the lens distortion. For the camera's pose in the world, the board then lies still at
+a known pose (the board file's `world_pose`) in the reference frames, by default the
+frames at the end of the recording in which the board no longer moves: one PnP over
+all their corners gives the board in the camera, and so the camera in the world.
+
+Files: the board description (`demo2prog/board@1`, read here) and the calibration
+(`demo2prog/camera@1`, written here and named by a cell's `cameras:` section).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from demo2prog.cell import ARUCO_DICTIONARIES, read_yaml
+from demo2prog.diagnostics import CheckFailed, DemoError, Location
+from demo2prog.ir.geometry import Pose
+from demo2prog.ir.recording import CameraStream
+
+CAMERA_FORMAT = "demo2prog/camera@1"
+BOARD_FORMAT = "demo2prog/board@1"
+DISTORTION_LENGTHS = {"plumb_bob": (5,), "rational_polynomial": (8,)}  # OpenCV's models
+MIN_CORNERS = 6  # ChArUco corners a view needs
+MIN_VIEWS = 4
+STILL_MM = 1.0  # the board counts as still while its pose stays within 1 mm ...
+STILL_DEG = 0.2  # ... and 0.2 degrees of the last view's
+
+
+@dataclass
+class CameraCalibration:
+    """A camera model and the camera's pose: what `calibrate` writes, a cell names."""
+
+    frame_id: str  # the images' optical frame (x right, y down, z forward)
+    world_frame: str
+    width: int
+    height: int
+    intrinsics: np.ndarray  # (3, 3) camera matrix K, px
+    distortion_model: str
+    distortion: np.ndarray  # OpenCV order (k1, k2, p1, p2, k3 for plumb_bob)
+    pose: Pose  # the optical frame in the world frame
+    rms_px: float  # RMS reprojection error of the intrinsics
+    path: str = ""  # the file it was read from
+
+
+@dataclass
+class BoardSpec:
+    """A ChArUco board and where it lies in the world in the reference frames.
+
+    Board frame: origin at the outer corner of the board that is bottom left in the
+    board image OpenCV generates, x along the bottom edge, y up along the left edge,
+    z out of the printed face (a board lying face up with rpy 0 has z up).
+    """
+
+    path: str
+    dictionary: str
+    squares: tuple[int, int]  # along x, along y
+    square_length: float  # m
+    marker_length: float  # m
+    world_frame: str
+    world_pose: Pose  # the board frame in the world frame, during the reference frames
+    reference: tuple[float, float] | None  # [start, end] s since the recording's first message; None: still frames at the end
+
+    @property
+    def height(self) -> float:
+        return self.squares[1] * self.square_length
+
+    def opencv_board(self):
+        import cv2
+
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        return cv2.aruco.CharucoBoard(self.squares, self.square_length, self.marker_length, dictionary)
+
+    def opencv_frame(self) -> np.ndarray:
+        """(4, 4) OpenCV's board frame (origin top left, y down, z into the board) in this one."""
+        m = np.diag([1.0, -1.0, -1.0, 1.0])
+        m[1, 3] = self.height
+        return m
+
+
+@dataclass
+class CalibrationResult:
+    calibration: CameraCalibration
+    frames: int  # colour frames in the recording
+    views: int  # frames with the board, used for the intrinsics
+    reference_views: int
+    reference_rms_px: float
+    reference_span_s: tuple[float, float]
+
+
+# ------------------------------------------------------------------------ files
+
+
+def load_board(path: str) -> BoardSpec:
+    reader, root = read_yaml(path, "board description")
+    fmt = reader.value(root, "format", str, BOARD_FORMAT)
+    if fmt != BOARD_FORMAT:
+        raise reader.fail(reader.mark(root, "format"), f"unsupported board format '{fmt}', expected '{BOARD_FORMAT}'")
+    kind = reader.value(root, "type", str, "charuco")
+    if kind != "charuco":
+        raise reader.fail(reader.mark(root, "type"), f"board type '{kind}' is not supported (charuco)")
+    dictionary = reader.value(root, "dictionary", str)
+    if dictionary not in ARUCO_DICTIONARIES:
+        raise reader.fail(reader.mark(root, "dictionary"), f"unknown ArUco dictionary '{dictionary}'")
+    squares = reader.vector(root, "squares", 2)
+    if any(v != int(v) or v < 2 for v in squares):
+        raise reader.fail(reader.mark(root, "squares"), "'squares' must be two whole numbers >= 2 (along x, along y)")
+    square = reader.positive(root, "square_length")
+    marker = reader.positive(root, "marker_length")
+    if not 0 < marker < square:
+        raise reader.fail(reader.mark(root, "marker_length"), "'marker_length' must be positive and smaller than 'square_length'")
+    markers_needed = int(squares[0]) * int(squares[1]) // 2
+    if markers_needed > ARUCO_DICTIONARIES[dictionary]:
+        raise reader.fail(reader.mark(root, "dictionary"), f"a {int(squares[0])}x{int(squares[1])} board needs {markers_needed} markers; {dictionary} has {ARUCO_DICTIONARIES[dictionary]}")
+    reference = None
+    if "reference" in root and root["reference"] != "last":
+        node = reader.mapping(root, "reference")
+        start, end = reader.value(node, "start_s", float), reader.value(node, "end_s", float)
+        if not 0 <= start <= end:
+            raise reader.fail(node, "'reference' needs 0 <= start_s <= end_s (seconds since the recording's first message)")
+        reference = (start, end)
+    return BoardSpec(
+        path=path,
+        dictionary=dictionary,
+        squares=(int(squares[0]), int(squares[1])),
+        square_length=square,
+        marker_length=marker,
+        world_frame=reader.value(root, "world_frame", str, "world"),
+        world_pose=reader.pose(root, "world_pose"),
+        reference=reference,
+    )
+
+
+def load_camera_calibration(path: str) -> CameraCalibration:
+    reader, root = read_yaml(path, "camera calibration")
+    fmt = reader.value(root, "format", str, CAMERA_FORMAT)
+    if fmt != CAMERA_FORMAT:
+        raise reader.fail(reader.mark(root, "format"), f"unsupported camera calibration format '{fmt}', expected '{CAMERA_FORMAT}'")
+    size = reader.vector(root, "image_size", 2)
+    if any(v != int(v) or v <= 0 for v in size):
+        raise reader.fail(reader.mark(root, "image_size"), "'image_size' must be [width, height] in pixels")
+    rows = root.get("camera_matrix")
+    matrix = np.array(rows, dtype=object) if isinstance(rows, list) else None
+    ok = matrix is not None and matrix.shape == (3, 3) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in matrix.ravel())
+    if not ok:
+        raise reader.fail(reader.mark(root, "camera_matrix"), "'camera_matrix' must be 3 rows of 3 numbers")
+    intrinsics = matrix.astype(np.float64)
+    if not (intrinsics[0, 0] > 0 and intrinsics[1, 1] > 0 and np.allclose(intrinsics[2], [0, 0, 1])):
+        raise reader.fail(reader.mark(root, "camera_matrix"), "'camera_matrix' is not a camera matrix (fx, fy > 0, last row 0 0 1)")
+    model = reader.value(root, "distortion_model", str, "plumb_bob")
+    if model not in DISTORTION_LENGTHS:
+        raise reader.fail(reader.mark(root, "distortion_model"), f"distortion model '{model}' is not supported ({', '.join(DISTORTION_LENGTHS)})")
+    distortion = reader.vector(root, "distortion", None, ())
+    if distortion and len(distortion) not in DISTORTION_LENGTHS[model]:
+        raise reader.fail(reader.mark(root, "distortion"), f"'{model}' distortion has {DISTORTION_LENGTHS[model][0]} coefficients")
+    return CameraCalibration(
+        frame_id=reader.value(root, "frame_id", str, ""),
+        world_frame=reader.value(root, "world_frame", str, "world"),
+        width=int(size[0]),
+        height=int(size[1]),
+        intrinsics=intrinsics,
+        distortion_model=model,
+        distortion=np.array(distortion or [0.0] * DISTORTION_LENGTHS[model][0]),
+        pose=reader.pose(root, "pose"),
+        rms_px=reader.positive(root, "rms_px", 0.0),
+        path=path,
+    )
+
+
+def camera_yaml(result: CalibrationResult, source: str, board: str) -> str:
+    """The calibration file's text: fixed precision, fixed order, no dates (deterministic)."""
+    c = result.calibration
+    pose = c.pose.rounded(9)
+    k = c.intrinsics
+
+    def number(value: float, decimals: int) -> str:
+        text = f"{value:.{decimals}f}"
+        return "0.0" if float(text) == 0 else text
+
+    def row(values, decimals: int) -> str:
+        return "[" + ", ".join(number(v, decimals) for v in values) + "]"
+
+    return "\n".join([
+        "# Camera calibration written by `demo2prog calibrate` (docs/calibration.md).",
+        f"# From {source} with the board {board}: {result.views} views of {result.frames} frames,",
+        (
+            f"# camera pose from {result.reference_views} reference views "
+            f"({result.reference_span_s[0]:.3f}-{result.reference_span_s[1]:.3f} s, RMS {result.reference_rms_px:.3f} px)."
+        ),
+        f"format: {CAMERA_FORMAT}",
+        f"frame_id: {c.frame_id}",
+        f"world_frame: {c.world_frame}",
+        f"image_size: [{c.width}, {c.height}]          # width, height (px)",
+        "camera_matrix:                      # K (px): fx 0 cx / 0 fy cy / 0 0 1, pixel centres at integers",
+        *(f"  - {row(k[i], 6)}" for i in range(3)),
+        f"distortion_model: {c.distortion_model}",
+        f"distortion: {row(c.distortion, 9)}   # k1, k2, p1, p2, k3",
+        "pose:                               # the optical frame (x right, y down, z forward) in the world frame",
+        f"  position: {row(pose.position, 6)}",
+        f"  orientation: {row(pose.orientation, 9)}",
+        f"rms_px: {number(c.rms_px, 4)}                       # RMS reprojection error of the intrinsics",
+        "",
+    ])
+
+
+# ------------------------------------------------------------------ calibration
+
+
+def calibrate(stream: CameraStream, start_ns: int, board: BoardSpec, source: str, max_rms: float = 1.0) -> CalibrationResult:
+    """Intrinsics from every view of the board, the camera pose from the reference views.
+
+    Raises DemoError (exit 2) when the board is not seen often enough and CheckFailed
+    (exit 1) when a reprojection error is above `max_rms`.
+    """
+    import cv2
+
+    cv_board = board.opencv_board()
+    detector = cv2.aruco.CharucoDetector(cv_board)
+    views: list[tuple[int, np.ndarray, np.ndarray]] = []  # (frame, board points (n, 3), image points (n, 2))
+    for index, rgb in enumerate(stream.color):
+        corners, ids, _, _ = detector.detectBoard(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        if ids is None or len(ids) < MIN_CORNERS or cv_board.checkCharucoCornersCollinear(ids):
+            continue
+        points, pixels = cv_board.matchImagePoints(corners, ids)
+        views.append((index, points.reshape(-1, 3).astype(np.float32), pixels.reshape(-1, 2).astype(np.float32)))
+    frames = len(stream.color)
+    what = f"ChArUco board ({board.squares[0]}x{board.squares[1]} squares, {board.dictionary})"
+    where = Location(topic=stream.topic)
+    if not views:
+        raise DemoError(source, f"no {what} is found in any of the {frames} colour images", where)
+    if len(views) < MIN_VIEWS:
+        raise DemoError(source, f"the {what} is found in only {len(views)} of {frames} colour images; calibration needs at least {MIN_VIEWS} views", where)
+
+    rms, intrinsics, distortion, rotations, translations = cv2.calibrateCamera(
+        [v[1] for v in views], [v[2] for v in views], (stream.width, stream.height), None, None, flags=cv2.CALIB_FIX_K3
+    )
+    if rms > max_rms:
+        raise CheckFailed(source, f"RMS reprojection error {rms:.3f} px is above the limit {max_rms} px (--max-rms); record more and sharper views of the board", where)
+
+    reference = _reference_views(views, rotations, translations, stream, start_ns, board, source)
+    points = np.concatenate([views[i][1] for i in reference])
+    pixels = np.concatenate([views[i][2] for i in reference])
+    ok, rotation, translation = cv2.solvePnP(points, pixels, intrinsics, distortion, rvec=rotations[reference[-1]].copy(), tvec=translations[reference[-1]].copy(), useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    projected, _ = cv2.projectPoints(points, rotation, translation, intrinsics, distortion)
+    reference_rms = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - pixels) ** 2, axis=1))))
+    if not ok or reference_rms > max_rms:
+        raise CheckFailed(source, f"the board pose in the reference views reprojects with {reference_rms:.3f} px RMS, above {max_rms} px", where)
+    camera_board = np.eye(4)  # OpenCV's board frame in the camera frame
+    camera_board[:3, :3], camera_board[:3, 3] = cv2.Rodrigues(rotation)[0], translation.reshape(3)
+    world_camera = board.world_pose.matrix() @ board.opencv_frame() @ np.linalg.inv(camera_board)
+    stamps = [(int(stream.color_t_ns[views[i][0]]) - start_ns) / 1e9 for i in reference]
+    calibration = CameraCalibration(
+        frame_id=stream.frame_id,
+        world_frame=board.world_frame,
+        width=stream.width,
+        height=stream.height,
+        intrinsics=intrinsics,
+        distortion_model="plumb_bob",
+        distortion=distortion.reshape(-1)[:5],
+        pose=Pose.from_matrix(world_camera),
+        rms_px=float(rms),
+    )
+    return CalibrationResult(calibration, frames, len(views), len(reference), reference_rms, (min(stamps), max(stamps)))
+
+
+def _reference_views(views, rotations, translations, stream: CameraStream, start_ns: int, board: BoardSpec, source: str) -> list[int]:
+    """Indices into `views` of the frames with the board at its world pose."""
+    import cv2
+
+    seconds = [(int(stream.color_t_ns[v[0]]) - start_ns) / 1e9 for v in views]
+    if board.reference is not None:
+        first, last = board.reference
+        chosen = [i for i, t in enumerate(seconds) if first <= t <= last]
+        if not chosen:
+            raise DemoError(source, f"the board is not found in any colour image between {first:.3f} s and {last:.3f} s (the reference of {Path(board.path).name})", Location(topic=stream.topic))
+        return chosen
+    # The still views at the end: consecutive frames whose board pose matches the last one.
+    last_rotation = cv2.Rodrigues(rotations[-1])[0]
+    chosen = [len(views) - 1]
+    for i in range(len(views) - 2, -1, -1):
+        if views[i][0] != views[chosen[-1]][0] - 1:
+            break  # a frame without the board in between
+        moved = np.linalg.norm(translations[i] - translations[-1]) * 1000
+        turned = np.degrees(np.arccos(np.clip((np.trace(cv2.Rodrigues(rotations[i])[0].T @ last_rotation) - 1) / 2, -1, 1)))
+        if moved > STILL_MM or turned > STILL_DEG:
+            break
+        chosen.append(i)
+    return sorted(chosen)
+
+
+def write_text_atomic(path: str, text: str) -> None:
+    """Write a file whole or not at all (a temporary sibling, then a rename)."""
+    import os
+    import tempfile
+
+    from demo2prog.diagnostics import current_umask
+
+    target = Path(path)
+    if target.is_dir():
+        raise DemoError(path, "output path is a directory")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
+            stream.write(text)
+        os.chmod(temporary, 0o666 & ~current_umask())
+        os.replace(temporary, target)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
