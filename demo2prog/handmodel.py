@@ -47,6 +47,7 @@ class GraspShape:
     fingers: tuple[tuple[float, float, float, float], ...]
     thumb: tuple[float, float, float, float]  # abduction, opposition, mcp, ip
     contacts: tuple[int, ...]  # landmarks around the held part; their centroid is the grasp point
+    prehensile: bool = True  # False for shapes that hold nothing (open hand, pointing)
 
     def angles(self) -> np.ndarray:
         """(20,) radians: 16 finger angles then 4 thumb angles."""
@@ -57,7 +58,13 @@ def load_grasp_shapes(path: Path = SHAPES_FILE) -> dict[str, GraspShape]:
     """The grasp types of the model, from the data file (NoGrasp first)."""
     raw = yaml.safe_load(path.read_text(encoding="utf-8"))
     shapes = {
-        name: GraspShape(name, tuple(tuple(f) for f in entry["fingers"]), tuple(entry["thumb"]), tuple(entry["contacts"]))
+        name: GraspShape(
+            name,
+            tuple(tuple(f) for f in entry["fingers"]),
+            tuple(entry["thumb"]),
+            tuple(entry["contacts"]),
+            bool(entry.get("prehensile", True)),
+        )
         for name, entry in raw.items()
     }
     if next(iter(shapes)) != NO_GRASP:

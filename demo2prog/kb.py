@@ -157,12 +157,15 @@ class KnowledgeBase:
         with self.run:
             for action in segments.actions:
                 individual = act.CompositeAction(self._fresh_name("action", action.id))
-                individual.hasPickObject = [self._objects[action.pick_object]]
+                if action.pick_object is not None:
+                    individual.hasPickObject = [self._objects[action.pick_object]]
                 if action.place_object is not None:
                     individual.hasPlaceObject = [self._objects[action.place_object]]
                 individual.actsOn = [self._objects[o] for o in action.acts_on]
                 if action.grasp_type in self._individuals:
                     individual.hasGraspType = [self.individual(action.grasp_type, "grasp type")]
+                if action.motion is not None:
+                    individual.hasMotion = [self.individual(action.motion, "motion")]
                 individual.hand = action.hand
                 individual.startTime = round((action.start_ns - segments.start_ns) / 1e9, 3)
                 individual.endTime = round((action.end_ns - segments.start_ns) / 1e9, 3)

@@ -14,7 +14,7 @@ import numpy as np
 
 from demo2prog.cell import Cell
 from demo2prog.diagnostics import DemoError, Location
-from demo2prog.ir.program import MoveJ, MoveL, Program, Programs
+from demo2prog.ir.program import MoveC, MoveJ, MoveL, Program, Programs
 
 
 class Pass(Protocol):
@@ -42,7 +42,7 @@ class CheckCellLimits:
             robot = self.cell.robot(program.robot)
             low, high = np.array(robot.limits.workspace_min), np.array(robot.limits.workspace_max)
             for instruction in program.instructions:
-                if not isinstance(instruction, (MoveJ, MoveL)):
+                if not isinstance(instruction, (MoveJ, MoveL, MoveC)):
                     continue
                 where = Location(detail=instruction.source.describe())
                 if instruction.tcp_speed > robot.limits.max_tcp_speed + 1e-12:
@@ -52,19 +52,26 @@ class CheckCellLimits:
                         f"{instruction.tcp_speed} m/s is above the cell's max_tcp_speed {robot.limits.max_tcp_speed} m/s",
                         where,
                     )
-                position = target_in_world(program, instruction.target).p
-                below, above = position < low - 1e-9, position > high + 1e-9
-                if below.any() or above.any():
-                    axis = int(np.flatnonzero(below | above)[0])
-                    bound = f"< min {low[axis]:g}" if below[axis] else f"> max {high[axis]:g}"
-                    raise DemoError(
-                        self.demo,
-                        f"target {instruction.target} of robot '{robot.id}' at "
-                        f"({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}) m is outside its workspace "
-                        f"({'xyz'[axis]} = {position[axis]:.3f} {bound})",
-                        where,
-                    )
+                for name in _targets_of(instruction):
+                    self._check_workspace(program, robot, name, low, high, where)
         return programs
+
+    def _check_workspace(self, program: Program, robot, name: str, low: np.ndarray, high: np.ndarray, where: Location) -> None:
+        position = target_in_world(program, name).p
+        below, above = position < low - 1e-9, position > high + 1e-9
+        if below.any() or above.any():
+            axis = int(np.flatnonzero(below | above)[0])
+            bound = f"< min {low[axis]:g}" if below[axis] else f"> max {high[axis]:g}"
+            raise DemoError(
+                self.demo,
+                f"target {name} of robot '{robot.id}' at ({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}) m "
+                f"is outside its workspace ({'xyz'[axis]} = {position[axis]:.3f} {bound})",
+                where,
+            )
+
+
+def _targets_of(instruction) -> list[str]:
+    return [instruction.via, instruction.target] if isinstance(instruction, MoveC) else [instruction.target]
 
 
 def run_passes(programs: Programs, passes: list[Pass]) -> Programs:

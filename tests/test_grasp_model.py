@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from demo2prog import handmodel
-from demo2prog.perception.grasp_model import WINDOW, frame_slots, normalise, shipped_classifier
+from demo2prog.perception.grasp_model import WINDOW, normalise, shipped_classifier
+from demo2prog.sequence_model import frame_slots
 from demo2prog.perception.grasp_training import DataSpec, TrainSpec, generate_windows, train
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from demo2prog import handmodel
 from demo2prog.perception.grasp import default_classifier, majority_filter
@@ -80,10 +81,11 @@ def test_interaction_hysteresis_and_lock_while_holding():
     x = np.array([0.06, 0.02, 0.045, 0.07, 0.045, 0.26, 0.28, 0.3])  # fingertip x
     tips = np.stack([x, np.zeros(n), np.zeros(n)], axis=1)[:, None]
     idle = np.zeros(n, bool)
-    got = interacted_objects(tips, t, [a, b], {}, idle, enter=0.03, leave=0.05)
+    got, distance = interacted_objects(tips, t, [a, b], {}, idle, enter=0.03, leave=0.05)
     # a: in at 2 cm, kept at 4.5 cm (between the thresholds), out at 7 cm, not back at 4.5 cm;
     # b (a point: no size given): not yet at 4 cm, in from 2 cm
     assert got.tolist() == [-1, 0, 0, -1, -1, -1, 1, 1]
+    assert distance[1] == pytest.approx(0.02) and np.isinf(distance[0])
     holding = np.array([False, True, True, True, True, True, True, False])
-    locked = interacted_objects(tips, t, [a, b], {}, holding, enter=0.03, leave=0.05)
+    locked, _ = interacted_objects(tips, t, [a, b], {}, holding, enter=0.03, leave=0.05)
     assert locked.tolist() == [-1, 0, 0, 0, 0, 0, 0, 1]

@@ -64,7 +64,7 @@ def test_pick_and_place_parameters_from_object_tracks():
     part = ObjectTrack("p1", "Part", t, position, np.tile([0, 0, 0, 1.0], (n, 1)))
     table_a = ObjectTrack("a", "Fixture", t[:1], [[0.0, 0.0, 0.0]], [[0, 0, 0, 1]])
     table_b = ObjectTrack("b", "Fixture", t[:1], [[0.5, 0.0, 0.0]], [[0, 0, 0, 1]])
-    features = Features("x", 0, int(t[-1]), ["NoGrasp", "Tripod"], ["p1", "a", "b"], [hand], [part, table_a, table_b])
+    features = Features("x", 0, int(t[-1]), ["NoGrasp", "Tripod"], [False, True], ["p1", "a", "b"], [hand], [part, table_a, table_b])
     geometry = {"p1": ObjectGeometry((0.02, 0.02, 0.02), None), "a": ObjectGeometry((0.2, 0.2, 0.08), None), "b": ObjectGeometry((0.2, 0.2, 0.08), None)}
     result = segment(features, geometry)
     (action,) = result.actions

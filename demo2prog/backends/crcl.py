@@ -39,6 +39,8 @@ import re
 from decimal import Decimal
 from xml.sax.saxutils import escape, quoteattr
 
+import numpy as np
+
 from demo2prog.backends.base import EmitContext, number
 from demo2prog.backends.mangle import Mangler, quote_comment
 from demo2prog.ir.geometry import Pose
@@ -49,6 +51,7 @@ from demo2prog.ir.program import (
     HandOver,
     Instruction,
     MoveAbsJ,
+    MoveC,
     MoveJ,
     MoveL,
     Program,
@@ -124,6 +127,31 @@ def program_json(context: EmitContext, program: Program) -> dict:
     }
 
 
+ARC_STEPS = 8
+
+
+def arc_points(start: np.ndarray, via: np.ndarray, end: np.ndarray, steps: int) -> list[np.ndarray]:
+    """`steps` points from just after `start` to `end` on the circle through the three."""
+    a, b = via - start, end - start
+    normal = np.cross(a, b)
+    if np.linalg.norm(normal) < 1e-12:
+        return [start + (end - start) * k / steps for k in range(1, steps + 1)]
+    # Centre: start + alpha a + beta b, equidistant from the three points.
+    gram = np.array([[a @ a, a @ b], [a @ b, b @ b]])
+    alpha, beta = np.linalg.solve(gram, 0.5 * np.array([a @ a, b @ b]))
+    centre = start + alpha * a + beta * b
+    u = (start - centre) / np.linalg.norm(start - centre)
+    w = np.cross(normal / np.linalg.norm(normal), u)
+    radius = np.linalg.norm(start - centre)
+
+    def angle(p: np.ndarray) -> float:
+        d = p - centre
+        return float(np.arctan2(d @ w, d @ u)) % (2 * np.pi)
+
+    total = angle(end) if angle(via) <= angle(end) else angle(end) - 2 * np.pi
+    return [centre + radius * (np.cos(t) * u + np.sin(t) * w) for t in total * np.arange(1, steps + 1) / steps]
+
+
 def _numbered(command: dict, command_id: int) -> dict:
     """Insert CommandID where CRCLCommandType has it: after xsi:type and Name."""
     head = {k: command[k] for k in ("xsi:type", "Name") if k in command}
@@ -140,6 +168,15 @@ class _Translator:
         wobjs = {w.name: w.pose for w in program.wobjs}
         self.base_poses = {t.name: wobjs[t.wobj].compose(t.pose) for t in program.targets}
         self.speed: float | None = None
+        self.position: np.ndarray | None = None  # where the TCP is, when a Cartesian move put it there
+
+    def _arc(self, i: MoveC) -> dict:
+        """CRCL has no circular move: straight steps through points of the arc."""
+        via, end = self.base_poses[i.via], self.base_poses[i.target]
+        points = [via.p, end.p] if self.position is None else arc_points(self.position, via.p, end.p, ARC_STEPS)
+        self.position = end.p
+        waypoints = [pose_type(Pose(tuple(p), end.orientation)) for p in points]
+        return {"xsi:type": "MoveThroughToType", "MoveStraight": True, "Waypoint": waypoints, "NumPositions": len(waypoints)}
 
     def __call__(self, i: Instruction) -> list[dict]:
         name = _source_map(i)
@@ -149,9 +186,12 @@ class _Translator:
         if isinstance(i, MoveAbsJ):
             return [self._actuate_joints(i)]
         if isinstance(i, (MoveJ, MoveL)):
+            self.position = self.base_poses[i.target].p
             return self._speed(i.tcp_speed) + [
                 {"xsi:type": "MoveToType", "MoveStraight": isinstance(i, MoveL), "EndPosition": pose_type(self.base_poses[i.target])}
             ]
+        if isinstance(i, MoveC):
+            return self._speed(i.tcp_speed) + [self._arc(i)]
         if isinstance(i, GripperOpen):
             return [{"xsi:type": "SetEndEffectorType", "Setting": 1}]
         if isinstance(i, GripperClose):

@@ -109,7 +109,7 @@ def _parameter_type(context: EmitContext, task: Task, name: str) -> str:
 def _action(schema: _Schema, n) -> dict:
     types = dict(schema.parameter_types)
     skill = n(schema.skill)
-    if schema.pattern == "ToolAtTarget":
+    if "target" in types:  # the task works on an object: it applies its skill to it
         parameters = [("?r", "robot"), ("?t", n(types.get("target", ROOT_TYPE)))]
         precondition = [f"(offers ?r {skill})"]
         effect = [f"(applied {skill} ?t)"]

@@ -18,6 +18,7 @@ from demo2prog.ir.program import (
     GripperOpen,
     HandOver,
     MoveAbsJ,
+    MoveC,
     MoveJ,
     MoveL,
     Program,
@@ -153,6 +154,8 @@ class RapidBackend:
         if isinstance(i, (MoveJ, MoveL)):
             verb = "MoveJ" if isinstance(i, MoveJ) else "MoveL"
             return [f"{verb} {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+        if isinstance(i, MoveC):
+            return [f"MoveC {names(i.via)}, {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GripperClose):
             return [do(f"{i.device}_open", False), do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]
         if isinstance(i, GripperOpen):

@@ -38,6 +38,7 @@ from demo2prog.ir.program import (
     HandOver,
     Instruction,
     MoveAbsJ,
+    MoveC,
     MoveJ,
     MoveL,
     Program,
@@ -102,7 +103,7 @@ def blend_radii(program: Program) -> dict[int, float]:
     for k, i in enumerate(instructions):
         if isinstance(i, (MoveJ, MoveL)):
             radii[k] = _blend_radius(k, previous, instructions, positions)
-        if isinstance(i, (MoveAbsJ, MoveJ, MoveL)):
+        if isinstance(i, (MoveAbsJ, MoveJ, MoveL, MoveC)):
             previous = k
     return radii
 
@@ -187,6 +188,11 @@ class _Writer:
             return [f"movej({_vector(i.joints)}, a={number(JOINT_ACCEL, 3)}, v={number(i.joint_speed, 3)})"]
         if isinstance(i, (MoveJ, MoveL)):
             return self._tool(i.tool) + [self._move(i, self.radii[k])]
+        if isinstance(i, MoveC):
+            via = f"pose_trans({self.wobj_of[i.via]}, {self.names(i.via)})"
+            to = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"
+            # mode=0: the tool keeps the orientation of the target (the knob spins in the fingers)
+            return self._tool(i.tool) + [f"movec({via}, {to}, a={number(LINEAR_ACCEL, 3)}, v={number(i.tcp_speed, 3)}, r=0, mode=0)"]
         if isinstance(i, GripperClose):
             return [self._out(f"{i.device}_open", False), self._out(f"{i.device}_close", True), f"sleep({number(i.settle, 3)})"]
         if isinstance(i, GripperOpen):

@@ -4,6 +4,8 @@
 #          (abduction positive towards the thumb)
 # thumb:   [abduction in the palm plane, opposition out of it, MCP flexion, IP flexion]
 # contacts: landmarks around the held part; their centroid is the grasp point.
+# prehensile: false for hand shapes that hold nothing (the open hand, pointing); the
+#          hand-action state machine only starts a grasp on a prehensile shape.
 #
 # The set of grasp classes is this file: add an entry (and an individual of the same
 # name in ontology/grasp.owl), then retrain with `demo2prog train grasp`.
@@ -11,6 +13,12 @@ NoGrasp:
   fingers: [[5, 5, 3, 8], [5, 5, 3, 0], [5, 5, 3, -8], [5, 5, 3, -15]]
   thumb: [50, 10, 5, 5]
   contacts: [4, 8]
+  prehensile: false
+Point:
+  fingers: [[5, 5, 3, 0], [75, 95, 60, 0], [80, 95, 60, -3], [80, 90, 55, -6]]
+  thumb: [12, 40, 35, 30]
+  contacts: [8]
+  prehensile: false
 SmallDiameter:
   fingers: [[55, 85, 45, 2], [60, 90, 50, 0], [65, 90, 50, -3], [70, 85, 45, -6]]
   thumb: [0, 39, 8, -6]

@@ -46,6 +46,7 @@ class Target:
     name: str
     wobj: str  # WorkObject name
     pose: Pose  # TCP pose relative to the work object
+    joints: tuple[float, ...] | None = None  # the arm's joints there, when known (taught points)
 
 
 @dataclass
@@ -72,6 +73,19 @@ class MoveJ:
 @dataclass
 class MoveL:
     OP: ClassVar[str] = "MoveL"
+    target: str
+    tool: str
+    tcp_speed: float
+    zone: float
+    source: SourceRef
+
+
+@dataclass
+class MoveC:
+    """Circular move through `via` to `target` (both relative to the same work object)."""
+
+    OP: ClassVar[str] = "MoveC"
+    via: str
     target: str
     tool: str
     tcp_speed: float
@@ -142,8 +156,8 @@ class AwaitTurn:
     source: SourceRef
 
 
-Instruction = Union[MoveAbsJ, MoveJ, MoveL, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn]
-for _cls in (MoveAbsJ, MoveJ, MoveL, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn):
+Instruction = Union[MoveAbsJ, MoveJ, MoveL, MoveC, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn]
+for _cls in (MoveAbsJ, MoveJ, MoveL, MoveC, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn):
     tagged(_cls)
 
 

@@ -18,6 +18,7 @@ from demo2prog.ir.features import Features, HandFeatures
 from demo2prog.ir.recording import HandTrack, ObjectTrack, Recording
 from demo2prog.perception.filters import derivative, hampel, moving_average
 from demo2prog.perception.grasp import default_classifier
+from demo2prog.perception.grasp_model import normalise
 from demo2prog.perception.interaction import interacted_objects
 
 PALM_POINTS = [0, 5, 9, 13, 17]
@@ -49,12 +50,14 @@ def perceive(recording: Recording, object_sizes: dict[str, tuple[float, float, f
     options = options or PerceptionOptions()
     classifier = grasp_classifier(options.grasp_classifier)
     objects = recording.objects
-    hands = [_hand_features(h, objects, object_sizes, options, classifier) for h in recording.hands]
+    prehensile = np.array([_prehensile(c) for c in classifier.classes])
+    hands = [_hand_features(h, objects, object_sizes, options, classifier, prehensile) for h in recording.hands]
     return Features(
         source=recording.source,
         start_ns=recording.start_ns,
         end_ns=recording.end_ns,
         grasp_classes=list(classifier.classes),
+        prehensile=prehensile.tolist(),
         object_ids=[o.id for o in objects],
         hands=hands,
         objects=objects,
@@ -68,6 +71,7 @@ def _hand_features(
     sizes: dict[str, tuple[float, float, float]],
     options: PerceptionOptions,
     classifier,
+    prehensile: np.ndarray,
 ) -> HandFeatures:
     keep = track.score >= options.confidence_threshold
     t_ns = track.t_ns[keep]
@@ -77,6 +81,9 @@ def _hand_features(
     velocity = derivative(smoothed, t_ns)
     tips = landmarks[:, [handmodel.THUMB_TIP, handmodel.INDEX_TIP]]
     grasp = classifier.predict_track(track.t_ns, track.landmarks, keep, track.side)[keep]
+    interacted, distance = interacted_objects(
+        tips, t_ns, objects, sizes, prehensile[grasp], options.interaction_distance, options.release_distance
+    )
     return HandFeatures(
         side=track.side,
         t_ns=t_ns,
@@ -85,12 +92,17 @@ def _hand_features(
         speed=np.linalg.norm(velocity, axis=1),
         grasp_point=tips.mean(axis=1),
         grasp=grasp,
-        nearest_object=interacted_objects(
-            tips, t_ns, objects, sizes, grasp != 0, options.interaction_distance, options.release_distance
-        ),
+        nearest_object=interacted,
+        object_distance=distance,
         frames_total=int(len(track.t_ns)),
         frames_dropped=int((~keep).sum()),
+        skeleton=normalise(landmarks, track.side).astype(np.float32),
     )
+
+
+def _prehensile(grasp_class: str) -> bool:
+    shape = handmodel.GRASP_SHAPES.get(grasp_class)
+    return True if shape is None else shape.prehensile
 
 
 def _palm_quaternions(landmarks: np.ndarray, side: str) -> np.ndarray:

@@ -20,7 +20,8 @@ import numpy as np
 
 from demo2prog import handmodel
 from demo2prog.ir.geometry import quat_to_matrix
-from demo2prog.perception.grasp_model import DEFAULT_WEIGHTS, FEATURES, WINDOW, build_network, frame_features
+from demo2prog.perception.grasp_model import DEFAULT_WEIGHTS, FEATURES, WINDOW, frame_features
+from demo2prog.sequence_model import Tagger, Training, build_network, deterministic, fit
 
 
 @dataclass(frozen=True)
@@ -153,53 +154,31 @@ class TrainSpec:
 
 def train(spec: TrainSpec, out: Path = DEFAULT_WEIGHTS, on_epoch: Callable[[int, float, float], None] | None = None) -> dict:
     """Train, evaluate on held-out data, write the weights and the model card; return the card."""
-    import torch
-
-    torch.manual_seed(spec.seed)
-    torch.set_num_threads(spec.threads)
-    torch.use_deterministic_algorithms(True)
+    training_plan = Training(spec.seed, spec.epochs, spec.batch, spec.learning_rate, spec.threads)
+    deterministic(training_plan)
     classes = list(spec.classes)
     data = DataSpec(spec.train_windows, spec.seed)
     training = generate_windows(data, classes)
     validation = generate_windows(DataSpec(spec.validation_windows, spec.seed + 1), classes)
     held_out = generate_windows(DataSpec(spec.test_windows, spec.seed + 2), classes)
 
-    network = build_network(len(classes), spec.hidden, spec.layers)
-    optimiser = torch.optim.Adam(network.parameters(), lr=spec.learning_rate)
-    steps = spec.epochs * int(np.ceil(spec.train_windows / spec.batch))
-    schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, max_lr=spec.learning_rate, total_steps=steps)
-    loss_function = torch.nn.CrossEntropyLoss()
-    x_all = torch.from_numpy(training.features)
-    y_all = torch.from_numpy(training.labels)
-    generator = torch.Generator().manual_seed(spec.seed)
-    for epoch in range(spec.epochs):
-        network.train()
-        order = torch.randperm(len(x_all), generator=generator)
-        total = 0.0
-        for start in range(0, len(order), spec.batch):
-            rows = order[start : start + spec.batch]
-            logits = network(x_all[rows])
-            loss = loss_function(logits.reshape(-1, len(classes)), y_all[rows].reshape(-1))
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            schedule.step()
-            total += float(loss.detach()) * len(rows)
-        accuracy = _evaluate(network, validation, classes)["valid_frames"]
-        if on_epoch is not None:
-            on_epoch(epoch, total / len(order), accuracy)
+    network = build_network(FEATURES, len(classes), spec.hidden, spec.layers)
 
-    network.eval()
+    def report(epoch: int, loss: float) -> None:
+        if on_epoch is not None:
+            on_epoch(epoch, loss, _evaluate(network, validation, classes)["valid_frames"])
+
+    fit(network, training.features, training.labels, training_plan, report)
     results = _evaluate(network, held_out, classes)
     config = {
         "format": "demo2prog/grasp-lstm@1",
         "classes": classes,
+        "inputs": FEATURES,
         "hidden": spec.hidden,
         "layers": spec.layers,
         "window": WINDOW,
-        "features": FEATURES,
     }
-    _save(network, config, out)
+    Tagger(network, config).save(out)
     card = {
         "model": config,
         "training": {**asdict(spec), "classes": classes, "data": asdict(data)},
@@ -237,14 +216,6 @@ def _evaluate(network, windows: Windows, classes: list[str]) -> dict:
         "large_hands": rate(np.broadcast_to(large[:, None], valid.shape)),
         "confusion": confusion.tolist(),
     }
-
-
-def _save(network, config: dict, out: Path) -> None:
-    import torch
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().clone() for k, v in network.state_dict().items()}
-    torch.save({"config": config, "state_dict": state}, out)
 
 
 def write_card(card: dict, weights: Path) -> None:

@@ -48,22 +48,24 @@ def interacted_objects(
     holding: np.ndarray,
     enter: float,
     leave: float,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """The object each frame's hand interacts with, with hysteresis.
 
     An object becomes interacted when a fingertip comes within `enter` of its box and
     stays so until the fingertips are further than `leave`; of several, the nearest wins.
     While the hand holds a grasp, the object it closed on stays its object, however near
     other objects come (a held part passing over a tray is still the held part).
+    Returns the object index per frame and the fingertips' distance to its box.
     """
     surface, score = _distances(points, t_ns, objects, sizes)
     n = len(t_ns)
     if surface.shape[1] == 0 or n == 0:
-        return np.full(n, NO_OBJECT, dtype=np.int64)
+        return np.full(n, NO_OBJECT, dtype=np.int64), np.full(n, np.inf)
     engaged = _hysteresis(surface, enter, leave)  # (N, M)
     best = np.argmin(np.where(engaged, score, np.inf), axis=1)
-    current = np.where(engaged.any(axis=1), best, NO_OBJECT).astype(np.int64)
-    return _lock_while_holding(current, holding)
+    current = _lock_while_holding(np.where(engaged.any(axis=1), best, NO_OBJECT).astype(np.int64), holding)
+    distance = np.where(current >= 0, surface[np.arange(n), np.maximum(current, 0)], np.inf)
+    return current, distance
 
 
 def _distances(points, t_ns, objects, sizes) -> tuple[np.ndarray, np.ndarray]:

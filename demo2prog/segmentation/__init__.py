@@ -52,13 +52,21 @@ class SegmentationOptions:
     rest_window: float = 0.5  # s of tracked poses averaged for the pose a part was picked at
 
 
-def segment(features: Features, geometry: dict[str, ObjectGeometry], options: SegmentationOptions | None = None) -> Segments:
+def segment(
+    features: Features,
+    geometry: dict[str, ObjectGeometry],
+    options: SegmentationOptions | None = None,
+    segmenter=None,
+    object_kinds: dict[str, str] | None = None,
+) -> Segments:
+    """FSM grasp episodes and, with a learned `segmenter`, the motions it finds (merged)."""
     options = options or SegmentationOptions()
     result = Segments(source=features.source, start_ns=features.start_ns, velocity_threshold=options.velocity_threshold)
     for hand in sorted(features.hands, key=lambda h: h.side):
-        states = hand_states(hand, options)
+        states = hand_states(hand, options, features.holding(hand))
         primitives = _primitives(hand, states, features)
         episodes = _episodes(states)
+        hand_actions: list[CompositeAction] = []
         for first, last in episodes:
             duration = (hand.t_ns[last] - hand.t_ns[first]) / 1e9
             if duration < options.min_episode:
@@ -72,15 +80,91 @@ def segment(features: Features, geometry: dict[str, ObjectGeometry], options: Se
                     f"{hand.side} hand: grasp at t={(hand.t_ns[first] - features.start_ns) / 1e9:.2f}s with no object near the fingers"
                 )
                 continue
-            result.actions.append(action)
+            hand_actions.append(action)
+        if segmenter is not None:
+            intervals = segmenter.intervals(hand, features, object_kinds or {})
+            hand_actions = merge_motions(hand_actions, intervals, hand, features, options)
+        result.actions += hand_actions
         result.primitives += primitives
     _number(result)
     return result
 
 
-def hand_states(hand: HandFeatures, options: SegmentationOptions) -> np.ndarray:
-    """(N,) state index per frame."""
-    holding = hand.grasp != 0
+def merge_motions(actions: list[CompositeAction], intervals, hand: HandFeatures, features: Features, options: SegmentationOptions) -> list[CompositeAction]:
+    """Fold the learned segmenter's motion intervals into the grasp episodes.
+
+    A MoveGrasped interval gives its motion to the grasp episode it overlaps (the stage
+    slid along its rail was grasped and put down). A Flip, Push or Turn interval becomes
+    an action of its own, acting on the object near the fingers, and replaces grasp
+    episodes it overlaps (grasping a crank knob is not picking the crank up).
+    """
+    out = list(actions)
+    for interval in intervals:
+        start, end = int(hand.t_ns[interval.first]), int(hand.t_ns[interval.last])
+        overlapping = [a for a in out if _overlap(a.start_ns, a.end_ns, start, end) >= 0.5]
+        if interval.motion == "MoveGrasped" and overlapping:
+            for action in overlapping:
+                action.motion = interval.motion
+            continue
+        manipulation = _manipulation(interval, hand, features, options)
+        if manipulation is None:
+            continue
+        out = [a for a in out if a not in overlapping] + [manipulation]
+    return sorted(out, key=lambda a: a.start_ns)
+
+
+def _overlap(a0: int, a1: int, b0: int, b1: int) -> float:
+    """Intersection over the shorter of the two spans."""
+    shorter = max(min(a1 - a0, b1 - b0), 1)
+    return max(0, min(a1, b1) - max(a0, b0)) / shorter
+
+
+def _manipulation(interval, hand: HandFeatures, features: Features, options: SegmentationOptions) -> CompositeAction | None:
+    first, last = interval.first, interval.last
+    near = hand.nearest_object[first : last + 1]
+    near = near[near != NO_OBJECT]
+    if len(near) == 0:
+        return None
+    target = features.object_ids[int(np.bincount(near).argmax())]
+    track = features.object(target)
+    start, end = int(hand.t_ns[first]), int(hand.t_ns[last])
+    grasp = features.grasp_classes[int(np.bincount(hand.grasp[first : last + 1]).argmax())]
+    after = track.pose_at(end + int(options.settle_time * 1e9))
+    return CompositeAction(
+        id="",
+        hand=hand.side,
+        start_ns=start,
+        end_ns=end,
+        primitives=[],
+        grasp_type=grasp,
+        pick_object=None,
+        pick_support=None,
+        place_object=None,
+        acts_on=[target],
+        pick_pose=track.pose_at(start).rounded(),
+        place_pose=after.rounded(),
+        release_hand_pose=Pose.from_arrays(hand.position[last], hand.orientation[last]).rounded(),
+        motion=interval.motion,
+        rotation=_turned(track, start, end) if interval.motion == "Turn" else None,
+    )
+
+
+def _turned(track: ObjectTrack, start: int, end: int) -> float:
+    """Signed angle (rad) the object turned about its own z axis, unwrapped over the samples."""
+    rows = (track.t_ns >= start) & (track.t_ns <= end)
+    if rows.sum() < 2:
+        return 0.0
+    first = quat_to_matrix(track.orientation[rows][0])
+    axes = quat_to_matrix(track.orientation[rows])[:, :, 0]  # x axes over time
+    local = axes @ first  # x axis in the first frame: rows are (x, y, z) components
+    yaw = np.unwrap(np.arctan2(local[:, 1], local[:, 0]))
+    return round(float(yaw[-1] - yaw[0]), 4)
+
+
+def hand_states(hand: HandFeatures, options: SegmentationOptions, holding: np.ndarray | None = None) -> np.ndarray:
+    """(N,) state index per frame; `holding` marks frames whose hand shape is a grasp
+    (default: any grasp class but 0, NoGrasp)."""
+    holding = hand.grasp != 0 if holding is None else holding
     t = (hand.t_ns - (hand.t_ns[0] if len(hand.t_ns) else 0)) / 1e9
     threshold = options.velocity_threshold
     fast = schmitt(hand.speed > threshold, hand.speed < threshold - options.velocity_band)
@@ -239,11 +323,12 @@ def _support(
     options: SegmentationOptions,
 ) -> str | None:
     """Where the object was put: the smallest object whose box holds its centre (a mug,
-    a basin), else the object under its centre whose top is just below its bottom."""
+    a basin), else the highest object whose top is just below its bottom and whose
+    footprint it overlaps (a brick overhanging the one under it still stands on it)."""
     own = _geometry(geometry, object_id).size
     bottom = pose.p[2] - (own[2] / 2 if own else 0.0)
     containers: list[tuple[float, str]] = []
-    best, best_top = None, -np.inf
+    best, best_key = None, (-np.inf, 0.0)
     for track in objects:
         size = _geometry(geometry, track.id).size
         if track.id == object_id or size is None:
@@ -254,11 +339,27 @@ def _support(
         if np.all(np.abs(local) <= half):
             containers.append((float(np.prod(size)), track.id))
             continue
-        inside = abs(local[0]) <= half[0] and abs(local[1]) <= half[1]
         top = other.p[2] + half[2]
-        if inside and bottom - options.support_gap <= top <= pose.p[2] and top > best_top:
-            best, best_top = track.id, top
+        if not bottom - options.support_gap <= top <= pose.p[2]:
+            continue
+        overlap = _footprint_overlap(pose, own, other, size)
+        key = (round(top, 4), overlap)  # the highest support first, then the largest overlap
+        if overlap > 0 and key > best_key:
+            best, best_key = track.id, key
     return min(containers)[1] if containers else best
+
+
+def _footprint_overlap(pose: Pose, size: tuple[float, float, float] | None, support: Pose, support_size: tuple[float, float, float]) -> float:
+    """Area (m^2) the object's footprint shares with the support's, in the support's frame
+    (the object's footprint as the bounding rectangle of its turned corners)."""
+    half = np.asarray(size[:2]) / 2 if size else np.zeros(2)
+    corners = np.array([[sx * half[0], sy * half[1], 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+    world = pose.p + corners @ quat_to_matrix(pose.q).T
+    local = (world - support.p) @ quat_to_matrix(support.q)
+    low, high = local[:, :2].min(axis=0), local[:, :2].max(axis=0)
+    limit = np.asarray(support_size[:2]) / 2
+    sides = np.minimum(high, limit) - np.maximum(low, -limit)
+    return float(np.prod(np.maximum(sides, 0.0))) if np.all(sides > 0) else 0.0
 
 
 def _tool_targets(

@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from demo2prog import handmodel
-from demo2prog.ir.geometry import Pose, quat_from_axis_angle, quat_from_matrix, quat_multiply, quat_to_matrix
-from demo2prog.synth.motion import HandPath, Phase, render_path
+from demo2prog.ir.geometry import Pose, quat_from_axis_angle, quat_from_matrix, quat_multiply, quat_to_matrix, rotate
+from demo2prog.synth.motion import HandPath, Phase, orbit_rotation, render_path
 from demo2prog.synth.scenarios import Scenario, SceneObject, Step
 
 FPS = 30.0
@@ -105,6 +105,8 @@ class _Planner:
         self.wrist = scenario.right_rest
         self.poses = {o.id: o.pose for o in scenario.objects}
         self.carries: dict[int, _Carry] = {}  # phase index -> carried object
+        self.changes: list[tuple[int, str, Pose]] = []  # (phase index, object, pose it has after that phase)
+        self.orbits: dict[int, tuple[str, Pose]] = {}  # phase index -> (object turned with the hand, its pose before)
         self._phases: list[Phase] = []
 
     def phases(self) -> list[Phase]:
@@ -123,6 +125,12 @@ class _Planner:
     # -- the parts of one step
 
     def _step(self, index: int, step: Step) -> None:
+        planners = {"pick_place": self._pick_place, "slide": self._pick_place, "flip": self._finger, "push": self._finger, "turn": self._turn}
+        if step.kind not in planners:
+            raise ValueError(f"unknown step kind {step.kind!r}")
+        planners[step.kind](index, step)
+
+    def _pick_place(self, index: int, step: Step) -> None:
         obj = self.scenario.object(step.obj)
         grasp_shape = step.grasp_shape or obj.grasp_shape
         shape = self._jittered(grasp_shape)
@@ -135,10 +143,17 @@ class _Planner:
         self._add(0.45, grasp_wrist, self.open_shape, self.open_shape, "Idle")
         self._add(0.35, grasp_wrist, self.open_shape, shape, "Grasp", **label)
         self._carry(obj.id, wrist_to_object)
+        place_wrist = step.place.compose(wrist_to_object.inverse())
+        if step.kind == "slide":
+            self._add(0.3, grasp_wrist, shape, shape, "Grasp", **label)
+            self._add(self._transport_time(place_wrist) * 1.6, place_wrist, shape, shape, "Move", **label)
+            self._add(0.35, place_wrist, shape, self.open_shape, "Release", **label)
+            self.poses[obj.id] = step.place
+            self._add(0.4, _raised(place_wrist), self.open_shape, self.open_shape, "Idle")
+            return
         self._add(0.45, _raised(grasp_wrist), shape, shape, "Grasp", **label)
         if step.tool_target is not None:
             self._use_tool(obj, step.tool_target, wrist_to_object, shape, label)
-        place_wrist = step.place.compose(wrist_to_object.inverse())
         self._move_held(_raised(place_wrist), shape, label)
         if step.scrub is not None:
             self._add(0.5, _raised(place_wrist, 0.01), shape, shape, "Hold", **label)
@@ -147,6 +162,63 @@ class _Planner:
         self._add(0.35, place_wrist, shape, self.open_shape, "Release", **label)
         self.poses[obj.id] = step.place
         self._add(0.4, _raised(place_wrist), self.open_shape, self.open_shape, "Idle")
+
+    def _finger(self, index: int, step: Step) -> None:
+        """Point at a switch or button, flip or press it, let go."""
+        obj = self.scenario.object(step.obj)
+        pose = self.poses[obj.id]
+        point = self._jittered("Point")
+        contact = pose.compose(Pose(obj.contact or (0.0, 0.0, obj.size[2] / 2))).p
+        wrist = self._finger_wrist(contact)
+        stroke = np.asarray(step.stroke)
+        pushed = Pose(tuple(wrist.p + stroke), wrist.orientation)
+        label = dict(action=step.label, action_index=index)
+        self._move_free(_raised(wrist, 0.05), "Idle")
+        self._add(0.35, _raised(wrist, 0.05), self.open_shape, point, "Idle")
+        self._add(0.45, wrist, point, point, "Idle", **label)
+        self._add(0.25 if step.kind == "flip" else 0.45, pushed, point, point, "Idle", **label)
+        after = _flipped(pose, stroke) if step.kind == "flip" else pose
+        self.changes.append((len(self._phases) - 1, obj.id, after))
+        self._add(0.3, pushed, point, point, "Idle", **label)
+        if step.kind == "push":  # the button springs back with the finger
+            self._add(0.3, wrist, point, point, "Idle", **label)
+            self.changes.append((len(self._phases) - 1, obj.id, pose))
+        self.poses[obj.id] = after
+        self._add(0.4, _raised(self.wrist, 0.06), point, self.open_shape, "Idle")
+
+    def _turn(self, index: int, step: Step) -> None:
+        """Grasp the crank knob and circle the crank's axis."""
+        obj = self.scenario.object(step.obj)
+        pose = self.poses[obj.id]
+        shape = self._jittered(obj.grasp_shape)
+        grasp_wrist = self._grasp_wrist(obj, pose, handmodel.GRASP_SHAPES[obj.grasp_shape])
+        label = dict(action=step.label, action_index=index)
+        axis = quat_to_matrix(pose.q)[:, 2]
+        self._move_free(_raised(grasp_wrist), "Idle")
+        self._add(0.45, grasp_wrist, self.open_shape, self.open_shape, "Idle")
+        self._add(0.35, grasp_wrist, self.open_shape, shape, "Grasp", **label)
+        self._add(0.3, grasp_wrist, shape, shape, "Grasp", **label)
+        angle = np.radians(step.turn_deg)
+        turned = Pose(tuple(pose.p), tuple(quat_multiply(quat_from_axis_angle(axis, angle), pose.q)))
+        end_wrist = Pose(tuple(pose.p + rotate(quat_from_axis_angle(axis, angle), grasp_wrist.p - pose.p)), grasp_wrist.orientation)
+        duration = abs(step.turn_deg) / 360.0 * 1.6
+        self._add(duration, grasp_wrist, shape, shape, "Move", orbit_axis=axis, orbit_point=pose.p, orbit_angle=angle, **label)
+        self.orbits[len(self._phases) - 1] = (obj.id, pose)
+        self._phases[-1].wrist = end_wrist
+        self.wrist = end_wrist
+        self._add(0.3, end_wrist, shape, shape, "Hold", **label)
+        self._add(0.35, end_wrist, shape, self.open_shape, "Release", **label)
+        self.poses[obj.id] = turned
+        self._add(0.4, _raised(end_wrist), self.open_shape, self.open_shape, "Idle")
+
+    def _finger_wrist(self, contact: np.ndarray) -> Pose:
+        """Wrist pose that puts the pointing index tip on `contact`."""
+        palm = np.column_stack([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
+        pitch = np.radians(float(self.rng.uniform(40.0, 55.0)))
+        yaw = float(self.rng.normal(0.0, np.radians(8.0)))
+        rotation = quat_to_matrix(quat_from_axis_angle([0, 0, 1], yaw)) @ quat_to_matrix(quat_from_axis_angle([0, 1, 0], pitch)) @ palm
+        tip = handmodel.landmarks_local(handmodel.GRASP_SHAPES["Point"].angles()[None])[0, handmodel.INDEX_TIP] * self.hand_length
+        return Pose.from_arrays(contact - rotation @ tip, quat_from_matrix(rotation))
 
     def _use_tool(self, tool: SceneObject, target_id: str, wrist_to_object: Pose, shape: np.ndarray, label: dict) -> None:
         """Bring the tool tip onto the target, turn it, lift it off."""
@@ -219,6 +291,15 @@ def _raised(pose: Pose, height: float = LIFT) -> Pose:
     return Pose(tuple(pose.p + np.array([0.0, 0.0, height])), pose.orientation)
 
 
+def _flipped(pose: Pose, stroke: np.ndarray) -> Pose:
+    """A toggle lever tipped over towards the stroke direction (40 degrees about its base)."""
+    direction = stroke / (np.linalg.norm(stroke) or 1.0)
+    axis = np.cross([0.0, 0.0, 1.0], direction)
+    if np.linalg.norm(axis) < 1e-9:
+        return pose
+    return Pose(pose.position, tuple(quat_multiply(quat_from_axis_angle(axis, np.radians(40.0)), pose.q)))
+
+
 def _yaw_matrix(q: np.ndarray) -> np.ndarray:
     m = quat_to_matrix(q)
     yaw = np.arctan2(m[1, 0], m[0, 0])
@@ -282,13 +363,24 @@ def _object_events(
         last_pose[carry.object_id] = pose
         jitter = rng.normal(0.0, noise.object_sigma, 3)
         events.append(ObjectPoseEvent(int(t_ns[k]), carry.object_id, Pose(tuple(pose.p + jitter), pose.orientation)))
+    boundaries = np.concatenate([[0.0], np.cumsum([p.duration for p in path.phases])])
+    for phase_index, object_id, pose in planner.changes:
+        frame = min(int(np.searchsorted(path.t, boundaries[phase_index + 1])), len(t_ns) - 1)
+        events.append(ObjectPoseEvent(int(t_ns[frame]), object_id, pose))
+    for phase_index, (object_id, start) in planner.orbits.items():
+        phase = path.phases[phase_index]
+        frames = np.flatnonzero(path.phase_index == phase_index)
+        turn = orbit_rotation(phase, (path.t[frames] - boundaries[phase_index]) / phase.duration)
+        for k, q in zip(frames, turn):
+            events.append(ObjectPoseEvent(int(t_ns[k]), object_id, Pose(start.position, tuple(quat_multiply(q, start.q)))))
     # Once released, each object rests where it was put: publish that pose exactly.
     for index, phase in enumerate(path.phases):
         if phase.primitive == "Release" and index - 1 in planner.carries:
             object_id = planner.carries[index - 1].object_id
             frame = int(np.searchsorted(path.phase_index, index + 1)) if index + 1 < len(path.phases) else len(t_ns) - 1
             step = scenario.steps[phase.action_index]
-            events.append(ObjectPoseEvent(int(t_ns[min(frame, len(t_ns) - 1)]), object_id, step.place))
+            if step.place is not None:
+                events.append(ObjectPoseEvent(int(t_ns[min(frame, len(t_ns) - 1)]), object_id, step.place))
     events.sort(key=lambda e: (e.t_ns, e.object_id))
     return events
 

@@ -28,6 +28,9 @@ class Phase:
     twist_frequency: float = 0.0  # Hz
     scrub: np.ndarray | None = None  # back-and-forth translation: direction times amplitude (m)
     scrub_frequency: float = 0.0  # Hz
+    orbit_axis: np.ndarray | None = None  # the wrist circles this world axis (turning a crank) ...
+    orbit_point: np.ndarray | None = None  # ... through this point ...
+    orbit_angle: float = 0.0  # ... by this angle (rad), keeping its orientation
     holding: str | None = None  # object carried during the phase
     action: str | None = None  # ground-truth action label this phase belongs to
     action_index: int | None = None
@@ -79,12 +82,26 @@ def render_path(start: Pose, phases: list[Phase], fps: float) -> HandPath:
         angles[rows] = phase.shape_from + blend[:, None] * (phase.shape_to - phase.shape_from)
         if phase.twist_amplitude:
             _apply_twist(phase, t[rows] - boundaries[i], position, orientation, rows)
+        if phase.orbit_angle:
+            offsets = position[rows] - phase.orbit_point
+            position[rows] = phase.orbit_point + rotate(_axis_angle(phase.orbit_axis, phase.orbit_angle * blend), offsets)
         if phase.scrub is not None:
             local_t = t[rows] - boundaries[i]
             wave = _envelope(local_t, phase.duration) * np.sin(2 * np.pi * phase.scrub_frequency * local_t)
             position[rows] += wave[:, None] * np.asarray(phase.scrub)[None]
         previous = phase.wrist
     return HandPath(t, position, orientation, angles, phase_index, phases)
+
+
+def _axis_angle(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Quaternions (N, 4) of rotations by `angles` about one axis."""
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    return np.concatenate([axis[None] * np.sin(angles / 2)[:, None], np.cos(angles / 2)[:, None]], axis=1)
+
+
+def orbit_rotation(phase: "Phase", fraction: np.ndarray) -> np.ndarray:
+    """Rotations (N, 4) of an orbit phase at the given fractions of its duration."""
+    return _axis_angle(phase.orbit_axis, phase.orbit_angle * minimum_jerk(np.clip(fraction, 0.0, 1.0)))
 
 
 def _envelope(local_t: np.ndarray, duration: float) -> np.ndarray:
@@ -95,8 +112,7 @@ def _envelope(local_t: np.ndarray, duration: float) -> np.ndarray:
 def _apply_twist(phase: Phase, local_t: np.ndarray, position: np.ndarray, orientation: np.ndarray, rows: np.ndarray) -> None:
     """Oscillate the wrist about an axis through a point (a screwdriver turning a screw)."""
     angle = phase.twist_amplitude * _envelope(local_t, phase.duration) * np.sin(2 * np.pi * phase.twist_frequency * local_t)
-    axis = phase.twist_axis / np.linalg.norm(phase.twist_axis)
-    rotations = np.concatenate([axis[None] * np.sin(angle / 2)[:, None], np.cos(angle / 2)[:, None]], axis=1)
+    rotations = _axis_angle(phase.twist_axis, angle)
     offsets = position[rows] - phase.twist_point
     position[rows] = phase.twist_point + rotate(rotations, offsets)
     orientation[rows] = quat_multiply(rotations, orientation[rows])
