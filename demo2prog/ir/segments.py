@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from demo2prog.ir.geometry import Pose
+from demo2prog.paths import MovementPrimitive
 
 
 class PrimitiveKind(str, Enum):
@@ -29,22 +30,44 @@ class Primitive:
 
 
 @dataclass
+class ViaPoint:
+    """A point of a taught robot path: where the robot stopped or the gripper changed."""
+
+    t_ns: int
+    joints: tuple[float, ...]  # rad
+    tcp: Pose  # world frame
+    reference: str | None  # the object frame nearest the TCP (None: the robot base)
+    motion: str  # how the robot came here: "joint", "linear" or "free" (along `path`)
+    gripper: str | None = None  # "close" / "open" at this point
+    path: list[Pose] = field(default_factory=list)  # free motions: simplified TCP path before the point, world
+    primitive: MovementPrimitive | None = None  # free motions: the path as a DMP (for a moved goal)
+
+
+@dataclass
 class CompositeAction:
-    """A PickAndPlace: from a Grasp to the next Release of the same hand."""
+    """An action of one hand: a grasp episode (Grasp to Release, a PickAndPlace when it put
+    the object on something), or an interval the learned segmenter gave a motion.
+
+    `pick_pose` / `place_pose` are the object's poses before and after the action (for a
+    switch, before and after it was flipped).
+    """
 
     id: str
     hand: str
     start_ns: int
     end_ns: int
     primitives: list[str]
-    grasp_type: str  # the grasp held for most of the action
-    pick_object: str
+    grasp_type: str  # the hand shape held for most of the action
+    pick_object: str | None  # the object the grasp closed on (None: nothing was grasped)
     pick_support: str | None  # what the object stood on when it was picked
     place_object: str | None  # what the object was put on, None if nothing was under it
-    acts_on: list[str]  # objects the held object touched while the hand held still
-    pick_pose: Pose  # picked object's pose at the grasp, world frame
-    place_pose: Pose  # picked object's pose after the release, world frame
+    acts_on: list[str]  # objects worked on: touched by a held tool, or flipped, pushed, turned
+    pick_pose: Pose
+    place_pose: Pose
     release_hand_pose: Pose
+    motion: str | None = None  # the learned segmenter's motion (Flip, Push, Turn, MoveGrasped)
+    rotation: float | None = None  # rad the worked-on object turned about its z axis (Turn)
+    taught: list[ViaPoint] = field(default_factory=list)  # kinesthetic: the robot path of this action
 
 
 @dataclass

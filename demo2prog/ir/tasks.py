@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from demo2prog.ir.geometry import Pose
+from demo2prog.ir.segments import ViaPoint
 
 
 @dataclass
@@ -26,10 +27,12 @@ class Task:
     robot: str
     device: str  # gripper or tool offering the skill
     parameters: list[TaskParameter]
-    pick_pose: Pose  # the picked object's pose when it was picked, world frame
-    place_pose: Pose  # and where it was put, world frame
+    pick_pose: Pose  # the object's pose before the action (picked, flipped, turned), world frame
+    place_pose: Pose  # and after it, world frame
+    rotation: float | None  # rad the object was turned about its z axis (TurnAt)
     start_ns: int
     end_ns: int
+    taught: list[ViaPoint] = field(default_factory=list)  # kinesthetic: reproduce these via points
 
     def parameter(self, name: str) -> str | None:
         return next((p.value for p in self.parameters if p.name == name), None)

@@ -4,7 +4,11 @@ A task's motion pattern (from its template in the ontology) selects the expansio
 
 - PickPlace: approach, pick, retreat, transfer, approach, place, retreat;
 - PickInsert: the same with a slow final stretch onto the destination (snap-on parts);
-- ToolAtTarget: the robot's own powered tool is brought onto the target and run.
+- GraspSlide: grasp, move along the support to the demonstrated pose, let go;
+- ToolAtTarget: the robot's own powered tool is brought onto the target and run;
+- PressAt: push a button in by the cell's stroke with the closed fingers;
+- FlipAt: move the closed fingers through a lever tip the way the operator flipped it;
+- TurnAt: take a crank knob and circle the crank axis by the demonstrated angle.
 
 Targets are TCP poses relative to the work object of the object they refer to: picks
 relative to the picked part as it lay, places relative to what the part was put on.
@@ -15,6 +19,8 @@ cell's interlock signals (HandOver / AwaitTurn).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+import numpy as np
 
 
 from demo2prog.cell import Cell, EndEffector, ObjectSpec, Robot
@@ -27,6 +33,7 @@ from demo2prog.ir.program import (
     HandOver,
     Instruction,
     MoveAbsJ,
+    MoveC,
     MoveJ,
     MoveL,
     Program,
@@ -41,9 +48,9 @@ from demo2prog.ir.program import (
     WorkObject,
 )
 from demo2prog.ir.recording import ObjectTrack
+from demo2prog.paths import simplify
 from demo2prog.ir.tasks import Task, Tasks
 
-PATTERNS = ("PickPlace", "PickInsert", "ToolAtTarget")
 INSERT_STRETCH = 0.005  # m of the final approach of PickInsert taken at half the approach speed
 GRIPPER_CLEARANCE = 0.02  # m the fingers open beyond the part's width
 
@@ -58,8 +65,12 @@ class _Builder:
     frames: dict[tuple[str, Pose], str] = field(default_factory=dict)
     turns_given: int = 0
     turns_awaited: int = 0
+    last_position: np.ndarray | None = None  # world position of the last Cartesian target
 
-    def wobj(self, object_id: str, world_pose: Pose) -> str:
+    def wobj(self, object_id: str, recorded: Pose) -> str:
+        """The work object of an object as the recording saw it; its frame is where the
+        cell has the object (see production_pose), so targets move with it."""
+        world_pose = self.production_pose(object_id, recorded)
         key = (object_id, world_pose.rounded(5))
         if key not in self.frames:
             taken = {w.name for w in self.program.wobjs}
@@ -72,12 +83,21 @@ class _Builder:
             self.frames[key] = name
         return self.frames[key]
 
-    def target(self, name: str, wobj: str, pose: Pose) -> str:
-        self.program.targets.append(Target(name, wobj, pose.rounded(6)))
+    def target(self, name: str, wobj: str, pose: Pose, joints: tuple[float, ...] | None = None) -> str:
+        self.program.targets.append(Target(name, wobj, pose.rounded(6), joints))
         return name
 
     def emit(self, instruction: Instruction) -> None:
         self.program.instructions.append(instruction)
+        if isinstance(instruction, (MoveJ, MoveL, MoveC)):
+            target = self.program.target(instruction.target)
+            self.last_position = self.robot.base.compose(self.program.wobj(target.wobj).pose).compose(target.pose).p
+
+    def production_pose(self, object_id: str | None, recorded: Pose) -> Pose:
+        """Where the object is in the cell: the cell's pose for it if it gives one (the production
+        layout may differ from the demonstration's), else where the recording saw it."""
+        cell_object = self.cell.object(object_id) if object_id else None
+        return cell_object.pose if cell_object is not None and cell_object.pose is not None else recorded
 
 
 def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dict[str, ObjectSpec], demo: str) -> Programs:
@@ -116,7 +136,7 @@ def _take_turns(giver: _Builder, taker: _Builder, giver_source: SourceRef, taker
 
 def _go_home(builder: _Builder, source: SourceRef) -> None:
     """Move home unless the last motion already went there."""
-    motions = [i for i in builder.program.instructions if isinstance(i, (MoveAbsJ, MoveJ, MoveL))]
+    motions = [i for i in builder.program.instructions if isinstance(i, (MoveAbsJ, MoveJ, MoveL, MoveC))]
     if not motions or not isinstance(motions[-1], MoveAbsJ):
         builder.emit(MoveAbsJ(builder.robot.home, builder.robot.speeds.joint, source))
 
@@ -168,69 +188,251 @@ def _source(task: Task, start_ns: int) -> SourceRef:
 
 
 def _expand_task(builder: _Builder, task: Task, objects, specs, source: SourceRef, demo: str) -> None:
-    if task.motion_pattern in ("PickPlace", "PickInsert"):
-        _pick_place(builder, task, objects, specs, source)
-    elif task.motion_pattern == "ToolAtTarget":
-        _tool_at_target(builder, task, objects, specs, source)
-    else:
+    if task.taught:
+        _follow_taught(builder, task, objects, specs, source)
+        return
+    patterns = {
+        "PickPlace": _pick_place,
+        "PickInsert": _pick_place,
+        "GraspSlide": _pick_place,
+        "ToolAtTarget": _tool_at_target,
+        "PressAt": _press_at,
+        "FlipAt": _flip_at,
+        "TurnAt": _turn_at,
+    }
+    expansion = patterns.get(task.motion_pattern)
+    if expansion is None:
         raise DemoError(
             demo,
-            f"task template {task.template} asks for motion pattern '{task.motion_pattern}'; known patterns: {', '.join(PATTERNS)}",
+            f"task template {task.template} asks for motion pattern '{task.motion_pattern}'; known patterns: {', '.join(patterns)}",
             Location(detail=source.describe()),
         )
+    expansion(builder, task, objects, specs, source)
 
 
-def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
-    part = task.parameter("part")
-    destination = task.parameter("destination")
-    spec = specs[part]
+def _gripper_for(builder: _Builder, task: Task, object_id: str, specs, source: SourceRef):
+    """The task's gripper and how it takes the object, checked against each other."""
+    spec = specs[object_id]
     if spec.grasp is None:
         raise DemoError(
             builder.cell.path,
-            f"the cell says nothing about how to grasp '{part}'; add a 'grasp' to its object class",
+            f"the cell says nothing about how to grasp '{object_id}'; add a 'grasp' to its object class",
             Location(detail=source.describe()),
         )
     gripper = builder.cell.end_effector(task.device)
-    grasp = spec.grasp
-    if gripper.max_width and grasp.width > gripper.max_width:
+    if gripper.max_width and spec.grasp.width > gripper.max_width:
         raise DemoError(
             builder.cell.path,
-            f"gripper '{gripper.id}' opens {gripper.max_width * 1000:.0f} mm, part '{part}' needs {grasp.width * 1000:.1f} mm",
+            f"gripper '{gripper.id}' opens {gripper.max_width * 1000:.0f} mm, part '{object_id}' needs {spec.grasp.width * 1000:.1f} mm",
             Location(detail=source.describe()),
         )
+    return gripper, spec
+
+
+def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, source: SourceRef, payload: bool) -> str:
+    """Approach, open, go down, close (and take the load): returns the stand-off target."""
+    gripper, spec = _gripper_for(builder, task, object_id, specs, source)
+    grasp, speeds, tool = spec.grasp, builder.robot.speeds, f"tool_{gripper.id}"
+    above = builder.target(f"{task.id}_pick_above", wobj, grasp.offset.compose(Pose((0.0, 0.0, -grasp.approach))))
+    on = builder.target(f"{task.id}_pick", wobj, grasp.offset)
+    builder.emit(MoveJ(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+    builder.emit(GripperOpen(gripper.id, _opening(gripper, grasp.width), gripper.actuation_time, source))
+    builder.emit(MoveL(on, tool, speeds.approach, 0.0, source))
+    builder.emit(GripperClose(gripper.id, grasp.width, gripper.force, gripper.actuation_time, source))
+    if payload:
+        builder.emit(SetPayload(tool, spec.mass or 0.0, gripper.tcp.position, source))
+    return above
+
+
+def _let_go(builder: _Builder, task: Task, object_id: str, wobj: str, tcp: Pose, specs, source: SourceRef, payload: bool) -> None:
+    """Open at the current target, clear the load, back off along the TCP z axis."""
+    gripper, spec = _gripper_for(builder, task, object_id, specs, source)
+    tool = f"tool_{gripper.id}"
+    builder.emit(GripperOpen(gripper.id, _opening(gripper, spec.grasp.width), gripper.actuation_time, source))
+    if payload:
+        builder.emit(SetPayload(tool, 0.0, (0.0, 0.0, 0.0), source))
+    away = builder.target(f"{task.id}_place_above", wobj, tcp.compose(Pose((0.0, 0.0, -spec.grasp.approach))))
+    builder.emit(MoveL(away, tool, builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
+
+
+def _opening(gripper: EndEffector, width: float) -> float:
+    return min(gripper.max_width or width + GRIPPER_CLEARANCE, width + GRIPPER_CLEARANCE)
+
+
+def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
+    """PickPlace, PickInsert (slow last stretch) and GraspSlide (no lift: along the support)."""
+    part = task.parameter("part")
+    destination = task.parameter("destination")
+    gripper, spec = _gripper_for(builder, task, part, specs, source)
     speeds = builder.robot.speeds
     tool = f"tool_{gripper.id}"
     pick_wobj = builder.wobj(part, task.pick_pose)
     place_frame_pose = objects[destination].pose_at(task.end_ns) if destination in objects else Pose()
     place_wobj = builder.wobj(destination, place_frame_pose) if destination in objects else builder.wobj("world", Pose())
-    place_tcp = task.place_pose.compose(grasp.offset).relative_to(place_frame_pose)
-    pick_tcp = grasp.offset
-    retreat = Pose((0.0, 0.0, -grasp.approach))
+    place_tcp = task.place_pose.compose(spec.grasp.offset).relative_to(place_frame_pose)
+    pick_above = _take(builder, task, part, pick_wobj, specs, source, payload=True)
     name = task.id
-    pick_above = builder.target(f"{name}_pick_above", pick_wobj, pick_tcp.compose(retreat))
-    pick = builder.target(f"{name}_pick", pick_wobj, pick_tcp)
-    place_above = builder.target(f"{name}_place_above", place_wobj, place_tcp.compose(retreat))
-    opening = min(gripper.max_width or grasp.width + GRIPPER_CLEARANCE, grasp.width + GRIPPER_CLEARANCE)
-    emit = builder.emit
-    emit(MoveJ(pick_above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
-    settle = gripper.actuation_time
-    emit(GripperOpen(gripper.id, opening, settle, source))
-    emit(MoveL(pick, tool, speeds.approach, 0.0, source))
-    emit(GripperClose(gripper.id, grasp.width, gripper.force, settle, source))
-    emit(SetPayload(tool, spec.mass or 0.0, gripper.tcp.position, source))
-    emit(MoveL(pick_above, tool, speeds.approach, speeds.blend / 2, source))
-    emit(MoveJ(place_above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
-    if task.motion_pattern == "PickInsert":
-        near = builder.target(f"{name}_place_near", place_wobj, place_tcp.compose(Pose((0.0, 0.0, -INSERT_STRETCH))))
-        emit(MoveL(near, tool, speeds.approach, 0.0, source))
+    if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
-        emit(MoveL(place, tool, speeds.approach / 2, 0.0, source))
+        builder.emit(MoveL(place, tool, speeds.approach * 2, 0.0, source))
     else:
-        place = builder.target(f"{name}_place", place_wobj, place_tcp)
-        emit(MoveL(place, tool, speeds.approach, 0.0, source))
-    emit(GripperOpen(gripper.id, opening, settle, source))
-    emit(SetPayload(tool, 0.0, (0.0, 0.0, 0.0), source))
-    emit(MoveL(place_above, tool, speeds.approach, speeds.blend / 2, source))
+        retreat = Pose((0.0, 0.0, -spec.grasp.approach))
+        builder.emit(MoveL(pick_above, tool, speeds.approach, speeds.blend / 2, source))
+        place_above = builder.target(f"{name}_place_above", place_wobj, place_tcp.compose(retreat))
+        builder.emit(MoveJ(place_above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+        if task.motion_pattern == "PickInsert":
+            near = builder.target(f"{name}_place_near", place_wobj, place_tcp.compose(Pose((0.0, 0.0, -INSERT_STRETCH))))
+            builder.emit(MoveL(near, tool, speeds.approach, 0.0, source))
+            place = builder.target(f"{name}_place", place_wobj, place_tcp)
+            builder.emit(MoveL(place, tool, speeds.approach / 2, 0.0, source))
+        else:
+            place = builder.target(f"{name}_place", place_wobj, place_tcp)
+            builder.emit(MoveL(place, tool, speeds.approach, 0.0, source))
+    _let_go(builder, task, part, place_wobj, place_tcp, specs, source, payload=True)
+
+
+def _pusher(builder: _Builder, task: Task, source: SourceRef) -> tuple[str, str]:
+    """A gripper pushes with its closed fingers; returns (tool frame, device)."""
+    device = builder.cell.end_effector(task.device)
+    if device.max_width:
+        builder.emit(GripperClose(device.id, 0.0, device.force, device.actuation_time, source))
+    return f"tool_{device.id}", device.id
+
+
+def _contact(spec: ObjectSpec, size: tuple[float, float, float] | None) -> Pose:
+    """TCP on the object's working point: the cell's tool_offset, else the top centre, TCP z down."""
+    if spec.place_offset is not None:
+        return spec.place_offset
+    top = (size[2] / 2) if size else 0.0
+    return Pose((0.0, 0.0, top), (1.0, 0.0, 0.0, 0.0))
+
+
+def _press_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
+    """Push a button in by the cell's stroke (4 mm by default) and let it come back."""
+    target = task.parameter("target")
+    spec = specs[target]
+    contact = _contact(spec, spec.size)
+    wobj = builder.wobj(target, task.pick_pose)
+    tool, _ = _pusher(builder, task, source)
+    speeds = builder.robot.speeds
+    above = builder.target(f"{task.id}_press_above", wobj, contact.compose(Pose((0.0, 0.0, -0.04))))
+    on = builder.target(f"{task.id}_press_on", wobj, contact)
+    pressed = builder.target(f"{task.id}_pressed", wobj, contact.compose(Pose((0.0, 0.0, spec.stroke or 0.004))))
+    builder.emit(MoveJ(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+    builder.emit(MoveL(on, tool, speeds.approach, 0.0, source))
+    builder.emit(MoveL(pressed, tool, speeds.approach / 2, 0.0, source))
+    builder.emit(WaitTime(0.2, source))
+    builder.emit(MoveL(on, tool, speeds.approach / 2, 0.0, source))
+    builder.emit(MoveL(above, tool, speeds.approach, speeds.blend / 2, source))
+
+
+def _flip_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
+    """Move through the lever tip the way the operator flipped it."""
+    target = task.parameter("target")
+    spec = specs[target]
+    contact = _contact(spec, spec.size)
+    before, after = task.pick_pose, task.place_pose
+    moved = after.compose(Pose(contact.position)).p - before.compose(Pose(contact.position)).p
+    moved[2] = 0.0
+    if np.linalg.norm(moved) < 1e-4:
+        raise DemoError(
+            builder.cell.path,
+            f"switch '{target}' did not move in the recording, so the direction to flip it is unknown",
+            Location(detail=source.describe()),
+        )
+    local = before.inverse().compose(Pose(tuple(before.p + moved / np.linalg.norm(moved)))).p  # direction in the switch frame
+    stroke = spec.stroke or 0.012
+    wobj = builder.wobj(target, before)
+    tool, _ = _pusher(builder, task, source)
+    speeds = builder.robot.speeds
+    start = Pose(tuple(contact.p - local * stroke / 2), contact.orientation)
+    end = Pose(tuple(contact.p + local * stroke), contact.orientation)
+    rise = np.array([0.0, 0.0, 0.04])
+    above_start = builder.target(f"{task.id}_flip_above", wobj, Pose(tuple(start.p + rise), start.orientation))
+    behind = builder.target(f"{task.id}_flip_from", wobj, start)
+    through = builder.target(f"{task.id}_flip_to", wobj, end)
+    above_end = builder.target(f"{task.id}_flip_clear", wobj, Pose(tuple(end.p + rise), end.orientation))
+    builder.emit(MoveJ(above_start, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+    builder.emit(MoveL(behind, tool, speeds.approach, 0.0, source))
+    builder.emit(MoveL(through, tool, speeds.approach, 0.0, source))
+    builder.emit(MoveL(above_end, tool, speeds.approach, speeds.blend / 2, source))
+
+
+def _turn_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
+    """Take the crank knob and circle the crank axis by the demonstrated angle (arcs of at most 90 degrees)."""
+    target = task.parameter("target")
+    if not task.rotation:
+        raise DemoError(builder.cell.path, f"'{target}' did not turn in the recording", Location(detail=source.describe()))
+    gripper, spec = _gripper_for(builder, task, target, specs, source)
+    wobj = builder.wobj(target, task.pick_pose)
+    _take(builder, task, target, wobj, specs, source, payload=False)
+    knob = spec.grasp.offset
+    arcs = int(np.ceil(abs(task.rotation) / (np.pi / 2)))
+    tool = f"tool_{gripper.id}"
+    speed = builder.robot.speeds.approach * 2
+    for k in range(1, arcs + 1):
+        via = builder.target(f"{task.id}_turn_{k}_via", wobj, _about_z(knob, task.rotation * (k - 0.5) / arcs))
+        to = builder.target(f"{task.id}_turn_{k}", wobj, _about_z(knob, task.rotation * k / arcs))
+        builder.emit(MoveC(via, to, tool, speed, 0.0, source))
+    _let_go(builder, task, target, wobj, _about_z(knob, task.rotation), specs, source, payload=False)
+
+
+def _follow_taught(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
+    """Kinesthetic teaching: the via points as taught, each relative to its reference object,
+    reached the way the motion-type suggestion says; the gripper where it changed."""
+    speeds = builder.robot.speeds
+    device = builder.cell.end_effector(task.device)
+    tool = f"tool_{device.id}"
+    part = task.parameter("part")
+    mass = (specs[part].mass or 0.0) if part in specs else 0.0
+    for k, point in enumerate(task.taught, 1):
+        frame = objects[point.reference].pose_at(point.t_ns) if point.reference in objects else Pose()
+        layout = builder.production_pose(point.reference, frame)
+        wobj = builder.wobj(point.reference or "world", frame)
+        name = f"{task.id}_via_{k}"
+        relative = point.tcp.relative_to(frame)
+        if point.motion == "free":
+            for j, step in enumerate(_free_path(builder, point, layout.compose(relative), frame, layout), 1):
+                builder.target(f"{name}_path_{j}", wobj, step)
+                builder.emit(MoveL(f"{name}_path_{j}", tool, speeds.transfer, speeds.blend, source))
+        target = builder.target(name, wobj, relative, point.joints if layout == frame else None)
+        if point.motion == "joint":
+            builder.emit(MoveJ(target, tool, speeds.transfer, speeds.joint, speeds.blend if not point.gripper else 0.0, source))
+        else:
+            speed = speeds.transfer if point.motion == "free" else speeds.approach
+            builder.emit(MoveL(target, tool, speed, speeds.blend if not point.gripper else 0.0, source))
+        if point.gripper == "close":
+            builder.emit(GripperClose(device.id, _width(specs, part), device.force, device.actuation_time, source))
+            builder.emit(SetPayload(tool, mass, device.tcp.position, source))
+        elif point.gripper == "open":
+            builder.emit(GripperOpen(device.id, device.max_width, device.actuation_time, source))
+            builder.emit(SetPayload(tool, 0.0, (0.0, 0.0, 0.0), source))
+
+
+def _free_path(builder: _Builder, point, goal: Pose, frame: Pose, layout: Pose) -> list[Pose]:
+    """Intermediate targets of a free motion, relative to the via point's work object.
+
+    `rdp`: the simplified taught path. `dmp`: the movement primitive rolled out from where
+    the previous target is to where this one is now, so the shape is kept when the cell's
+    layout moved the goal; the rollout is simplified the same way.
+    """
+    if builder.robot.free_paths != "dmp" or point.primitive is None or builder.last_position is None:
+        return [step.relative_to(frame) for step in point.path]
+    rollout = point.primitive.rollout(builder.last_position, goal.p)
+    keep = simplify(rollout, 0.004)[1:-1]
+    return [Pose(tuple(rollout[k]), goal.orientation).relative_to(layout) for k in keep]
+
+
+def _width(specs, part: str | None) -> float:
+    spec = specs.get(part) if part else None
+    return spec.grasp.width if spec is not None and spec.grasp is not None else 0.0
+
+
+def _about_z(pose: Pose, angle: float) -> Pose:
+    """The pose's position turned about the frame's z axis; its orientation kept (the knob spins in the fingers)."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y, z = pose.position
+    return Pose((c * x - s * y, s * x + c * y, z), pose.orientation)
 
 
 def _tool_at_target(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:

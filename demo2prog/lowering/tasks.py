@@ -113,6 +113,8 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
                 parameters=parameters,
                 pick_pose=action.pick_pose,
                 place_pose=action.place_pose,
+                rotation=action.rotation,
+                taught=action.taught,
                 start_ns=action.start_ns,
                 end_ns=action.end_ns,
             )
@@ -190,11 +192,14 @@ def _choose(candidates, offers, bound, needed, warnings, action_id, action_class
 
 def world_states(classified: ClassifiedActions, tasks: list[Task]) -> tuple[list[WorldFact], list[WorldFact]]:
     """The symbolic state before and after the demonstration: what stands on what, and
-    which tool skills were applied to which objects."""
+    which skills were applied to which objects (tasks with a `target` parameter: a screw
+    tightened, a switch flipped)."""
     initial: dict[str, str] = {}
     final: dict[str, str] = {}
     for item in classified.actions:
         action = item.action
+        if action.pick_object is None:
+            continue
         if action.pick_support is not None:
             initial.setdefault(action.pick_object, action.pick_support)
         if action.place_object is not None:
@@ -202,7 +207,7 @@ def world_states(classified: ClassifiedActions, tasks: list[Task]) -> tuple[list
     # Objects never picked keep their support; an object only put down keeps its first support.
     for obj, support in initial.items():
         final.setdefault(obj, support)
-    applied = sorted({(t.skill, t.parameter("target")) for t in tasks if t.motion_pattern == "ToolAtTarget" and t.parameter("target")})
+    applied = sorted({(t.skill, t.parameter("target")) for t in tasks if t.parameter("target")})
     start = [WorldFact("on", [o, s]) for o, s in sorted(initial.items())]
     end = [WorldFact("on", [o, s]) for o, s in sorted(final.items())] + [WorldFact("applied", [k, o]) for k, o in applied]
     return start, end
