@@ -3,6 +3,7 @@ PYTHON ?= python3.11
 VENV ?= .venv
 BIN = $(VENV)/bin
 EXAMPLE = examples/control_cabinet
+RGBD = examples/control_cabinet_rgbd
 
 .PHONY: setup run test examples goldens check-goldens benchmarks
 
@@ -16,13 +17,19 @@ run:
 test:
 	$(BIN)/python -m pytest
 
-# Regenerate the bundled recordings (deterministic: same seed, same bytes).
+# Regenerate the bundled recordings (deterministic: same seed, same bytes). The rendered
+# RGB-D example (demo, ChArUco board, and the calibration from it) takes about a minute.
 examples:
 	$(BIN)/demo2prog synth control-cabinet -o $(EXAMPLE)/demo.mcap --seed 1
 	$(BIN)/demo2prog synth kitchen -o examples/kitchen/demo.mcap --seed 1
+	$(BIN)/demo2prog synth cabinet-markers --render --image-fps 3 -o $(RGBD)/demo.mcap --seed 1
+	$(BIN)/demo2prog synth charuco-board -o $(RGBD)/board.mcap --seed 1
+	$(BIN)/demo2prog calibrate $(RGBD)/board.mcap --board $(RGBD)/board.yaml -o $(RGBD)/camera.yaml
+	$(BIN)/demo2prog synth switch-panel -o examples/switch_panel/demo.mcap --seed 1
+	$(BIN)/demo2prog synth duplo-tower -o examples/duplo_tower/demo.mcap --seed 1
 
 # Rewrite the golden files from the current compiler. Review `git diff golden/` before committing.
-GOLDEN_EXAMPLES = control_cabinet kitchen
+GOLDEN_EXAMPLES = control_cabinet kitchen switch_panel duplo_tower control_cabinet_rgbd
 
 goldens:
 	for e in $(GOLDEN_EXAMPLES); do $(BIN)/demo2prog check examples/$$e/demo.mcap --cell examples/$$e/cell.yaml --golden golden/$$e --update || exit 1; done

@@ -20,6 +20,16 @@ from demo2prog.kb import resolve_ontology
 
 CELL_FORMAT = "demo2prog/cell@1"
 CONTROLLERS = ("abb", "ur")
+# ArUco dictionaries OpenCV predefines (cv2.aruco.DICT_*), with the number of markers in each.
+ARUCO_DICTIONARIES = {f"DICT_{n}X{n}_{k}": k for n in (4, 5, 6, 7) for k in (50, 100, 250, 1000)} | {
+    "DICT_ARUCO_ORIGINAL": 1024,
+    "DICT_APRILTAG_16h5": 30,
+    "DICT_APRILTAG_25h9": 35,
+    "DICT_APRILTAG_36h10": 2320,
+    "DICT_APRILTAG_36h11": 587,
+    "DICT_ARUCO_MIP_36h12": 250,
+}
+DEFAULT_DICTIONARY = "DICT_4X4_50"
 
 
 @dataclass
@@ -58,6 +68,8 @@ class Robot:
     speeds: Speeds
     signals: dict[str, SignalSpec]
     line: int
+    urdf: Path | None = None
+    free_paths: str = "rdp"  # taught free-form paths: "rdp" (simplified) or "dmp" (movement primitive)  # kinematic model: the cell's `urdf:` file, or the one shipped for `model`
 
 
 @dataclass
@@ -87,6 +99,28 @@ class GraspSpec:
 
 
 @dataclass
+class MarkerSpec:
+    """An ArUco marker stuck on an object, as written (a class gives size and pose, the object its id)."""
+
+    id: int | None = None
+    size: float | None = None  # m, the outer edge of the marker's black square
+    pose: Pose | None = None  # marker centre in the object frame: x right, y up in the marker image, z out of the face
+    line: int = 0
+
+
+@dataclass
+class ObjectMarker:
+    """A complete marker of one object (`Cell.markers`)."""
+
+    object_id: str
+    owl_class: str
+    id: int
+    size: float
+    pose: Pose  # marker in the object frame
+    line: int
+
+
+@dataclass
 class ObjectSpec:
     """What the cell knows about an object class or an object."""
 
@@ -94,7 +128,9 @@ class ObjectSpec:
     mass: float | None = None
     grasp: GraspSpec | None = None
     tip: Pose | None = None  # working point of a hand tool, in its frame
-    place_offset: Pose | None = None  # TCP stand-off above a tool target (screw), object frame
+    place_offset: Pose | None = None  # TCP on a target the robot works on (screw head, button, lever tip), object frame
+    stroke: float | None = None  # m a robot pushes a button in or moves a lever through
+    marker: MarkerSpec | None = None  # ArUco marker for localisation from images
 
 
 @dataclass
@@ -118,6 +154,8 @@ class Cell:
     class_specs: dict[str, ObjectSpec]
     place_tolerance: float = 0.005
     notes: list[str] = field(default_factory=list)
+    marker_dictionary: str = DEFAULT_DICTIONARY  # ArUco dictionary of every marker of the cell
+    cameras: dict[str, Any] = field(default_factory=dict)  # camera frame -> calibration.CameraCalibration
 
     def robot(self, robot_id: str) -> Robot:
         return next(r for r in self.robots if r.id == robot_id)
@@ -139,10 +177,43 @@ class Cell:
         if own is not None:
             layers.append(own.spec)
         for layer in layers:
-            for name in ("size", "mass", "grasp", "tip", "place_offset"):
+            for name in ("size", "mass", "grasp", "tip", "place_offset", "stroke"):
                 if getattr(layer, name) is not None:
                     setattr(merged, name, getattr(layer, name))
+            if layer.marker is not None:  # marker fields merge one by one (class: size, pose; object: id)
+                below = merged.marker or MarkerSpec()
+                values = [getattr(layer.marker, n) if getattr(layer.marker, n) is not None else getattr(below, n) for n in ("id", "size", "pose")]
+                merged.marker = MarkerSpec(*values, line=layer.marker.line)
         return merged
+
+    def markers(self, ancestors: Callable[[str], list[str]]) -> list[ObjectMarker]:
+        """The markers of the cell's objects, complete: the id from the object, size and pose
+        from it or its classes (`ancestors(owl_class)`, most specific first). A marker
+        without a pose sits at the centre of the object's top face."""
+        out: list[ObjectMarker] = []
+        owners: dict[int, str] = {}
+        for cell_object in self.objects:
+            spec = self.spec_for(cell_object.id, ancestors(cell_object.owl_class))
+            marker = spec.marker
+            if marker is None:
+                continue
+            where = Location(line=marker.line or cell_object.line)
+            if marker.id is None:
+                if cell_object.spec.marker is None:
+                    continue  # the class has a marker; this object carries none
+                raise DemoError(self.path, f"object '{cell_object.id}': its marker needs an 'id'", where)
+            if marker.size is None:
+                raise DemoError(self.path, f"object '{cell_object.id}': its marker needs a 'size' (here or in its class)", where)
+            if marker.id in owners:
+                raise DemoError(self.path, f"objects '{owners[marker.id]}' and '{cell_object.id}' both carry marker {marker.id}", where)
+            owners[marker.id] = cell_object.id
+            pose = marker.pose
+            if pose is None:
+                if spec.size is None:
+                    raise DemoError(self.path, f"object '{cell_object.id}': its marker needs a 'pose' (the object has no size)", where)
+                pose = Pose((0.0, 0.0, spec.size[2] / 2))
+            out.append(ObjectMarker(cell_object.id, cell_object.owl_class, marker.id, marker.size, pose, where.line))
+        return out
 
 
 # ---------------------------------------------------------------- YAML with marks
@@ -285,12 +356,13 @@ class _Reader:
         return out
 
 
-def load_cell(path: str) -> Cell:
-    """Read and check a cell description; raises DemoError naming file, line and column."""
+def read_yaml(path: str, what: str) -> tuple[_Reader, _Mapping]:
+    """A YAML mapping with line and column marks, and a reader for typed access to it.
+    `what` names the kind of file in diagnostics ("cell description", "board description")."""
     file = Path(path)
     reader = _Reader(path)
     if not file.is_file():
-        raise DemoError(path, "no such cell description file")
+        raise DemoError(path, f"no such {what} file")
     try:
         root = yaml.load(file.read_text(encoding="utf-8"), Loader=_MarkedLoader)
     except yaml.MarkedYAMLError as error:
@@ -300,7 +372,14 @@ def load_cell(path: str) -> Cell:
     except (yaml.YAMLError, UnicodeDecodeError) as error:
         raise DemoError(path, f"not valid YAML: {error}") from None
     if not isinstance(root, dict):
-        raise DemoError(path, "a cell description is a YAML mapping")
+        raise DemoError(path, f"a {what} is a YAML mapping")
+    return reader, root
+
+
+def load_cell(path: str) -> Cell:
+    """Read and check a cell description; raises DemoError naming file, line and column."""
+    file = Path(path)
+    reader, root = read_yaml(path, "cell description")
     fmt = reader.value(root, "format", str, CELL_FORMAT)
     if fmt != CELL_FORMAT:
         raise reader.fail(reader.mark(root, "format"), f"unsupported cell format '{fmt}', expected '{CELL_FORMAT}'")
@@ -315,9 +394,10 @@ def load_cell(path: str) -> Cell:
         ontologies.append(found)
 
     end_effectors = [_end_effector(reader, key, node) for key, node in _entries(reader, root, "end_effectors")]
-    robots = [_robot(reader, key, node) for key, node in _entries(reader, root, "robots")]
-    class_specs = {key: _object_spec(reader, node) for key, node in _entries(reader, root, "object_classes")}
-    objects = [_cell_object(reader, key, node) for key, node in _entries(reader, root, "objects")]
+    robots = [_robot(reader, key, node, file.parent) for key, node in _entries(reader, root, "robots")]
+    dictionary = _marker_dictionary(reader, root)
+    class_specs = {key: _object_spec(reader, node, dictionary) for key, node in _entries(reader, root, "object_classes")}
+    objects = [_cell_object(reader, key, node, dictionary) for key, node in _entries(reader, root, "objects")]
     if not robots:
         raise reader.fail(root, "the cell needs at least one robot under 'robots'")
     _check_references(reader, root, robots, end_effectors)
@@ -331,6 +411,8 @@ def load_cell(path: str) -> Cell:
         objects=objects,
         class_specs=class_specs,
         place_tolerance=reader.positive(root, "place_tolerance", 0.005),
+        marker_dictionary=dictionary,
+        cameras=_cameras(reader, root, file.parent),
     )
 
 
@@ -346,7 +428,7 @@ def _entries(reader: _Reader, root: _Mapping, key: str) -> list[tuple[str, _Mapp
     return out
 
 
-def _robot(reader: _Reader, robot_id: str, node: _Mapping) -> Robot:
+def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Robot:
     controller = reader.value(node, "controller", str)
     if controller not in CONTROLLERS:
         raise reader.fail(reader.mark(node, "controller"), f"controller must be one of {', '.join(CONTROLLERS)}")
@@ -375,6 +457,8 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping) -> Robot:
     return Robot(
         id=robot_id,
         model=reader.value(node, "model", str),
+        urdf=_urdf(reader, node, base_dir),
+        free_paths=_choice(reader, node, "free_paths", ("rdp", "dmp"), "rdp"),
         controller=controller,
         base=reader.pose(node, "base", Pose()),
         home=tuple(math.radians(v) for v in home),
@@ -385,6 +469,25 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping) -> Robot:
         signals=reader.signals(node),
         line=node.line,
     )
+
+
+def _choice(reader: _Reader, node: _Mapping, key: str, choices: tuple[str, ...], default: str) -> str:
+    value = reader.value(node, key, str, default)
+    if value not in choices:
+        raise reader.fail(reader.mark(node, key), f"'{key}' must be one of {', '.join(choices)}, got '{value}'")
+    return value
+
+
+def _urdf(reader: _Reader, node: _Mapping, base_dir: Path) -> Path | None:
+    """The robot's URDF: its own `urdf:` file (next to the cell), else the shipped model."""
+    from demo2prog.robots import shipped_urdf
+
+    if "urdf" in node:
+        path = (base_dir / reader.value(node, "urdf", str)).resolve()
+        if not path.is_file():
+            raise reader.fail(reader.mark(node, "urdf"), f"URDF file '{node['urdf']}' not found next to the cell")
+        return path
+    return shipped_urdf(str(node.get("model", "")))
 
 
 def _end_effector(reader: _Reader, device_id: str, node: _Mapping) -> EndEffector:
@@ -405,7 +508,59 @@ def _end_effector(reader: _Reader, device_id: str, node: _Mapping) -> EndEffecto
     )
 
 
-def _object_spec(reader: _Reader, node: _Mapping) -> ObjectSpec:
+def _marker(reader: _Reader, parent: _Mapping, object_level: bool, dictionary: str) -> MarkerSpec | None:
+    if "marker" not in parent:
+        return None
+    node = reader.mapping(parent, "marker")
+    for key in node:
+        if key not in ("id", "size", "pose"):
+            raise reader.fail(reader.mark(node, str(key)), f"unknown marker field '{key}' (expected id, size, pose)")
+    marker_id = None
+    if "id" in node:
+        if not object_level:
+            raise reader.fail(reader.mark(node, "id"), "a class's marker gives 'size' and 'pose'; the 'id' goes on each object's marker")
+        marker_id = reader.value(node, "id", int)
+        if isinstance(node["id"], bool) or marker_id != node["id"] or marker_id < 0:
+            raise reader.fail(reader.mark(node, "id"), f"marker 'id' must be a non-negative integer, got {node['id']!r}")
+        if marker_id >= ARUCO_DICTIONARIES[dictionary]:
+            raise reader.fail(reader.mark(node, "id"), f"marker id {marker_id} is not in {dictionary} (ids 0..{ARUCO_DICTIONARIES[dictionary] - 1})")
+    size = reader.positive(node, "size", None)
+    if size is not None and size <= 0:
+        raise reader.fail(reader.mark(node, "size"), "marker 'size' must be positive (metres)")
+    return MarkerSpec(marker_id, size, reader.pose(node, "pose", None), node.line)
+
+
+def _marker_dictionary(reader: _Reader, root: _Mapping) -> str:
+    node = reader.mapping(root, "markers")
+    for key in node:
+        if key != "dictionary":
+            raise reader.fail(reader.mark(node, str(key)), f"unknown field '{key}' under 'markers' (expected dictionary)")
+    name = reader.value(node, "dictionary", str, DEFAULT_DICTIONARY)
+    if name not in ARUCO_DICTIONARIES:
+        raise reader.fail(reader.mark(node, "dictionary"), f"unknown ArUco dictionary '{name}'; e.g. DICT_4X4_50, DICT_5X5_100, DICT_APRILTAG_36h11")
+    return name
+
+
+def _cameras(reader: _Reader, root: _Mapping, base: Path) -> dict[str, Any]:
+    from demo2prog.calibration import load_camera_calibration
+
+    node = reader.mapping(root, "cameras")
+    cameras = {}
+    for frame, entry in node.items():
+        if not isinstance(entry, dict) or "calibration" not in entry:
+            raise reader.fail(reader.mark(node, str(frame)), f"camera '{frame}' needs a 'calibration' file (written by demo2prog calibrate)")
+        name = reader.value(entry, "calibration", str)
+        path = Path(name) if Path(name).is_absolute() else base / name
+        calibration = load_camera_calibration(str(path))
+        if calibration.frame_id and calibration.frame_id != frame:
+            raise reader.fail(
+                reader.mark(entry, "calibration"), f"{name} calibrates camera frame '{calibration.frame_id}', not '{frame}'"
+            )
+        cameras[str(frame)] = calibration
+    return cameras
+
+
+def _object_spec(reader: _Reader, node: _Mapping, dictionary: str, object_level: bool = False) -> ObjectSpec:
     grasp = None
     if "grasp" in node:
         grasp_node = reader.mapping(node, "grasp")
@@ -421,15 +576,17 @@ def _object_spec(reader: _Reader, node: _Mapping) -> ObjectSpec:
         grasp=grasp,
         tip=reader.pose(node, "tip", None),
         place_offset=reader.pose(node, "tool_offset", None),
+        stroke=reader.positive(node, "stroke", None),
+        marker=_marker(reader, node, object_level, dictionary),
     )
 
 
-def _cell_object(reader: _Reader, object_id: str, node: _Mapping) -> CellObject:
+def _cell_object(reader: _Reader, object_id: str, node: _Mapping, dictionary: str) -> CellObject:
     return CellObject(
         id=object_id,
         owl_class=reader.value(node, "class", str),
         pose=reader.pose(node, "pose", None),
-        spec=_object_spec(reader, node),
+        spec=_object_spec(reader, node, dictionary, object_level=True),
         line=node.line,
     )
 

@@ -53,17 +53,49 @@ def main() -> None:
     show_default=True,
     help="Publish object poses as JSON on /demo/objects or as tf2_msgs/TFMessage on /tf.",
 )
-def synth(scenario: str, output: str, seed: int, objects_on: str) -> None:
-    """Generate a demonstration of SCENARIO (e.g. control-cabinet) as an MCAP recording."""
+@click.option("--render", is_flag=True, help="Also render RGB-D images of the scene (objects with markers are then left off the object channel).")
+@click.option("--image-fps", default=3.0, show_default=True, type=click.FloatRange(min=0, min_open=True), help="Images per second with --render (divides 30).")
+def synth(scenario: str, output: str, seed: int, objects_on: str, render: bool, image_fps: float) -> None:
+    """Generate a demonstration of SCENARIO (e.g. control-cabinet) as an MCAP recording.
+
+    The scenario charuco-board writes a camera calibration recording instead (rendered
+    views of a ChArUco board, for `demo2prog calibrate`)."""
     from demo2prog.synth import SCENARIOS, generate, write_demonstration
 
+    if scenario == "charuco-board":
+        from demo2prog.synth import render as rendering
+        from demo2prog.synth.writer import RenderedImages, write_board_recording
+
+        frames = rendering.render_board(rendering.charuco_board(), seed)
+        write_board_recording(RenderedImages(rendering.OVERHEAD_CAMERA, frames), output)
+        click.echo(f"{output}: {scenario}, seed {seed}, {len(frames)} images")
+        return
+    from demo2prog.synth.kinesthetic import KINESTHETIC_SCENARIOS, generate_kinesthetic, write_kinesthetic
+
+    if scenario in KINESTHETIC_SCENARIOS:
+        taught = generate_kinesthetic(KINESTHETIC_SCENARIOS[scenario](), seed)
+        write_kinesthetic(taught, output)
+        steps = sum(1 for label in taught.labels if label.level == "action")
+        click.echo(f"{output}: {scenario} (kinesthetic), seed {seed}, {steps} actions, {(taught.t_ns[-1] - taught.t_ns[0]) / 1e9:.1f} s")
+        return
     if scenario not in SCENARIOS:
-        _fail(DemoError(scenario, f"unknown scenario; available: {', '.join(sorted(SCENARIOS))}"))
+        known = sorted([*SCENARIOS, *KINESTHETIC_SCENARIOS, "charuco-board"])
+        _fail(DemoError(scenario, f"unknown scenario; available: {', '.join(known)}"))
     demo = generate(SCENARIOS[scenario](), seed)
-    write_demonstration(demo, output, object_channel=objects_on)
+    images = None
+    if render:
+        from demo2prog.synth import render as rendering
+        from demo2prog.synth.writer import RenderedImages
+
+        try:
+            images = RenderedImages(rendering.OVERHEAD_CAMERA, rendering.render_demonstration(demo, image_fps))
+        except ValueError as problem:
+            _fail(DemoError("--image-fps", str(problem)))
+    write_demonstration(demo, output, object_channel=objects_on, images=images)
     actions = sum(1 for label in demo.labels if label.level == "action")
     duration = (demo.end_ns - int(demo.hands[0].t_ns[0])) / 1e9
-    click.echo(f"{output}: {scenario}, seed {seed}, {actions} actions, {duration:.1f} s")
+    rendered = f", {len(images.frames)} RGB-D images" if images else ""
+    click.echo(f"{output}: {scenario}, seed {seed}, {actions} actions, {duration:.1f} s{rendered}")
 
 
 # ------------------------------------------------------------------------- train
@@ -100,6 +132,34 @@ def train_grasp(output: str | None, seed: int, epochs: int, windows: int) -> Non
         f"{target}: held-out accuracy {held['valid_frames']:.2%} on tracked frames "
         f"({held['lost_frames_share']:.0%} lost; left {held['left_hands']:.2%}, right {held['right_hands']:.2%}, "
         f"small {held['small_hands']:.2%}, large {held['large_hands']:.2%})"
+    )
+
+
+@train.command("segmenter")
+@click.option("-o", "--output", default=None, help="Weights file (default: the shipped demo2prog/models/segmenter.pt).")
+@click.option("--seed", default=11, show_default=True, type=int)
+@click.option("--epochs", default=12, show_default=True, type=click.IntRange(min=1))
+def train_segmenter_command(output: str | None, seed: int, epochs: int) -> None:
+    """Train the action segmenter on generated sessions and write its weights and model card."""
+    from pathlib import Path
+
+    from demo2prog.segmentation.learned import DEFAULT_WEIGHTS
+    from demo2prog.segmentation.training import SegmenterSpec, train_segmenter
+
+    spec = SegmenterSpec(seed=seed, epochs=epochs)
+    target = Path(output) if output else DEFAULT_WEIGHTS
+    steps = spec.panel_sessions + spec.assembly_sessions + spec.held_out_sessions + 2 + epochs
+    with click.progressbar(length=steps, label="generating sessions", file=sys.stderr) as bar:
+
+        def report(message: str) -> None:
+            bar.label = message
+            bar.update(1)
+
+        card = train_segmenter(spec, target, report)
+    held = card["held_out"]
+    click.echo(
+        f"{target}: held-out sessions: frame accuracy {held['frame_accuracy']:.2%}, "
+        f"Edit {held['edit']:.2f}, F1@50 {held['f1@50']:.3f}"
     )
 
 
@@ -277,6 +337,44 @@ def check(demo, cell, target, reasoner, topic, ontology, confidence, velocity_th
         click.echo(f"demo2prog: {len(report.differences)} of {report.compared} golden files differ: {', '.join(report.differences)}", err=True)
         sys.exit(1)
     click.echo(f"{golden}: {report.compared} files match")
+
+
+# --------------------------------------------------------------------- calibrate
+
+
+@main.command()
+@click.argument("recording")
+@click.option("--board", "board_file", required=True, help="Board description (YAML, demo2prog/board@1).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Camera calibration to write (YAML, demo2prog/camera@1).")
+@click.option("--max-rms", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True), help="Refuse (exit 1) above this RMS reprojection error (px).")
+@click.option("--topic", multiple=True, metavar="CHANNEL=/TOPIC", help="Read a channel from another topic, e.g. color=/cam/image_raw.")
+def calibrate(recording, board_file, output, max_rms, topic):
+    """Calibrate a fixed camera from RECORDING, an MCAP file of a ChArUco board moved in
+    its view and then lying at its known world pose (docs/calibration.md)."""
+
+    def work():
+        from pathlib import Path
+
+        from demo2prog.calibration import calibrate as run_calibration
+        from demo2prog.calibration import camera_yaml, load_board, write_text_atomic
+        from demo2prog.frontend import TopicMap, read_camera_stream
+
+        board = load_board(board_file)
+        stream, start_ns = read_camera_stream(recording, TopicMap.from_options(topic))
+        result = run_calibration(stream, start_ns, board, recording, max_rms)
+        write_text_atomic(output, camera_yaml(result, Path(recording).name, Path(board_file).name))
+        return result
+
+    result = _guarded(work)
+    c = result.calibration
+    k = c.intrinsics
+    x, y, z = c.pose.position
+    click.echo(f"{output}: {result.views} views of {result.frames} images, RMS reprojection error {c.rms_px:.3f} px")
+    click.echo(f"  fx {k[0, 0]:.2f} fy {k[1, 1]:.2f} cx {k[0, 2]:.2f} cy {k[1, 2]:.2f} px, distortion {' '.join(f'{v:.4f}' for v in c.distortion)}")
+    click.echo(
+        f"  camera '{c.frame_id}' at ({x:.4f}, {y:.4f}, {z:.4f}) m in '{c.world_frame}', from {result.reference_views} reference views "
+        f"({result.reference_span_s[0]:.2f}-{result.reference_span_s[1]:.2f} s, {result.reference_rms_px:.3f} px)"
+    )
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -18,6 +18,7 @@ from demo2prog.diagnostics import DemoError, Location, current_umask
 from demo2prog.frontend import TopicMap, read_recording
 from demo2prog.ir.actions import ClassifiedActions
 from demo2prog.ir.features import Features
+from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import Programs
 from demo2prog.ir.recording import ObjectTrack, Recording
 from demo2prog.ir.segments import Segments
@@ -27,6 +28,7 @@ from demo2prog.lowering.motions import expand
 from demo2prog.lowering.tasks import construct_tasks
 from demo2prog.passes import CheckCellLimits, run_passes
 from demo2prog.perception import PerceptionOptions, perceive
+from demo2prog.perception.markers import locate_marked_objects
 from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, segment
 
 TARGETS = ("rapid", "urscript", "pddl", "crcl")
@@ -43,6 +45,7 @@ class CompileOptions:
     ontologies: tuple[str, ...] = ()
     perception: PerceptionOptions = field(default_factory=PerceptionOptions)
     segmentation: SegmentationOptions = field(default_factory=SegmentationOptions)
+    learned_segmentation: bool = True  # the shipped action segmenter on top of the FSM
 
 
 @dataclass
@@ -90,10 +93,16 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
     cell_classes = {o.id: o.owl_class for o in cell.objects}
     recording = timer.run("frontend", lambda: read_recording(demo, options.topics, cell_classes))
     _resolve_objects(demo, recording, cell, kb)
+    marker_warnings = timer.run("markers", lambda: locate_marked_objects(demo, recording, cell, kb.ancestors))
     specs = {o.id: cell.spec_for(o.id, kb.ancestors(o.owl_class)) for o in recording.objects}
-    features = timer.run("perception", lambda: perceive(recording, {k: s.size for k, s in specs.items()}, options.perception))
     geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
-    segments = timer.run("segmentation", lambda: segment(features, geometry, options.segmentation))
+    if recording.hands:
+        features = timer.run("perception", lambda: perceive(recording, {k: s.size for k, s in specs.items()}, options.perception))
+        segments = timer.run("segmentation", lambda: _segment(features, geometry, options, kb))
+    else:  # kinesthetic teaching: the robot was led by hand
+        models = _robot_models(cell)
+        features = timer.run("perception", lambda: _robot_features(demo, recording, cell, models))
+        segments = timer.run("segmentation", lambda: _segment_taught(features, geometry, cell, models))
 
     def populate_and_classify() -> ClassifiedActions:
         _populate(kb, recording, cell)
@@ -109,11 +118,52 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
     artifacts: dict[str, str] = {}
     for target in targets:
         artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(context)))
-    warnings = segments.warnings + actions.warnings + tasks.warnings + programs.warnings
+    warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings
     result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
     if options.emit_ir:
         result.artifacts.update(result.ir_files())
     return result
+
+
+def _robot_models(cell: Cell) -> dict:
+    from demo2prog.robots import load_robot
+
+    models = {}
+    for robot in cell.robots:
+        if robot.urdf is None:
+            raise DemoError(cell.path, f"robot '{robot.id}': no URDF for model '{robot.model}'; give one with 'urdf:'", Location(line=robot.line))
+        models[robot.id] = load_robot(str(robot.urdf))
+    return models
+
+
+def _robot_features(demo: str, recording: Recording, cell: Cell, models: dict) -> Features:
+    from demo2prog.perception.kinesthetic import robot_track
+
+    track = robot_track(recording, cell, demo, models)
+    return Features(
+        source=recording.source, start_ns=recording.start_ns, end_ns=recording.end_ns,
+        grasp_classes=[], prehensile=[], object_ids=[o.id for o in recording.objects],
+        objects=recording.objects, classifier="kinesthetic", tcp=track,
+    )
+
+
+def _segment_taught(features: Features, geometry: dict[str, ObjectGeometry], cell: Cell, models: dict) -> Segments:
+    from demo2prog.segmentation.kinesthetic import segment_taught
+
+    robot = cell.robot(features.tcp.robot)
+    tool = cell.end_effector(robot.tools[0]).tcp if robot.tools else Pose()
+    return segment_taught(features, geometry, models[robot.id], robot.base, tool)
+
+
+def _segment(features: Features, geometry: dict[str, ObjectGeometry], options: CompileOptions, kb: KnowledgeBase) -> Segments:
+    """The FSM, and the learned segmenter unless switched off (--no-learned-segmenter)."""
+    if not options.learned_segmentation:
+        return segment(features, geometry, options.segmentation)
+    from demo2prog.segmentation.learned import object_kind, shipped_segmenter
+
+    segmenter = shipped_segmenter()
+    kinds = {o.id: object_kind(kb.ancestors(o.owl_class), segmenter.object_kinds) for o in features.objects}
+    return segment(features, geometry, options.segmentation, segmenter, kinds)
 
 
 def _targets(requested: tuple[str, ...] | None, cell: Cell) -> list[str]:

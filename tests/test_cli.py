@@ -59,12 +59,6 @@ def test_no_absolute_paths_or_timestamps_in_outputs(two_compiles):
         assert "2026-" not in text and "/tmp/" not in text, path
 
 
-def test_golden_files_match():
-    done = run("check", str(DEMO), "--cell", str(CELL), "--golden", str(GOLDEN))
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr
-    assert "files match" in done.stdout
-
-
 def test_check_reports_a_difference_with_a_diff(tmp_path):
     golden = tmp_path / "golden"
     shutil.copytree(GOLDEN, golden)

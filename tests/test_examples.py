@@ -10,8 +10,9 @@ import pytest
 from demo2prog.evaluation import evaluate
 from demo2prog.pipeline import CompileOptions, compile_demo
 from demo2prog.synth import SCENARIOS, generate, write_demonstration
+from demo2prog.synth.kinesthetic import KINESTHETIC_SCENARIOS, generate_kinesthetic, write_kinesthetic
 
-from conftest import EXAMPLES, ROOT
+from conftest import EXAMPLES, GOLDEN_EXAMPLES, ROOT
 
 
 @pytest.fixture(scope="module", params=EXAMPLES, ids=[e[0] for e in EXAMPLES])
@@ -25,7 +26,10 @@ def example(request):
 def test_recording_is_current(example, tmp_path):
     name, scenario, seed, folder, _ = example
     fresh = tmp_path / "demo.mcap"
-    write_demonstration(generate(SCENARIOS[scenario](), seed), fresh)
+    if scenario in KINESTHETIC_SCENARIOS:
+        write_kinesthetic(generate_kinesthetic(KINESTHETIC_SCENARIOS[scenario](), seed), fresh)
+    else:
+        write_demonstration(generate(SCENARIOS[scenario](), seed), fresh)
     assert fresh.read_bytes() == (folder / "demo.mcap").read_bytes(), f"examples/{name} is stale: run `make examples`"
 
 
@@ -42,8 +46,9 @@ def test_segmentation_targets(example):
     assert action.edit >= 98.0 and action.f1[50] >= 0.90
 
 
-def test_golden_files(example):
-    name, _, _, folder, _ = example
+@pytest.mark.parametrize("name", GOLDEN_EXAMPLES)
+def test_golden_files(name):
+    folder = ROOT / "examples" / name
     done = subprocess.run(
         [sys.executable, "-m", "demo2prog.cli", "check", str(folder / "demo.mcap"), "--cell", str(folder / "cell.yaml"), "--golden", str(ROOT / "golden" / name)],
         capture_output=True,

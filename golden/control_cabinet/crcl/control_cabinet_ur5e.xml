@@ -954,21 +954,21 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>79</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>80</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330122</X>
-        <Y>-0.36033</Y>
-        <Z>0.108127</Z>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.10803</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -983,26 +983,26 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>81</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>82</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>83</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330122</X>
-        <Y>-0.36033</Y>
-        <Z>0.048127</Z>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.04803</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -1017,24 +1017,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>84</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>85</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>86</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.330122</X>
-        <Y>-0.36033</Y>
-        <Z>0.108127</Z>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.10803</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -1049,14 +1049,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>87</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>88</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1078,14 +1078,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>89</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>90</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1107,14 +1107,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>91</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>92</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1136,24 +1136,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>93</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>94</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>95</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.63-42.97s t07</Name>
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>96</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1175,14 +1175,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>97</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>98</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1204,19 +1204,19 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>99</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>100</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>101</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1238,17 +1238,17 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>102</CommandID>
     <Setting>0.0965</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>103</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>104</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1270,14 +1270,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>106</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -1299,14 +1299,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>107</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>108</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1328,14 +1328,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>109</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -1357,24 +1357,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>111</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>112</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>113</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.6s t08</Name>
+    <Name>a08 45.33-47.63s t08</Name>
     <CommandID>114</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>

@@ -651,21 +651,21 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>53</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>54</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.35996</X>
-        <Y>0.309923</Y>
-        <Z>0.07982</Z>
+        <X>0.36002</X>
+        <Y>0.309901</Y>
+        <Z>0.079837</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -680,26 +680,26 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>55</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>56</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>57</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.35996</X>
-        <Y>0.309923</Y>
-        <Z>0.01982</Z>
+        <X>0.36002</X>
+        <Y>0.309901</Y>
+        <Z>0.019837</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -714,24 +714,24 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>58</CommandID>
     <Setting>0.3571</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>59</CommandID>
     <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>60</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.35996</X>
-        <Y>0.309923</Y>
-        <Z>0.07982</Z>
+        <X>0.36002</X>
+        <Y>0.309901</Y>
+        <Z>0.079837</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -746,14 +746,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>61</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>62</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
@@ -775,14 +775,14 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>63</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>64</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
@@ -804,17 +804,17 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>65</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>66</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.9-21.63s t04</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>67</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
