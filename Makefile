@@ -40,3 +40,4 @@ check-goldens:
 benchmarks:
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/perception.py
+	$(BIN)/python benchmarks/kb.py

@@ -292,25 +292,3 @@ def _reference_views(views, rotations, translations, stream: CameraStream, start
             break
         chosen.append(i)
     return sorted(chosen)
-
-
-def write_text_atomic(path: str, text: str) -> None:
-    """Write a file whole or not at all (a temporary sibling, then a rename)."""
-    import os
-    import tempfile
-
-    from demo2prog.diagnostics import current_umask
-
-    target = Path(path)
-    if target.is_dir():
-        raise DemoError(path, "output path is a directory")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
-            stream.write(text)
-        os.chmod(temporary, 0o666 & ~current_umask())
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise

@@ -166,7 +166,7 @@ def train_segmenter_command(output: str | None, seed: int, epochs: int) -> None:
 # ----------------------------------------------------------------------- compile
 
 
-def _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier="lstm"):
+def _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier="lstm", kb_store=None, emit_kb=False):
     from demo2prog.frontend import TopicMap
     from demo2prog.perception import PerceptionOptions
     from demo2prog.pipeline import CompileOptions
@@ -183,6 +183,8 @@ def _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confi
         topics=TopicMap.from_options(topic),
         ontologies=tuple(ontology),
         perception=PerceptionOptions(grasp_classifier=grasp_classifier, confidence_threshold=confidence),
+        kb_store=kb_store,
+        emit_kb=emit_kb,
         segmentation=SegmentationOptions(velocity_threshold=velocity_threshold),
     )
 
@@ -197,6 +199,7 @@ def compile_options(function):
         click.option("--confidence", default=0.5, show_default=True, type=click.FloatRange(0, 1), help="Hand frames below this tracker score are dropped."),
         click.option("--velocity-threshold", default=0.3, show_default=True, type=click.FloatRange(min=0, min_open=True), help="m/s separating Move from Grasp/Hold."),
         click.option("--grasp-classifier", type=click.Choice(["lstm", "prototype"]), default="lstm", show_default=True, help="The shipped LSTM, or the per-frame prototype baseline."),
+        click.option("--kb-store", metavar="FILE.sqlite3", help="Keep the knowledge base in this owlready2 quadstore, shared by compiles."),
     ]
     for option in reversed(options):
         function = option(function)
@@ -209,17 +212,20 @@ def compile_options(function):
 @click.option("-o", "--output", required=True, help="Output directory (replaced as a whole).")
 @click.option("--emit-ir", is_flag=True, help="Also write each stage's IR to OUT/ir/.")
 @click.option("--crcl-xml", is_flag=True, help="Also write CRCL programs as XML (CRCLProgramInstance).")
+@click.option("--emit-kb", metavar="FILE.ttl", help="Also write the materialised knowledge base as Turtle.")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary.")
 @click.option("--time-stages", is_flag=True, help="Print the time each stage took to stderr.")
-def compile_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, output, emit_ir, crcl_xml, as_json, time_stages):
+def compile_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, output, emit_ir, crcl_xml, emit_kb, as_json, time_stages):
     """Compile the demonstration DEMO (an MCAP file) into robot programs under OUTPUT."""
 
     def work():
-        from demo2prog.pipeline import compile_demo, write_tree
+        from demo2prog.pipeline import compile_demo, write_file, write_tree
 
-        options = _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier)
+        options = _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, bool(emit_kb))
         result = compile_demo(demo, cell, options)
         write_tree(result.artifacts, output)
+        if emit_kb:
+            write_file(emit_kb, result.kb_turtle)
         return result
 
     result = _guarded(work)
@@ -269,14 +275,14 @@ def _summary(result, output: str) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
 @click.option("--min-edit", type=float, default=None, help="Exit 1 if the action-level Edit score is below this.")
 @click.option("--min-f1", type=float, default=None, help="Exit 1 if the action-level F1@50 is below this.")
-def eval_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, as_json, min_edit, min_f1):
+def eval_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, as_json, min_edit, min_f1):
     """Score the segmentation of DEMO against its /demo/labels: Edit and F1@{10,25,50}."""
 
     def work():
         from demo2prog.evaluation import evaluate
         from demo2prog.pipeline import compile_demo
 
-        options = _compile_options("pddl", False, False, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier)
+        options = _compile_options("pddl", False, False, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store)
         result = compile_demo(demo, cell, options)
         if not result.recording.labels:
             raise DemoError(demo, f"no ground truth: the recording has no messages on {options.topics.labels}")
@@ -314,14 +320,14 @@ def _scores_json(scores) -> dict:
 @compile_options
 @click.option("--golden", required=True, help="Directory of expected artifacts and IR.")
 @click.option("--update", is_flag=True, help="Rewrite the golden directory from this compile (deliberately).")
-def check(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, golden, update):
+def check(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, golden, update):
     """Compile DEMO and compare every artifact and IR file with GOLDEN; exit 1 on any difference."""
 
     def work():
         from demo2prog.golden import compare, update_golden
         from demo2prog.pipeline import compile_demo
 
-        options = _compile_options(target, True, True, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier)
+        options = _compile_options(target, True, True, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store)
         result = compile_demo(demo, cell, options)
         if update:
             update_golden(result, golden)
@@ -356,13 +362,14 @@ def calibrate(recording, board_file, output, max_rms, topic):
         from pathlib import Path
 
         from demo2prog.calibration import calibrate as run_calibration
-        from demo2prog.calibration import camera_yaml, load_board, write_text_atomic
+        from demo2prog.calibration import camera_yaml, load_board
+        from demo2prog.pipeline import write_file
         from demo2prog.frontend import TopicMap, read_camera_stream
 
         board = load_board(board_file)
         stream, start_ns = read_camera_stream(recording, TopicMap.from_options(topic))
         result = run_calibration(stream, start_ns, board, recording, max_rms)
-        write_text_atomic(output, camera_yaml(result, Path(recording).name, Path(board_file).name))
+        write_file(output, camera_yaml(result, Path(recording).name, Path(board_file).name))
         return result
 
     result = _guarded(work)

@@ -9,11 +9,15 @@ conditions. Lowering then queries the materialised KB with SPARQL.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import re
+import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.actions import ClassifiedAction, ClassifiedActions
@@ -21,7 +25,17 @@ from demo2prog.ir.segments import Segments
 from demo2prog.resources import ontology_dir
 
 BASE_ONTOLOGIES = ("skill", "grasp", "workcell", "action", "task")
-RUN_IRI = "http://demo2prog.org/run#"
+OWL_ON_PROPERTY = "http://www.w3.org/2002/07/owl#onProperty"
+DECLARATIVE_PREDICATES = {  # what may be said about performsSkill for _skill_links
+    "http://www.w3.org/1999/02/22-rdf-syntax-ns#type",
+    "http://www.w3.org/2000/01/rdf-schema#range",
+    "http://www.w3.org/2000/01/rdf-schema#comment",
+    "http://www.w3.org/2000/01/rdf-schema#label",
+    "http://www.w3.org/2000/01/rdf-schema#seeAlso",
+    "http://www.w3.org/2000/01/rdf-schema#isDefinedBy",
+}
+RUN_BASE = "http://demo2prog.org/run"
+RUN_IRI = RUN_BASE + "#"
 NS = {
     "act": "http://demo2prog.org/ontology/action#",
     "grasp": "http://demo2prog.org/ontology/grasp#",
@@ -35,6 +49,16 @@ REASONERS = ("hermit", "pellet")
 
 class UnknownName(Exception):
     """A class, skill or grasp name the loaded ontologies do not define."""
+
+
+class Inconsistent(Exception):
+    """The reasoner found the KB inconsistent; `axioms` explain why (from Pellet)."""
+
+    def __init__(self, reasoner: str, axioms: list[str], individuals: list[str]):
+        super().__init__(f"{reasoner} found the knowledge base inconsistent")
+        self.reasoner = reasoner
+        self.axioms = axioms
+        self.individuals = individuals  # ids of the objects and actions involved
 
 
 @dataclass(frozen=True)
@@ -56,22 +80,35 @@ def sparql_prefixes() -> str:
     return "".join(f"PREFIX {prefix}: <{iri}>\n" for prefix, iri in NS.items())
 
 
+def offline_imports() -> None:
+    """owl:imports of the project's ontologies resolve to the shipped files, never to a download."""
+    import owlready2
+
+    folder = str(ontology_dir())
+    if folder not in owlready2.onto_path:
+        owlready2.onto_path.append(folder)
+
+
 class KnowledgeBase:
-    def __init__(self, extra: list[OntologySource]):
+    def __init__(self, extra: list[OntologySource], store: str | None = None, run_iri: str = RUN_IRI):
+        """A KB in memory, or in an owlready2 SQLite quadstore shared by compiles (`store`):
+        ontologies already in the store are not parsed again, and the individuals of this
+        compile (under `run_iri`) replace those an earlier compile of it left there."""
         import owlready2  # loads the quadstore; the JVM only starts in classify()
 
+        offline_imports()
         self._owl = owlready2
-        self.world = owlready2.World()
+        self.world = self._open(store)
+        self.store = store
+        self.run_iri = run_iri
         self.ontology_iris: list[str] = []
-        for name in BASE_ONTOLOGIES:
-            self._load(OntologySource(ontology_dir() / f"{name}.owl", "package"))
-        seen = set()
-        for source in extra:
-            if source.path in seen:
-                continue
-            seen.add(source.path)
-            self._load(source)
-        self.run = self.world.get_ontology(RUN_IRI)
+        try:
+            self._load_all([OntologySource(ontology_dir() / f"{n}.owl", "package") for n in BASE_ONTOLOGIES] + list(extra))
+        except DemoError:
+            self.world.close()
+            raise
+        self._forget_run()
+        self.run = self.world.get_ontology(run_iri)
         self._classes = self._index(self.world.classes())
         self._individuals = self._index(self.world.individuals())
         self._objects: dict[str, Any] = {}
@@ -79,6 +116,39 @@ class KnowledgeBase:
         self._names: set[str] = set()
 
     # -- loading
+
+    def _load_all(self, sources: list[OntologySource]) -> None:
+        seen = set()
+        for source in sources:
+            if source.path not in seen:
+                seen.add(source.path)
+                self._load(source)
+
+    def _open(self, store: str | None) -> Any:
+        if not store:
+            return self._owl.World()
+        try:
+            return self._owl.World(filename=store)
+        except sqlite3.DatabaseError as error:  # locked by another compile, not a database, ...
+            raise DemoError(store, f"cannot open the knowledge-base store ({error})") from None
+
+    def _forget_run(self) -> None:
+        """In a shared store: drop what an earlier compile of this demonstration asserted."""
+        prefix = self.run_iri.rstrip("#")
+        for ontology in list(self.world.ontologies.values()):
+            if ontology.base_iri.startswith(prefix):
+                for entity in list(ontology.individuals()):
+                    self._owl.destroy_entity(entity)
+                ontology.destroy()
+
+    def save(self) -> None:
+        """Commit a shared store."""
+        if self.store:
+            self.world.save()
+
+    def close(self) -> None:
+        """Release the store (an uncommitted compile leaves it as it was)."""
+        self.world.close()
 
     def _load(self, source: OntologySource) -> None:
         try:
@@ -91,9 +161,13 @@ class KnowledgeBase:
 
     @staticmethod
     def _index(entities) -> dict[str, list[Any]]:
+        """Short name -> the distinct entities of that name (an entity several ontologies
+        mention is listed once)."""
         index: dict[str, list[Any]] = {}
         for entity in entities:
-            index.setdefault(entity.name, []).append(entity)
+            same = index.setdefault(entity.name, [])
+            if entity not in same:
+                same.append(entity)
         return index
 
     def owl_class(self, name: str) -> Any:
@@ -151,6 +225,40 @@ class KnowledgeBase:
                 individual.isSubDeviceOf = [self._objects[mounted_on]]
         self._objects[device_id] = individual
 
+    def add_capabilities(self, cell, specs: dict, objects: dict) -> None:
+        """canHandle and canReach from the cell's numbers (docs/knowledge-base.md):
+        an end effector handles an object it can grasp (width, payload) or work on (the
+        cell gives a working point); a robot reaches an object whose positions at rest
+        (where it is picked, placed or worked on) all lie in its workspace box."""
+        with self.run:
+            for robot in cell.robots:
+                device = self._objects[robot.id]
+                low, high = np.array(robot.limits.workspace_min), np.array(robot.limits.workspace_max)
+                for object_id, track in objects.items():
+                    rest = _rest_positions(track)
+                    if object_id in self._objects and np.all((rest >= low) & (rest <= high)):
+                        device.canReach.append(self._objects[object_id])
+                for tool_id in robot.tools:
+                    tool = cell.end_effector(tool_id)
+                    handled = [o for o in objects if o in self._objects and _handles(tool, specs.get(o))]
+                    self._objects[tool_id].canHandle = [self._objects[o] for o in handled]
+
+    def add_state(self, graph: str, facts: list) -> Any:
+        """World-state facts (on / applied) as triples of their own named graph."""
+        ontology = self.world.get_ontology(f"{self.run_iri.rstrip('#')}/{graph}#")
+        is_on = self.world[NS["wc"] + "isOn"]
+        applied = self.world[NS["skill"] + "hasSkillApplied"]
+        for fact in facts:
+            # Triples go straight into this graph: the same fact may stand in another graph too.
+            if fact.predicate == "on":
+                obj, support = (self._objects[a] for a in fact.arguments)
+                ontology._add_obj_triple_spo(obj.storid, is_on.storid, support.storid)
+            elif fact.predicate == "applied":
+                skill_name, target = fact.arguments
+                skill = self.individual(skill_name, "skill")
+                ontology._add_obj_triple_spo(self._objects[target].storid, applied.storid, skill.storid)
+        return ontology
+
     def add_actions(self, segments: Segments) -> None:
         act = self._namespace("act")
         primitives = {p.id: p for p in segments.primitives}
@@ -186,22 +294,96 @@ class KnowledgeBase:
     def classify(self, reasoner: str = "hermit") -> None:
         owl = self._owl
         try:
-            if reasoner == "pellet":
-                owl.sync_reasoner_pellet(self.world, infer_property_values=False, debug=0)
-            else:
-                owl.sync_reasoner_hermit(self.world, infer_property_values=False, debug=0)
+            with self._without_skill_nominals():
+                if reasoner == "pellet":
+                    owl.sync_reasoner_pellet(self.world, infer_property_values=False, debug=0)
+                else:
+                    owl.sync_reasoner_hermit(self.world, infer_property_values=False, debug=0)
         except owl.OwlReadyInconsistentOntologyError:
-            raise DemoError("knowledge base", f"{reasoner} found the ontologies and the demonstration inconsistent") from None
+            raise Inconsistent(reasoner, *self._explain()) from None
         except FileNotFoundError:
             raise DemoError("knowledge base", f"{reasoner} needs Java: no 'java' on PATH") from None
         except owl.OwlReadyJavaError as error:
             raise DemoError("knowledge base", f"{reasoner} failed: {' '.join(str(error).split())[:300]}") from None
 
+    @contextlib.contextmanager
+    def _without_skill_nominals(self):
+        """Reason without the `SkillClass ⊑ performsSkill value skill` axioms.
+
+        Their nominals make HermiT reason over every individual while it classifies
+        (9x slower at 1,000 actions), and when performsSkill occurs nowhere else (no
+        definition, domain, inverse or sub-property uses it) they entail nothing about
+        classes or other properties: dropping them changes no inferred type. They are
+        put back before anything reads the KB. If performsSkill is used otherwise, the
+        reasoner gets everything."""
+        links = self._skill_links()
+        for owl_class, restriction in links:
+            owl_class.is_a.remove(restriction)
+        try:
+            yield
+        finally:
+            for owl_class, restriction in links:
+                owl_class.is_a.append(self._owl.Restriction(restriction.property, self._owl.VALUE, 0, restriction.value))
+
+    def _skill_links(self) -> list[tuple[Any, Any]]:
+        """(class, restriction) for each `performsSkill value` superclass, if the property
+        is used nowhere else; else none."""
+        owl = self._owl
+        prop = self.world[NS["skill"] + "performsSkill"]
+        if prop is None:
+            return []
+        links = [(c, r) for c in self.world.classes() for r in c.is_a if isinstance(r, owl.Restriction) and r.property is prop and r.type == owl.VALUE]
+        mentions = list(self.world.sparql(f"SELECT ?s ?p WHERE {{ ?s ?p <{prop.iri}> }}"))
+        about = {self._iri(p) for (p,) in self.world.sparql(f"SELECT ?p WHERE {{ <{prop.iri}> ?p ?o }}")}
+        only_restrictions = len(mentions) == len(links) and all(self._iri(p) == OWL_ON_PROPERTY for _, p in mentions)
+        declarative = about <= DECLARATIVE_PREDICATES
+        ranges = tuple(r for r in prop.range if isinstance(r, owl.ThingClass))
+        in_range = not ranges or all(isinstance(r.value, ranges) for _, r in links)
+        return links if only_restrictions and declarative and in_range else []
+
+    def _iri(self, term: Any) -> str:
+        """SPARQL gives owlready2's built-in predicates as store ids."""
+        if isinstance(term, int):
+            return self.world._unabbreviate(term)
+        return getattr(term, "iri", str(term))
+
+    def _explain(self) -> tuple[list[str], list[str]]:
+        """Pellet's explanation of the inconsistency: its axioms, and the ids in them."""
+        import contextlib
+        import io
+
+        owl, chatter = self._owl, io.StringIO()
+        try:
+            with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
+                owl.sync_reasoner_pellet(self.world, infer_property_values=False, debug=2)
+            return [], []
+        except owl.OwlReadyInconsistentOntologyError as error:
+            text = str(error)
+        lines = text.split("Explanation(s):", 1)[1].splitlines() if "Explanation(s):" in text else []
+        axioms = [re.sub(r"^\d+\)\s*", "", line).strip() for line in lines if line.strip()]
+        ids = {name: object_id for object_id, individual in self._objects.items() for name in [individual.name]}
+        ids |= {individual.name: action_id for action_id, individual in self._actions.items()}
+        involved = sorted({ids[word] for axiom in axioms for word in re.findall(r"[A-Za-z0-9_]+", axiom) if word in ids})
+        for name, object_id in ids.items():
+            axioms = [re.sub(rf"\b{name}\b", object_id, axiom) for axiom in axioms]
+        return axioms, involved
+
     def sparql(self, query: str) -> list[list[Any]]:
-        return list(self.world.sparql(sparql_prefixes() + query))
+        """Rows of a query; in a shared store, rows that mention another compile's
+        individuals are dropped."""
+        rows = self.world.sparql(sparql_prefixes() + query)
+        return [row for row in rows if not any(self._foreign(value) for value in row)]
+
+    def _foreign(self, value: Any) -> bool:
+        iri = getattr(value, "iri", "")
+        return iri.startswith(RUN_BASE) and not iri.startswith(self.run_iri)
 
     def object_id(self, individual: Any) -> str:
         return getattr(individual, "objectId", None) or individual.name
+
+    def preferred_names(self) -> dict[str, str]:
+        """IRI -> the id the cell or the recording gave the object or device."""
+        return {individual.iri: object_id for object_id, individual in self._objects.items()}
 
     def object_ids(self) -> set[str]:
         return set(self._objects)
@@ -228,6 +410,33 @@ class KnowledgeBase:
             if isinstance(owl_class, self._owl.ThingClass):
                 names |= {c.name for c in owl_class.ancestors() if c is not self._owl.Thing}
         return sorted(names)
+
+
+REST_SPEED = 0.01  # m/s
+REST_TIME = 0.5  # s: still for this long, an object is lying somewhere, not carried
+
+
+def _rest_positions(track) -> np.ndarray:
+    from demo2prog.perception.filters import drop_short_runs
+
+    if len(track.t_ns) < 2:
+        return track.position
+    t_s = (track.t_ns - track.t_ns[0]) * 1e-9
+    speed = np.linalg.norm(np.gradient(track.position, t_s, axis=0), axis=1)
+    still = drop_short_runs(speed < REST_SPEED, t_s, REST_TIME)
+    still[[0, -1]] = True  # where it starts and ends
+    return track.position[still]
+
+
+def _handles(tool, spec) -> bool:
+    if spec is None:
+        return False
+    if spec.place_offset is not None:  # a working point: a screw head, a button, a lever
+        return True
+    if spec.grasp is None or not tool.max_width:
+        return False
+    light_enough = not tool.max_payload or (spec.mass or 0.0) <= tool.max_payload
+    return spec.grasp.width <= tool.max_width and light_enough
 
 
 def classify_actions(kb: KnowledgeBase, segments: Segments, reasoner: str) -> ClassifiedActions:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import tempfile
@@ -23,9 +24,9 @@ from demo2prog.ir.program import Programs
 from demo2prog.ir.recording import ObjectTrack, Recording
 from demo2prog.ir.segments import Segments
 from demo2prog.ir.tasks import Tasks
-from demo2prog.kb import KnowledgeBase, OntologySource, UnknownName, classify_actions
+from demo2prog.kb import Inconsistent, KnowledgeBase, OntologySource, UnknownName, classify_actions
 from demo2prog.lowering.motions import expand
-from demo2prog.lowering.tasks import construct_tasks
+from demo2prog.lowering.tasks import Unreproducible, construct_tasks
 from demo2prog.passes import CheckCellLimits, run_passes
 from demo2prog.perception import PerceptionOptions, perceive
 from demo2prog.perception.markers import locate_marked_objects
@@ -46,6 +47,8 @@ class CompileOptions:
     perception: PerceptionOptions = field(default_factory=PerceptionOptions)
     segmentation: SegmentationOptions = field(default_factory=SegmentationOptions)
     learned_segmentation: bool = True  # the shipped action segmenter on top of the FSM
+    kb_store: str | None = None  # an owlready2 SQLite quadstore shared by compiles
+    emit_kb: bool = False  # keep the materialised KB as Turtle (CompileResult.kb_turtle)
 
 
 @dataclass
@@ -60,6 +63,7 @@ class CompileResult:
     warnings: list[str]
     notes: list[str]  # informational, e.g. channels the frontend ignored
     stage_seconds: dict[str, float]
+    kb_turtle: str | None = None
 
     def ir_files(self) -> dict[str, str]:
         stages = {
@@ -89,7 +93,14 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
     timer = _Timer()
     cell = timer.run("cell", lambda: load_cell(cell_path))
     targets = _targets(options.targets, cell)
-    kb = timer.run("ontologies", lambda: KnowledgeBase(_ontology_sources(cell, options.ontologies)))
+    kb = timer.run("ontologies", lambda: _knowledge_base(demo, cell, options))
+    try:
+        return _compile(demo, cell, targets, kb, options, timer)
+    finally:
+        kb.close()
+
+
+def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, options: CompileOptions, timer: _Timer) -> CompileResult:
     cell_classes = {o.id: o.owl_class for o in cell.objects}
     recording = timer.run("frontend", lambda: read_recording(demo, options.topics, cell_classes))
     _resolve_objects(demo, recording, cell, kb)
@@ -106,11 +117,15 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
 
     def populate_and_classify() -> ClassifiedActions:
         _populate(kb, recording, cell)
+        kb.add_capabilities(cell, specs, {o.id: o for o in recording.objects})
         kb.add_actions(segments)
-        return classify_actions(kb, segments, options.reasoner)
+        try:
+            return classify_actions(kb, segments, options.reasoner)
+        except Inconsistent as problem:
+            raise _inconsistency(demo, problem, segments, recording) from None
 
     actions = timer.run("kb", populate_and_classify)
-    tasks = timer.run("tasks", lambda: construct_tasks(kb, actions, cell))
+    tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording))
     objects = {o.id: o for o in recording.objects}
     programs = timer.run("lowering", lambda: expand(tasks, cell, objects, specs, demo))
     programs = timer.run("passes", lambda: run_passes(programs, [CheckCellLimits(cell, demo)]))
@@ -120,9 +135,51 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
         artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(context)))
     warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings
     result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
+    if options.emit_kb:
+        from demo2prog.kb_export import turtle
+
+        result.kb_turtle = timer.run("kb-export", lambda: turtle(kb.world, kb.run_iri))
+    kb.save()
     if options.emit_ir:
         result.artifacts.update(result.ir_files())
     return result
+
+
+def _knowledge_base(demo: str, cell: Cell, options: CompileOptions) -> KnowledgeBase:
+    sources = _ontology_sources(cell, options.ontologies)
+    if not options.kb_store:
+        return KnowledgeBase(sources)
+    # In a shared store each demonstration has its own namespace, named by its content.
+    try:
+        digest = hashlib.sha1(Path(demo).read_bytes()).hexdigest()[:12]
+    except OSError:
+        raise DemoError(demo, "no such file") from None
+    return KnowledgeBase(sources, store=options.kb_store, run_iri=f"http://demo2prog.org/run/{digest}#")
+
+
+def _tasks(demo: str, kb: KnowledgeBase, actions: ClassifiedActions, cell: Cell, segments: Segments, recording: Recording) -> Tasks:
+    try:
+        return construct_tasks(kb, actions, cell)
+    except Unreproducible as problem:
+        raise DemoError(demo, problem.reason, Location(detail=_span(segments, recording, problem.action_id))) from None
+
+
+def _span(segments: Segments, recording: Recording, action_id: str) -> str:
+    action = next(a for a in segments.actions if a.id == action_id)
+    return f"{action_id} {recording.seconds(action.start_ns):.2f}-{recording.seconds(action.end_ns):.2f}s"
+
+
+def _inconsistency(demo: str, problem: Inconsistent, segments: Segments, recording: Recording) -> DemoError:
+    """One line: what contradicts what, and where in the demonstration if an action is involved."""
+    actions = {a.id for a in segments.actions}
+    spans = [_span(segments, recording, i) for i in problem.individuals if i in actions]
+    because = "; ".join(problem.axioms) if problem.axioms else "no explanation available"
+    involved = ", ".join(problem.individuals) or "none named"
+    return DemoError(
+        demo,
+        f"the demonstration contradicts the ontologies ({problem.reasoner}): {because} [involves {involved}]",
+        Location(detail=", ".join(spans)) if spans else None,
+    )
 
 
 def _robot_models(cell: Cell) -> dict:
@@ -238,6 +295,23 @@ def _populate(kb: KnowledgeBase, recording: Recording, cell: Cell) -> None:
 
 
 # ------------------------------------------------------------------------ output
+
+
+def write_file(path: str | os.PathLike, text: str) -> None:
+    """Write one file atomically (a temporary file beside it, then a rename)."""
+    target = Path(path)
+    if target.is_dir():
+        raise DemoError(str(path), "output path is a directory")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
+            stream.write(text)
+        os.chmod(temporary, 0o666 & ~current_umask())
+        os.replace(temporary, target)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
 
 
 def write_tree(files: dict[str, str], out: str | os.PathLike) -> None:

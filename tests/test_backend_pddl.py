@@ -1,4 +1,4 @@
-"""PDDL: the files parse with our grammar and are solved by Fast Downward (unified-planning)."""
+"""PDDL from the knowledge base: it parses with our grammar and Fast Downward solves it."""
 
 from __future__ import annotations
 
@@ -12,20 +12,28 @@ def pddl(compiled):
     return compiled.artifacts["pddl/domain.pddl"], compiled.artifacts["pddl/problem.pddl"]
 
 
-def test_grammar_reads_back_the_ir(pddl, compiled):
+def test_grammar_reads_back_the_model(pddl, compiled):
     grammar = grammars.load("pddl")
     domain, problem = grammar.parse_domain(pddl[0]), grammar.parse_problem(pddl[1])
-    assert problem["domain"] == domain["name"]
+    model = compiled.tasks.planning
+    assert problem["domain"] == domain["name"] == model.domain
     assert {a["name"] for a in domain["actions"]} == {"insert-terminal-block", "pick-and-place", "screw-tighten"}
     insert = next(a for a in domain["actions"] if a["name"] == "insert-terminal-block")
-    assert dict(insert["parameters"])["?p"] == "terminalblock" and dict(insert["parameters"])["?to"] == "dinrail"
+    parameters = dict(insert["parameters"])
+    assert parameters["?part"] == "terminalblock" and parameters["?to"] == "dinrail"
+    assert {"negated": True, "predicate": "ison", "args": ["?part", "?from"]} in insert["effect"]
     goal = {(g["predicate"], *g["args"]) for g in problem["goal"]}
-    expected = {(f.predicate.lower(), *(a.lower() for a in f.arguments)) for f in compiled.tasks.final_state}
-    assert goal == expected
+    assert ("ison", "tb1", "rail1") in goal and ("hasskillapplied", "s3", "screwtightenskill") in goal
+    assert len(goal) == len(compiled.tasks.final_state)
     init = {(p, *args) for p, args in problem["init"]}
-    assert {(f.predicate, *f.arguments) for f in compiled.tasks.initial_state} <= init
-    types = dict(problem["objects"])
-    assert types["tb6"] == "groundterminalblock" and types["ur5e"] == "robot"
+    assert ("ison", "tb1", "tray_blocks") in init and ("issubdeviceof", "spindle", "irb120") in init
+
+
+def test_names_map_back_to_the_knowledge_base(compiled):
+    names = compiled.tasks.planning.names
+    assert names["isOn"] == "http://demo2prog.org/ontology/workcell#isOn"
+    assert names["TerminalBlock"] == "http://demo2prog.org/ontology/control_cabinet#TerminalBlock"
+    assert names["tb1"].endswith("#obj_tb1")
 
 
 def test_fast_downward_solves_it_with_one_step_per_task(pddl, compiled, tmp_path):
@@ -43,4 +51,4 @@ def test_fast_downward_solves_it_with_one_step_per_task(pddl, compiled, tmp_path
     assert len(steps) == len(compiled.tasks.tasks)
     assert steps.count("screw-tighten") == 4 and steps.count("insert-terminal-block") == 8
     robots = {str(a.actual_parameters[0]) for a in result.plan.actions if a.action.name == "screw-tighten"}
-    assert robots == {"irb120"}
+    assert robots == {"irb120"}  # only its spindle offers the skill

@@ -63,11 +63,11 @@ def test_check_reports_a_difference_with_a_diff(tmp_path):
     golden = tmp_path / "golden"
     shutil.copytree(GOLDEN, golden)
     problem = golden / "pddl" / "problem.pddl"
-    problem.write_text(problem.read_text().replace("(on tb1 rail1)", "(on tb1 rail2)"))
+    problem.write_text(problem.read_text().replace("(isOn tb1 rail1)", "(isOn tb1 rail2)"))
     (golden / "extra.txt").write_text("stale\n")
     done = run("check", str(DEMO), "--cell", str(CELL), "--golden", str(golden))
     assert done.returncode == 1
-    assert "-    (on tb1 rail2)\n+    (on tb1 rail1)" in done.stdout
+    assert "-    (isOn tb1 rail2)\n+    (isOn tb1 rail1)" in done.stdout
     assert "--- golden/extra.txt" in done.stdout
     assert "2 of" in done.stderr and "pddl/problem.pddl" in done.stderr
 

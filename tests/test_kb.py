@@ -59,16 +59,25 @@ def test_reasoner_classifies_by_the_dl_definitions(reasoner):
     }
 
 
-def test_a_user_ontology_adds_an_action_without_code(tmp_path):
-    """A new DL-defined class in a user OWL file changes the classification."""
-    owl = tmp_path / "brackets.owl"
-    owl.write_text(
-        """<?xml version="1.0"?>
+def _user_ontology(folder, name: str, body: str):
+    """An OWL file importing the control-cabinet ontology, with `body` in it."""
+    path = folder / f"{name}.owl"
+    path.write_text(
+        f"""<?xml version="1.0"?>
 <rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#" xmlns:owl="http://www.w3.org/2002/07/owl#"
-         xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#" xml:base="http://example.org/brackets">
-  <owl:Ontology rdf:about="http://example.org/brackets">
+         xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#" xml:base="http://example.org/{name}">
+  <owl:Ontology rdf:about="http://example.org/{name}">
     <owl:imports rdf:resource="http://demo2prog.org/ontology/control_cabinet"/>
   </owl:Ontology>
+{body}</rdf:RDF>
+"""
+    )
+    return path
+
+
+def test_a_user_ontology_adds_an_action_without_code(tmp_path):
+    """A new DL-defined class in a user OWL file changes the classification."""
+    owl = _user_ontology(tmp_path, "brackets", """
   <owl:Class rdf:about="http://example.org/brackets#FitEndBracket">
     <rdfs:subClassOf rdf:resource="http://demo2prog.org/ontology/action#SkillBasedAction"/>
     <owl:equivalentClass><owl:Class><owl:intersectionOf rdf:parseType="Collection">
@@ -83,9 +92,7 @@ def test_a_user_ontology_adds_an_action_without_code(tmp_path):
       </owl:Restriction>
     </owl:intersectionOf></owl:Class></owl:equivalentClass>
   </owl:Class>
-</rdf:RDF>
-"""
-    )
+""")
     classes = _classify(OBJECTS, [_action("bracket", "eb", "rail")], extra=[OntologySource(owl, "test")])
     assert classes == {"bracket": "FitEndBracket"}
 
@@ -105,3 +112,36 @@ def test_hostile_ids_become_safe_iris():
     names = {i.name for i in kb.run.individuals()}
     assert all(name.replace("_", "").isalnum() for name in names)
     assert len(names) == 2
+
+
+def test_reasoning_without_the_skill_nominals_infers_the_same_classes(monkeypatch):
+    """classify() hides `performsSkill value` superclasses from the reasoner (they make
+    HermiT slow and entail no types); the classes must be those of the full ontology."""
+    actions = [
+        _action("insert", "tb", "rail"),
+        _action("bracket", "eb", "rail"),
+        _action("screw", "sd", "holder", acts_on=["s1"], grasp="SmallDiameter"),
+        _action("dropped", "tb", None),
+    ]
+    fast = _classify(OBJECTS, actions)
+    monkeypatch.setattr(KnowledgeBase, "_skill_links", lambda self: [])
+    assert _classify(OBJECTS, actions) == fast
+
+
+def test_skill_nominals_stay_when_a_user_ontology_defines_a_class_by_its_skill(tmp_path):
+    owl = _user_ontology(tmp_path, "by_skill", """
+  <owl:Class rdf:about="http://example.org/by_skill#Insertion">
+    <owl:equivalentClass><owl:Restriction>
+      <owl:onProperty rdf:resource="http://demo2prog.org/ontology/skill#performsSkill"/>
+      <owl:hasValue rdf:resource="http://demo2prog.org/ontology/control_cabinet#InsertTerminalBlockSkill"/>
+    </owl:Restriction></owl:equivalentClass>
+  </owl:Class>
+""")
+    kb = KnowledgeBase([PRODUCT, OntologySource(owl, "test")])
+    assert kb._skill_links() == []  # performsSkill is used in a definition: the reasoner sees it all
+    for object_id, owl_class in OBJECTS.items():
+        kb.add_object(object_id, owl_class)
+    segments = Segments("test", 0, 0.3, [], [_action("insert", "tb", "rail")])
+    kb.add_actions(segments)
+    classify_actions(kb, segments, "hermit")
+    assert "Insertion" in kb.all_classes(kb.action_individual("insert"))

@@ -70,13 +70,15 @@ def test_every_instruction_maps_back_to_the_demonstration(compiled):
 
 
 def test_workspace_limit_is_enforced(tmp_path):
-    text = CELL.read_text().replace("workspace: {min: [-0.1, -0.6, 0.0], max: [0.85, 0.6, 0.6]}", "workspace: {min: [-0.1, -0.6, 0.0], max: [0.6, 0.6, 0.6]}")
+    """Every part lies in the UR5e's box, so it is given the tasks; its approach and
+    transfer targets above them do not."""
+    text = CELL.read_text().replace("workspace: {min: [-0.1, -0.6, 0.0], max: [0.85, 0.6, 0.6]}", "workspace: {min: [-0.1, -0.6, 0.0], max: [0.85, 0.6, 0.09]}")
     cell = tmp_path / "cell.yaml"
     cell.write_text(text)
     with pytest.raises(DemoError) as error:
         compile_demo(str(DEMO), str(cell), CompileOptions(targets=("pddl",)))
     message = str(error.value)
-    assert re.match(r".*demo\.mcap:a\d\d [\d.]+-[\d.]+s: target t\d\d_\w+ of robot 'ur5e' at \(.*\) m is outside its workspace \(x = 0\.\d+ > max 0\.6\)", message)
+    assert re.match(r".*demo\.mcap:a\d\d [\d.]+-[\d.]+s: target t\d\d_\w+ of robot 'ur5e' at \(.*\) m is outside its workspace \(z = 0\.\d+ > max 0\.09\)", message)
 
 
 def test_speed_above_the_limit_is_rejected_with_its_line(tmp_path):

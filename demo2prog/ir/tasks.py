@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from demo2prog.ir.geometry import Pose
+from demo2prog.ir.planning import PlanningModel
 from demo2prog.ir.segments import ViaPoint
 
 
@@ -64,6 +65,7 @@ class Tasks:
     final_state: list[WorldFact] = field(default_factory=list)
     objects: list[Typed] = field(default_factory=list)  # everything the world state mentions
     parameter_types: list[Typed] = field(default_factory=list)  # of the templates used
+    planning: PlanningModel | None = None  # the same, as the knowledge base gives it to a planner
     warnings: list[str] = field(default_factory=list)
 
     def object_class(self, object_id: str) -> Typed | None:

@@ -14,8 +14,10 @@ falls back to the general PickAndPlace task with a warning.
 
 from __future__ import annotations
 
+import re
 from collections import defaultdict
 from dataclasses import dataclass
+from pathlib import Path
 
 from demo2prog.cell import Cell
 from demo2prog.ir.actions import ClassifiedActions
@@ -40,13 +42,14 @@ SELECT ?action ?actionClass ?skillClass ?skill ?template ?taskType ?pattern WHER
 """
 
 RESOURCE_QUERY = """
-SELECT ?deviceId ?robotId ?skill WHERE {
+SELECT ?device ?robot ?skill WHERE {
   ?device skill:offersSkill ?skill .
-  ?device wc:objectId ?deviceId .
   ?device wc:isSubDeviceOf ?robot .
-  ?robot wc:objectId ?robotId .
 }
 """
+
+HANDLE_QUERY = "SELECT ?device ?object WHERE { ?device wc:canHandle ?object . }"
+REACH_QUERY = "SELECT ?robot ?object WHERE { ?robot wc:canReach ?object . }"
 
 # owlready2's engine does not follow rdf:type/rdfs:subClassOf* between two variables
 # reliably, so the "value is an instance of the parameter type" test is made on the
@@ -71,6 +74,16 @@ SELECT ?template ?name ?type WHERE {
 """
 
 
+class Unreproducible(Exception):
+    """A demonstrated action that a skill covers but no device of the cell can do: a
+    gripper too narrow for the part, a part out of every robot's reach."""
+
+    def __init__(self, action_id: str, reason: str):
+        super().__init__(reason)
+        self.action_id = action_id
+        self.reason = reason
+
+
 @dataclass(frozen=True)
 class _SkillMatch:
     action_class: str
@@ -84,13 +97,14 @@ class _SkillMatch:
 def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell) -> Tasks:
     matches = _skill_matches(kb)
     offers = _resources(kb, cell)
+    capable = _Capabilities(_id_pairs(kb, HANDLE_QUERY), _id_pairs(kb, REACH_QUERY))
     bindings = _bindings(kb)
     needed = _template_parameters(kb)
     result = Tasks(source=classified.source, start_ns=classified.start_ns)
     for item in classified.actions:
         action = item.action
         candidates = matches.get(item.individual, [])
-        choice = _choose(candidates, offers, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class)
+        choice = _choose(candidates, offers, capable, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class)
         if choice is None:
             continue
         match, device, robot = choice
@@ -128,7 +142,15 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
         for template in used
         for name, owl_type in sorted(needed[template].items())
     ]
+    from demo2prog.planning import for_tasks
+
+    result.planning = for_tasks(kb, result, _pddl_name(cell.name), _pddl_name(f"{cell.name}-{Path(classified.source).stem}"))
     return result
+
+
+def _pddl_name(text: str) -> str:
+    name = re.sub(r"[^A-Za-z0-9_\-]", "-", text).strip("-").lower()
+    return name if name[:1].isalpha() else "x" + name
 
 
 def _skill_matches(kb: KnowledgeBase) -> dict[str, list[_SkillMatch]]:
@@ -144,10 +166,14 @@ def _resources(kb: KnowledgeBase, cell: Cell) -> dict[str, list[tuple[str, str]]
     order = {r.id: i for i, r in enumerate(cell.robots)}
     out: dict[str, list[tuple[str, str]]] = defaultdict(list)
     for device, robot, skill in kb.sparql(RESOURCE_QUERY):
-        out[skill.name].append((str(device), str(robot)))
+        out[skill.name].append((kb.object_id(device), kb.object_id(robot)))
     for pairs in out.values():
         pairs.sort(key=lambda pair: (order.get(pair[1], len(order)), pair[0]))
     return out
+
+
+def _id_pairs(kb: KnowledgeBase, query: str) -> set[tuple[str, str]]:
+    return {(kb.object_id(a), kb.object_id(b)) for a, b in kb.sparql(query)}
 
 
 def _bindings(kb: KnowledgeBase) -> dict[str, dict[str, dict[str, str]]]:
@@ -172,20 +198,41 @@ def _template_parameters(kb: KnowledgeBase) -> dict[str, dict[str, str]]:
     return out
 
 
-def _choose(candidates, offers, bound, needed, warnings, action_id, action_class):
-    """The most specific skill whose template is fully parameterised and that a device offers."""
+@dataclass(frozen=True)
+class _Capabilities:
+    handles: set[tuple[str, str]]  # (device, object)
+    reaches: set[tuple[str, str]]  # (robot, object)
+
+    def missing(self, device: str, robot: str, values: dict[str, str]) -> list[str]:
+        """Why the device and its robot cannot do a task with these parameter values:
+        the device must handle the part (or the target) and the robot reach every object."""
+        key = values.get("part") or values.get("target")
+        reasons = [f"{device} does not handle {key}"] if key is not None and (device, key) not in self.handles else []
+        return reasons + [f"{robot} does not reach {v}" for v in sorted(set(values.values())) if (robot, v) not in self.reaches]
+
+
+def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings, action_id, action_class):
+    """The most specific skill whose template is fully parameterised and that a device
+    offers which handles the part and whose robot reaches the task's objects."""
     ranked = sorted(candidates, key=lambda m: (-len(m.skill_class.ancestors()), m.skill, m.template))
     for match in ranked:
-        complete = set(needed[match.template]) <= set(bound.get(match.template, {}))
-        if not complete:
+        values = bound.get(match.template, {})
+        if not set(needed[match.template]) <= set(values):
             warnings.append(f"{action_id}: {action_class} does not fill every parameter of {match.template}; trying a more general task")
             continue
-        if not offers.get(match.skill):
-            if match.skill != GENERAL_SKILL:
-                warnings.append(f"{action_id}: no device of the cell offers {match.skill}; reproducing it as a general PickAndPlace")
-            continue
-        device, robot = offers[match.skill][0]
-        return match, device, robot
+        reasons = {(d, r): capable.missing(d, r, values) for d, r in offers.get(match.skill, [])}
+        able = [pair for pair, missing in reasons.items() if not missing]
+        if able:
+            device, robot = able[0]
+            return match, device, robot
+        why = "; ".join(m for missing in reasons.values() for m in missing)
+        if match.skill == GENERAL_SKILL:
+            if reasons:  # the cell lacks a capability the demonstration needs
+                raise Unreproducible(action_id, f"no device of the cell can reproduce this {action_class} ({why})")
+            warnings.append(f"{action_id}: no device of the cell offers {match.skill}; it is left out of the program")
+            return None
+        what = f"no device of the cell offers {match.skill}" if not reasons else f"no device that offers {match.skill} can do it ({why})"
+        warnings.append(f"{action_id}: {what}; reproducing it as a general PickAndPlace")
     warnings.append(f"{action_id}: no robot task can reproduce this {action_class}; it is left out of the program")
     return None
 

@@ -1,0 +1,5 @@
+(define (problem blocks-6)
+  (:domain blocksworld)
+  (:objects a b c d e f - block)
+  (:init (clear c) (clear f) (ontable a) (ontable d) (on b a) (on c b) (on e d) (on f e) (handempty))
+  (:goal (and (on a f) (on f c) (on c e) (on e b) (on b d))))

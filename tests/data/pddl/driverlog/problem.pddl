@@ -1,0 +1,7 @@
+(define (problem driverlog-3-1-1)
+  (:domain driverlog)
+  (:objects s0 s1 s2 p01 - place d1 - driver t1 - truck pkg1 - obj)
+  (:init (link s0 s1) (link s1 s0) (link s1 s2) (link s2 s1)
+         (path s0 p01) (path p01 s0) (path s1 p01) (path p01 s1)
+         (at d1 s1) (at t1 s0) (empty t1) (at pkg1 s0))
+  (:goal (and (at pkg1 s2) (at d1 s0))))

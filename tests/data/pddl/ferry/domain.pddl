@@ -1,0 +1,20 @@
+; Ferry, typed STRIPS. Written for demo2prog's tests.
+; One ferry carries one car at a time between locations.
+(define (domain ferry)
+  (:requirements :strips :typing)
+  (:types car location - object)
+  (:predicates (not-eq ?x - location ?y - location)
+               (at-ferry ?l - location) (at ?c - car ?l - location)
+               (empty-ferry) (on ?c - car))
+  (:action sail
+    :parameters (?from - location ?to - location)
+    :precondition (and (at-ferry ?from) (not-eq ?from ?to))
+    :effect (and (at-ferry ?to) (not (at-ferry ?from))))
+  (:action board
+    :parameters (?car - car ?loc - location)
+    :precondition (and (at ?car ?loc) (at-ferry ?loc) (empty-ferry))
+    :effect (and (on ?car) (not (at ?car ?loc)) (not (empty-ferry))))
+  (:action debark
+    :parameters (?car - car ?loc - location)
+    :precondition (and (on ?car) (at-ferry ?loc))
+    :effect (and (at ?car ?loc) (empty-ferry) (not (on ?car)))))

@@ -1,0 +1,5 @@
+(define (problem pickplace-1)
+  (:domain pickplace)
+  (:objects relay - part inbox onpcb - pose)
+  (:init (canBeMoved relay) (hasPose relay inbox))
+  (:goal (and (hasPose relay onpcb))))

@@ -1,0 +1,6 @@
+(define (problem satellite-1-3)
+  (:domain satellite)
+  (:objects sat0 - satellite ins0 - instrument thermal image - mode star0 star1 planet2 - direction)
+  (:init (supports ins0 thermal) (supports ins0 image) (calibration_target ins0 star0)
+         (on_board ins0 sat0) (power_avail sat0) (pointing sat0 star1))
+  (:goal (and (have_image planet2 thermal) (have_image star1 image) (pointing sat0 star0))))
