@@ -14,7 +14,7 @@ import numpy as np
 
 from demo2prog.cell import Cell
 from demo2prog.diagnostics import DemoError, Location
-from demo2prog.ir.program import MoveC, MoveJ, MoveL, Program, Programs
+from demo2prog.ir.program import CircularMove, JointMove, LinearMove, Program, Programs
 
 
 class Pass(Protocol):
@@ -42,7 +42,7 @@ class CheckCellLimits:
             robot = self.cell.robot(program.robot)
             low, high = np.array(robot.limits.workspace_min), np.array(robot.limits.workspace_max)
             for instruction in program.instructions:
-                if not isinstance(instruction, (MoveJ, MoveL, MoveC)):
+                if not isinstance(instruction, (JointMove, LinearMove, CircularMove)):
                     continue
                 where = Location(detail=instruction.source.describe())
                 if instruction.tcp_speed > robot.limits.max_tcp_speed + 1e-12:
@@ -71,7 +71,7 @@ class CheckCellLimits:
 
 
 def _targets_of(instruction) -> list[str]:
-    return [instruction.via, instruction.target] if isinstance(instruction, MoveC) else [instruction.target]
+    return [instruction.via, instruction.target] if isinstance(instruction, CircularMove) else [instruction.target]
 
 
 def run_passes(programs: Programs, passes: list[Pass]) -> Programs:

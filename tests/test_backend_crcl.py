@@ -23,9 +23,9 @@ from demo2prog.ir.program import (
     GripperClose,
     GripperOpen,
     HandOver,
-    MoveAbsJ,
-    MoveJ,
-    MoveL,
+    AbsJointMove,
+    JointMove,
+    LinearMove,
     Program,
     Programs,
     SetOutput,
@@ -113,9 +113,9 @@ def test_each_instruction_translates_with_its_source(synth_compiled, name):
     program = program_of(synth_compiled, name)
     commands = json.loads(synth_compiled.artifacts[f"crcl/{name}.json"])["CRCLProgram"]["MiddleCommand"][2:]
     kinds = {
-        MoveAbsJ: "ActuateJointsType",
-        MoveJ: "MoveToType",
-        MoveL: "MoveToType",
+        AbsJointMove: "ActuateJointsType",
+        JointMove: "MoveToType",
+        LinearMove: "MoveToType",
         GripperOpen: "SetEndEffectorType",
         GripperClose: "SetEndEffectorType",
         WaitTime: "DwellType",
@@ -129,7 +129,7 @@ def test_each_instruction_translates_with_its_source(synth_compiled, name):
     remaining = iter(commands)
     for instruction in program.instructions:
         command = next(remaining)
-        if isinstance(instruction, (MoveJ, MoveL)) and instruction.tcp_speed != speed:
+        if isinstance(instruction, (JointMove, LinearMove)) and instruction.tcp_speed != speed:
             assert command["xsi:type"] == "SetTransSpeedType"
             assert command["TransSpeed"] == {"xsi:type": "TransSpeedAbsoluteType", "Setting": instruction.tcp_speed}
             assert command["Name"] == source_map(instruction.source)
@@ -137,15 +137,15 @@ def test_each_instruction_translates_with_its_source(synth_compiled, name):
             command = next(remaining)
         assert command["xsi:type"] == kinds[type(instruction)]
         assert command["Name"] == source_map(instruction.source)
-        if isinstance(instruction, (MoveJ, MoveL)):
-            assert command["MoveStraight"] is isinstance(instruction, MoveL)
+        if isinstance(instruction, (JointMove, LinearMove)):
+            assert command["MoveStraight"] is isinstance(instruction, LinearMove)
             target = program.target(instruction.target)
             expected = wobjs[target.wobj].compose(target.pose).matrix()
             end = command["EndPosition"]
             np.testing.assert_allclose([end["Point"][k] for k in "XYZ"], expected[:3, 3], atol=1e-6)
             np.testing.assert_allclose([end["XAxis"][k] for k in "IJK"], expected[:3, 0], atol=1e-6)
             np.testing.assert_allclose([end["ZAxis"][k] for k in "IJK"], expected[:3, 2], atol=1e-6)
-        if isinstance(instruction, MoveAbsJ):
+        if isinstance(instruction, AbsJointMove):
             joints = command["ActuateJoint"]
             assert [j["JointNumber"] for j in joints] == list(range(1, len(instruction.joints) + 1))
             np.testing.assert_allclose([j["JointPosition"] for j in joints], instruction.joints, atol=1e-6)
@@ -248,7 +248,7 @@ def test_hostile_names_stay_data(schema):
         wobjs=[WorkObject("w<&>", "o", Pose((0.3, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0)))],
         targets=[Target("t&1", "w<&>", Pose((0.0, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0)))],
         instructions=[
-            MoveL("t&1", "tool_x", 0.1, 0.0, source),
+            LinearMove("t&1", "tool_x", 0.1, 0.0, source),
             SetOutput("sig\n</Message>", True, source),
             GripperClose("no such gripper", 0.01, 10.0, 0.2, source),
             WaitTime(0.25, source),

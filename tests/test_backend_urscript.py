@@ -19,9 +19,9 @@ from demo2prog.ir.program import (
     AwaitTurn,
     GripperClose,
     HandOver,
-    MoveAbsJ,
-    MoveJ,
-    MoveL,
+    AbsJointMove,
+    JointMove,
+    LinearMove,
     Program,
     Programs,
     SetOutput,
@@ -186,7 +186,7 @@ def test_every_move_reaches_the_ir_pose(script, ur_program):
             np.testing.assert_allclose(reached[:3, 3], expected[target][:3, 3], atol=POSITION_TOLERANCE)
             np.testing.assert_allclose(reached[:3, :3], expected[target][:3, :3], atol=1e-5)
             checked += 1
-    assert checked == sum(isinstance(i, (MoveJ, MoveL)) for i in ur_program.instructions)
+    assert checked == sum(isinstance(i, (JointMove, LinearMove)) for i in ur_program.instructions)
 
 
 def test_one_target_in_detail(script, ur_program):
@@ -200,18 +200,18 @@ def test_one_target_in_detail(script, ur_program):
 
 
 def test_moves_use_speeds_and_accelerations(script, ur_program):
-    moves = [i for i in ur_program.instructions if isinstance(i, (MoveAbsJ, MoveJ, MoveL))]
+    moves = [i for i in ur_program.instructions if isinstance(i, (AbsJointMove, JointMove, LinearMove))]
     lines = [line for line in body(script) if MOVE.match(line)]
     assert len(lines) == len(moves)
     for instruction, line in zip(moves, lines):
-        if isinstance(instruction, MoveL):
+        if isinstance(instruction, LinearMove):
             assert line.lstrip().startswith("movel(pose_trans(") and ", a=1.2, " in line
             assert f"v={instruction.tcp_speed:g}," in line
         else:
             assert line.lstrip().startswith("movej(") and ", a=1.4, " in line
             speed = instruction.joint_speed
             assert f"v={speed:g}" in line
-        if isinstance(instruction, MoveAbsJ):
+        if isinstance(instruction, AbsJointMove):
             joints = [float(v) for v in re.search(r"movej\(\[([^\]]*)\]", line).group(1).split(",")]
             np.testing.assert_allclose(joints, instruction.joints, atol=1e-6)
 
@@ -295,8 +295,8 @@ def test_hostile_names_are_mangled():
     targets = [Target(evil_target, evil_wobj, Pose((0.0, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0))), Target("movej", evil_wobj, Pose((0.0, 0.05, 0.1)))]
     wobjs = [WorkObject(evil_wobj, 'obj\n  popup("object")', Pose((0.4, 0.0, 0.02)))]
     instructions = [
-        MoveJ(evil_target, "tool_gripper", 0.5, 1.0, 0.02, source('a"\nhalt', "t1")),
-        MoveL("movej", "tool_gripper", 0.05, 0.0, source()),
+        JointMove(evil_target, "tool_gripper", 0.5, 1.0, 0.02, source('a"\nhalt', "t1")),
+        LinearMove("movej", "tool_gripper", 0.05, 0.0, source()),
     ]
     program = small_program('def"\nprog', targets, instructions, wobjs)
     (path, text), = BACKEND.emit(context_for(program)).items()
@@ -316,7 +316,7 @@ def test_hostile_names_are_mangled():
 
 def test_blend_radius_is_clamped_to_half_the_neighbour_distance():
     targets = [Target(f"t{k}", "wobj_a", Pose((0.02 * k, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0))) for k in range(4)]
-    instructions = [MoveL(t.name, "tool_gripper", 0.1, 0.05, source()) for t in targets] + [WaitTime(0.5, source())]
+    instructions = [LinearMove(t.name, "tool_gripper", 0.1, 0.05, source()) for t in targets] + [WaitTime(0.5, source())]
     text = next(iter(BACKEND.emit(context_for(small_program("blends", targets, instructions))).values()))
     radii = [r for _, _, r in motions(text)]
     assert radii == [0.0, 0.01, 0.01, 0.0]  # first: comes from nowhere; last: a wait follows
@@ -325,7 +325,7 @@ def test_blend_radius_is_clamped_to_half_the_neighbour_distance():
 def test_tool_change_sets_the_tcp_and_stops_first():
     targets = [Target(f"t{k}", "wobj_a", Pose((0.1 * k, 0.0, 0.1))) for k in range(4)]
     tools = ["tool_gripper", "tool_gripper", "tool_probe", "tool_probe"]
-    instructions = [MoveL(t.name, tool, 0.1, 0.02, source()) for t, tool in zip(targets, tools)]
+    instructions = [LinearMove(t.name, tool, 0.1, 0.02, source()) for t, tool in zip(targets, tools)]
     program = small_program("tools", targets, instructions)
     probe_tcp = Pose((0.0, 0.05, 0.1), tuple(quat_from_axis_angle([1, 0, 0], math.pi)))
     program.tools.append(ToolFrame("tool_probe", "probe", probe_tcp, 0.2, (0.0, 0.0, 0.05)))

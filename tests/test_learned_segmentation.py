@@ -58,12 +58,12 @@ def test_without_the_segmenter_they_stay_unrecognised(panel_paths):
 
 
 def test_panel_program_turns_the_crank_on_arcs(compiled_panel):
-    from demo2prog.ir.program import MoveC
+    from demo2prog.ir.program import CircularMove
     from demo2prog.passes import target_in_world
 
     program = compiled_panel.programs.programs[0]
     task = next(t for t in compiled_panel.tasks.tasks if t.motion_pattern == "TurnAt")
-    arcs = [i for i in program.instructions if isinstance(i, MoveC) and i.source.task == task.id]
+    arcs = [i for i in program.instructions if isinstance(i, CircularMove) and i.source.task == task.id]
     assert len(arcs) == int(np.ceil(abs(task.rotation) / (np.pi / 2)))
     crank = compiled_panel.recording.object("crank1").pose_at(task.start_ns)
     radii = [np.linalg.norm((target_in_world(program, i.target).p - crank.p)[:2]) for i in arcs]

@@ -7,7 +7,7 @@ import re
 import pytest
 
 from demo2prog.diagnostics import DemoError
-from demo2prog.ir.program import AwaitTurn, HandOver, MoveJ, MoveL
+from demo2prog.ir.program import AwaitTurn, HandOver, JointMove, LinearMove
 from demo2prog.passes import target_in_world
 from demo2prog.pipeline import CompileOptions, compile_demo
 
@@ -55,7 +55,7 @@ def test_robots_take_turns(compiled):
     given = [i.count for i in irb.instructions if isinstance(i, HandOver)] + [i.count for i in ur.instructions if isinstance(i, HandOver)]
     awaited = [i.count for i in ur.instructions if isinstance(i, AwaitTurn)] + [i.count for i in irb.instructions if isinstance(i, AwaitTurn)]
     assert sorted(given) == sorted(awaited) == [1, 1, 2]  # irb120 -> ur5e -> irb120 -> ur5e
-    first = next(i for i in ur.instructions if isinstance(i, (MoveJ, MoveL, AwaitTurn)))
+    first = next(i for i in ur.instructions if isinstance(i, (JointMove, LinearMove, AwaitTurn)))
     assert isinstance(first, AwaitTurn)  # the UR waits until the screws are done
 
 

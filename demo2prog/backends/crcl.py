@@ -18,9 +18,9 @@ The JSON is the XML document, one to one; `json_to_xml` is the whole conversion:
   xs:boolean literals, integers as digits, other numbers in plain decimal notation.
 
 Translation of the IR: InitCanon (CommandID 1), SetLengthUnits meter, SetAngleUnits
-radian, then per instruction: MoveJ/MoveL -> MoveTo (MoveStraight false/true) to the TCP
+radian, then per instruction: JointMove/LinearMove -> MoveTo (MoveStraight false/true) to the TCP
 pose in the robot base frame (work object pose composed with the target pose), preceded
-by SetTransSpeed (absolute, m/s) whenever the speed changes; MoveAbsJ -> ActuateJoints
+by SetTransSpeed (absolute, m/s) whenever the speed changes; AbsJointMove -> ActuateJoints
 (one ActuateJoint per joint with its JointSpeed); GripperOpen/GripperClose ->
 SetEndEffector (1 = open; closed = expected width / the gripper's maximum opening);
 WaitTime -> Dwell. CRCL has neither payloads nor digital I/O: SetPayload, SetOutput,
@@ -50,10 +50,10 @@ from demo2prog.ir.program import (
     GripperOpen,
     HandOver,
     Instruction,
-    MoveAbsJ,
-    MoveC,
-    MoveJ,
-    MoveL,
+    AbsJointMove,
+    CircularMove,
+    JointMove,
+    LinearMove,
     Program,
     SetOutput,
     SetPayload,
@@ -170,7 +170,7 @@ class _Translator:
         self.speed: float | None = None
         self.position: np.ndarray | None = None  # where the TCP is, when a Cartesian move put it there
 
-    def _arc(self, i: MoveC) -> dict:
+    def _arc(self, i: CircularMove) -> dict:
         """CRCL has no circular move: straight steps through points of the arc."""
         via, end = self.base_poses[i.via], self.base_poses[i.target]
         points = [via.p, end.p] if self.position is None else arc_points(self.position, via.p, end.p, ARC_STEPS)
@@ -183,14 +183,14 @@ class _Translator:
         return [{"xsi:type": c.pop("xsi:type"), "Name": name, **c} for c in self._commands(i)]
 
     def _commands(self, i: Instruction) -> list[dict]:
-        if isinstance(i, MoveAbsJ):
+        if isinstance(i, AbsJointMove):
             return [self._actuate_joints(i)]
-        if isinstance(i, (MoveJ, MoveL)):
+        if isinstance(i, (JointMove, LinearMove)):
             self.position = self.base_poses[i.target].p
             return self._speed(i.tcp_speed) + [
-                {"xsi:type": "MoveToType", "MoveStraight": isinstance(i, MoveL), "EndPosition": pose_type(self.base_poses[i.target])}
+                {"xsi:type": "MoveToType", "MoveStraight": isinstance(i, LinearMove), "EndPosition": pose_type(self.base_poses[i.target])}
             ]
-        if isinstance(i, MoveC):
+        if isinstance(i, CircularMove):
             return self._speed(i.tcp_speed) + [self._arc(i)]
         if isinstance(i, GripperOpen):
             return [{"xsi:type": "SetEndEffectorType", "Setting": 1}]
@@ -202,7 +202,7 @@ class _Translator:
             return [{"xsi:type": "MessageType", "Message": _text(self._describe(i))}]
         raise NotImplementedError(f"CRCL backend: no translation for {type(i).__name__}")
 
-    def _actuate_joints(self, i: MoveAbsJ) -> dict:
+    def _actuate_joints(self, i: AbsJointMove) -> dict:
         joints = [
             {
                 "JointNumber": n,

@@ -17,10 +17,10 @@ from demo2prog.ir.program import (
     GripperClose,
     GripperOpen,
     HandOver,
-    MoveAbsJ,
-    MoveC,
-    MoveJ,
-    MoveL,
+    AbsJointMove,
+    CircularMove,
+    JointMove,
+    LinearMove,
     Program,
     SetOutput,
     SetPayload,
@@ -149,12 +149,12 @@ class RapidBackend:
         def do(signal: str, value: bool) -> str:
             return f"SetDO {signals[signal].controller_name}, {int(value)};"
 
-        if isinstance(i, MoveAbsJ):
+        if isinstance(i, AbsJointMove):
             return [f"MoveAbsJ home, {speed(transfer)}, fine, tool0;"]
-        if isinstance(i, (MoveJ, MoveL)):
-            verb = "MoveJ" if isinstance(i, MoveJ) else "MoveL"
+        if isinstance(i, (JointMove, LinearMove)):
+            verb = "MoveJ" if isinstance(i, JointMove) else "MoveL"
             return [f"{verb} {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
-        if isinstance(i, MoveC):
+        if isinstance(i, CircularMove):
             return [f"MoveC {names(i.via)}, {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GripperClose):
             return [do(f"{i.device}_open", False), do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]

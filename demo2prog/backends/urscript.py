@@ -37,10 +37,10 @@ from demo2prog.ir.program import (
     GripperOpen,
     HandOver,
     Instruction,
-    MoveAbsJ,
-    MoveC,
-    MoveJ,
-    MoveL,
+    AbsJointMove,
+    CircularMove,
+    JointMove,
+    LinearMove,
     Program,
     Signal,
     SetOutput,
@@ -95,15 +95,15 @@ def _floor_micrometre(value: float) -> float:
 
 
 def blend_radii(program: Program) -> dict[int, float]:
-    """Blend radius (m) per index of a MoveJ/MoveL in program.instructions."""
+    """Blend radius (m) per index of a JointMove/LinearMove in program.instructions."""
     positions = _base_positions(program)
     instructions = program.instructions
     radii: dict[int, float] = {}
     previous: int | None = None  # index of the last motion before the current one
     for k, i in enumerate(instructions):
-        if isinstance(i, (MoveJ, MoveL)):
+        if isinstance(i, (JointMove, LinearMove)):
             radii[k] = _blend_radius(k, previous, instructions, positions)
-        if isinstance(i, (MoveAbsJ, MoveJ, MoveL, MoveC)):
+        if isinstance(i, (AbsJointMove, JointMove, LinearMove, CircularMove)):
             previous = k
     return radii
 
@@ -111,10 +111,10 @@ def blend_radii(program: Program) -> dict[int, float]:
 def _blend_radius(k: int, previous: int | None, instructions: list[Instruction], positions: dict[str, np.ndarray]) -> float:
     move = instructions[k]
     following = instructions[k + 1] if k + 1 < len(instructions) else None
-    if move.zone <= 0 or not isinstance(following, (MoveJ, MoveL)) or following.tool != move.tool:
+    if move.zone <= 0 or not isinstance(following, (JointMove, LinearMove)) or following.tool != move.tool:
         return 0.0
     before = instructions[previous] if previous is not None else None
-    if not isinstance(before, (MoveJ, MoveL)):
+    if not isinstance(before, (JointMove, LinearMove)):
         return 0.0  # coming from a joint target (or nowhere): the path length is unknown here
     here = positions[move.target]
     limit = min(np.linalg.norm(here - positions[before.target]), np.linalg.norm(positions[following.target] - here)) / 2
@@ -184,11 +184,11 @@ class _Writer:
         self.tool: str | None = None
 
     def lines(self, k: int, i: Instruction) -> list[str]:
-        if isinstance(i, MoveAbsJ):
+        if isinstance(i, AbsJointMove):
             return [f"movej({_vector(i.joints)}, a={number(JOINT_ACCEL, 3)}, v={number(i.joint_speed, 3)})"]
-        if isinstance(i, (MoveJ, MoveL)):
+        if isinstance(i, (JointMove, LinearMove)):
             return self._tool(i.tool) + [self._move(i, self.radii[k])]
-        if isinstance(i, MoveC):
+        if isinstance(i, CircularMove):
             via = f"pose_trans({self.wobj_of[i.via]}, {self.names(i.via)})"
             to = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"
             # mode=0: the tool keeps the orientation of the target (the knob spins in the fingers)
@@ -216,9 +216,9 @@ class _Writer:
         self.tool = tool
         return [f"set_tcp({pose_literal(self.program.tool(tool).tcp)})"]
 
-    def _move(self, i: MoveJ | MoveL, radius: float) -> str:
+    def _move(self, i: JointMove | LinearMove, radius: float) -> str:
         where = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"
-        if isinstance(i, MoveJ):
+        if isinstance(i, JointMove):
             return f"movej({where}, a={number(JOINT_ACCEL, 3)}, v={number(i.joint_speed, 3)}, r={number(radius, 6)})"
         return f"movel({where}, a={number(LINEAR_ACCEL, 3)}, v={number(i.tcp_speed, 3)}, r={number(radius, 6)})"
 

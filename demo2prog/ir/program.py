@@ -38,63 +38,135 @@ class ToolFrame:
 class WorkObject:
     name: str
     object_id: str  # cell / recording object this frame belongs to
-    pose: Pose  # in the robot base frame
+    pose: Pose  # in the robot base frame, or in the flange of `moved_by`
+    moved_by: str | None = None  # master-slave: the robot whose flange carries this frame
 
 
 @dataclass
 class Target:
+    """A TCP pose relative to a work object, and (after the IK pass) the arm's joints
+    there and the controller's configuration for them (seed 004 §4: a target keeps both)."""
+
     name: str
     wobj: str  # WorkObject name
     pose: Pose  # TCP pose relative to the work object
-    joints: tuple[float, ...] | None = None  # the arm's joints there, when known (taught points)
+    joints: tuple[float, ...] | None = None  # rad
+    config: tuple[int, int, int, int] | None = None  # ABB confdata cf1, cf4, cf6, cfx
+
+
+# The primitive hierarchy of seed 003 §2. The classes below the markers are the
+# instructions; the markers say what kind of primitive an instruction is.
+
+
+class Primitive:
+    """Base of every instruction; each has a `source` back to the demonstration."""
+
+
+class Motion(Primitive):
+    """Moves the arm."""
+
+
+class FreeMotion(Motion):
+    """A motion through free space to a target."""
+
+
+class ContactMotion(Motion):
+    """A motion that ends or is shaped by contact."""
+
+
+class GripperAction(Primitive):
+    pass
+
+
+class LocatingAction(Primitive):
+    pass
+
+
+class Synchronisation(Primitive):
+    """Coordinates the programs of several arms."""
+
+
+class IOAction(Primitive):
+    """Signals, payload, waiting."""
 
 
 @dataclass
-class MoveAbsJ:
+class AbsJointMove(FreeMotion):
     """Joint move to joint positions (home)."""
 
-    OP: ClassVar[str] = "MoveAbsJ"
+    OP: ClassVar[str] = "AbsJointMove"
     joints: tuple[float, ...]  # rad
     joint_speed: float  # rad/s
     source: SourceRef
+    sync_id: int | None = None  # step number inside a synchronised block
 
 
 @dataclass
-class MoveJ:
-    OP: ClassVar[str] = "MoveJ"
+class JointMove(FreeMotion):
+    OP: ClassVar[str] = "JointMove"
     target: str
     tool: str
     tcp_speed: float  # m/s, the speed data a controller with TCP-speed moves uses
     joint_speed: float  # rad/s of the leading joint
     zone: float  # blend radius in m, 0 = stop exactly at the target
     source: SourceRef
+    sync_id: int | None = None
 
 
 @dataclass
-class MoveL:
-    OP: ClassVar[str] = "MoveL"
+class LinearMove(FreeMotion):
+    OP: ClassVar[str] = "LinearMove"
     target: str
     tool: str
     tcp_speed: float
     zone: float
     source: SourceRef
+    sync_id: int | None = None
 
 
 @dataclass
-class MoveC:
+class CircularMove(FreeMotion):
     """Circular move through `via` to `target` (both relative to the same work object)."""
 
-    OP: ClassVar[str] = "MoveC"
+    OP: ClassVar[str] = "CircularMove"
     via: str
     target: str
     tool: str
     tcp_speed: float
     zone: float
     source: SourceRef
+    sync_id: int | None = None
 
 
 @dataclass
-class GripperOpen:
+class GuardedSearch(ContactMotion):
+    """Move linearly towards `target` until contact: the input `signal` goes high, or
+    the force along the tool z axis exceeds `force`. Reaching the target without
+    contact is an error at run time."""
+
+    OP: ClassVar[str] = "GuardedSearch"
+    target: str
+    tool: str
+    tcp_speed: float
+    source: SourceRef
+    signal: str | None = None
+    force: float | None = None  # N
+
+
+@dataclass
+class ForceControlledMove(ContactMotion):
+    """Move linearly to `target` pressing with `force` along the tool z axis."""
+
+    OP: ClassVar[str] = "ForceControlledMove"
+    target: str
+    tool: str
+    tcp_speed: float
+    force: float  # N
+    source: SourceRef
+
+
+@dataclass
+class GripperOpen(GripperAction):
     OP: ClassVar[str] = "GripperOpen"
     device: str
     width: float  # m
@@ -103,7 +175,7 @@ class GripperOpen:
 
 
 @dataclass
-class GripperClose:
+class GripperClose(GripperAction):
     OP: ClassVar[str] = "GripperClose"
     device: str
     width: float  # expected finger opening on the part, m
@@ -113,7 +185,46 @@ class GripperClose:
 
 
 @dataclass
-class SetPayload:
+class FingerPosition(GripperAction):
+    """Fingers to a width with a force (a gripper with position control)."""
+
+    OP: ClassVar[str] = "FingerPosition"
+    device: str
+    width: float  # m
+    force: float  # N
+    settle: float
+    source: SourceRef
+
+
+@dataclass
+class SuctionOn(GripperAction):
+    OP: ClassVar[str] = "SuctionOn"
+    device: str
+    settle: float
+    source: SourceRef
+
+
+@dataclass
+class SuctionOff(GripperAction):
+    OP: ClassVar[str] = "SuctionOff"
+    device: str
+    settle: float
+    source: SourceRef
+
+
+@dataclass
+class Locate(LocatingAction):
+    """Vision: measure where `object_id` lies and move its work object there."""
+
+    OP: ClassVar[str] = "Locate"
+    object_id: str
+    wobj: str
+    camera: str
+    source: SourceRef
+
+
+@dataclass
+class SetPayload(IOAction):
     OP: ClassVar[str] = "SetPayload"
     tool: str  # the tool carrying the payload
     mass: float  # kg carried in addition to the tool
@@ -122,7 +233,7 @@ class SetPayload:
 
 
 @dataclass
-class SetOutput:
+class SetOutput(IOAction):
     OP: ClassVar[str] = "SetOutput"
     signal: str  # cell signal name
     value: bool
@@ -130,14 +241,14 @@ class SetOutput:
 
 
 @dataclass
-class WaitTime:
+class WaitTime(IOAction):
     OP: ClassVar[str] = "WaitTime"
     seconds: float
     source: SourceRef
 
 
 @dataclass
-class HandOver:
+class HandOver(Synchronisation):
     """Give the turn to the partner robot (cell interlock), then go on."""
 
     OP: ClassVar[str] = "HandOver"
@@ -147,7 +258,7 @@ class HandOver:
 
 
 @dataclass
-class AwaitTurn:
+class AwaitTurn(Synchronisation):
     """Wait until the partner robot gives the turn back (cell interlock)."""
 
     OP: ClassVar[str] = "AwaitTurn"
@@ -156,8 +267,54 @@ class AwaitTurn:
     source: SourceRef
 
 
-Instruction = Union[MoveAbsJ, MoveJ, MoveL, MoveC, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn]
-for _cls in (MoveAbsJ, MoveJ, MoveL, MoveC, GripperOpen, GripperClose, SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn):
+@dataclass
+class SyncPoint(Synchronisation):
+    """Every arm in `arms` waits here until all have arrived (one controller's tasks)."""
+
+    OP: ClassVar[str] = "SyncPoint"
+    name: str
+    arms: tuple[str, ...]
+    source: SourceRef
+
+
+@dataclass
+class SyncMoveOn(Synchronisation):
+    """From here the arms move together: the n-th motion with a `sync_id` of one arm
+    starts and ends with the motion of the same id of the other."""
+
+    OP: ClassVar[str] = "SyncMoveOn"
+    name: str
+    arms: tuple[str, ...]
+    source: SourceRef
+
+
+@dataclass
+class SyncMoveOff(Synchronisation):
+    OP: ClassVar[str] = "SyncMoveOff"
+    name: str
+    arms: tuple[str, ...]
+    source: SourceRef
+
+
+@dataclass
+class NativeCode(Primitive):
+    """Controller code from the cell, printed as it is for that controller only."""
+
+    OP: ClassVar[str] = "NativeCode"
+    controller: str
+    code: str
+    source: SourceRef
+
+
+INSTRUCTIONS = (
+    AbsJointMove, JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove,
+    GripperOpen, GripperClose, FingerPosition, SuctionOn, SuctionOff, Locate,
+    SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn, SyncPoint, SyncMoveOn, SyncMoveOff, NativeCode,
+)  # fmt: skip
+Instruction = Union[INSTRUCTIONS]  # type: ignore[valid-type]
+MOTIONS = (AbsJointMove, JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove)
+CARTESIAN_MOTIONS = (JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove)
+for _cls in INSTRUCTIONS:
     tagged(_cls)
 
 

@@ -32,10 +32,10 @@ from demo2prog.ir.program import (
     GripperOpen,
     HandOver,
     Instruction,
-    MoveAbsJ,
-    MoveC,
-    MoveJ,
-    MoveL,
+    AbsJointMove,
+    CircularMove,
+    JointMove,
+    LinearMove,
     Program,
     Programs,
     SetOutput,
@@ -89,7 +89,7 @@ class _Builder:
 
     def emit(self, instruction: Instruction) -> None:
         self.program.instructions.append(instruction)
-        if isinstance(instruction, (MoveJ, MoveL, MoveC)):
+        if isinstance(instruction, (JointMove, LinearMove, CircularMove)):
             target = self.program.target(instruction.target)
             self.last_position = self.robot.base.compose(self.program.wobj(target.wobj).pose).compose(target.pose).p
 
@@ -120,7 +120,7 @@ def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dic
 
 
 def _start(builder: _Builder, source: SourceRef, shared: bool) -> None:
-    builder.emit(MoveAbsJ(builder.robot.home, builder.robot.speeds.joint, source))
+    builder.emit(AbsJointMove(builder.robot.home, builder.robot.speeds.joint, source))
     if shared:
         builder.emit(SetOutput("turn_out", False, source))
 
@@ -136,9 +136,9 @@ def _take_turns(giver: _Builder, taker: _Builder, giver_source: SourceRef, taker
 
 def _go_home(builder: _Builder, source: SourceRef) -> None:
     """Move home unless the last motion already went there."""
-    motions = [i for i in builder.program.instructions if isinstance(i, (MoveAbsJ, MoveJ, MoveL, MoveC))]
-    if not motions or not isinstance(motions[-1], MoveAbsJ):
-        builder.emit(MoveAbsJ(builder.robot.home, builder.robot.speeds.joint, source))
+    motions = [i for i in builder.program.instructions if isinstance(i, (AbsJointMove, JointMove, LinearMove, CircularMove))]
+    if not motions or not isinstance(motions[-1], AbsJointMove):
+        builder.emit(AbsJointMove(builder.robot.home, builder.robot.speeds.joint, source))
 
 
 def _new_builder(robot: Robot, cell: Cell) -> _Builder:
@@ -235,9 +235,9 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     grasp, speeds, tool = spec.grasp, builder.robot.speeds, f"tool_{gripper.id}"
     above = builder.target(f"{task.id}_pick_above", wobj, grasp.offset.compose(Pose((0.0, 0.0, -grasp.approach))))
     on = builder.target(f"{task.id}_pick", wobj, grasp.offset)
-    builder.emit(MoveJ(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+    builder.emit(JointMove(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
     builder.emit(GripperOpen(gripper.id, _opening(gripper, grasp.width), gripper.actuation_time, source))
-    builder.emit(MoveL(on, tool, speeds.approach, 0.0, source))
+    builder.emit(LinearMove(on, tool, speeds.approach, 0.0, source))
     builder.emit(GripperClose(gripper.id, grasp.width, gripper.force, gripper.actuation_time, source))
     if payload:
         builder.emit(SetPayload(tool, spec.mass or 0.0, gripper.tcp.position, source))
@@ -252,7 +252,7 @@ def _let_go(builder: _Builder, task: Task, object_id: str, wobj: str, tcp: Pose,
     if payload:
         builder.emit(SetPayload(tool, 0.0, (0.0, 0.0, 0.0), source))
     away = builder.target(f"{task.id}_place_above", wobj, tcp.compose(Pose((0.0, 0.0, -spec.grasp.approach))))
-    builder.emit(MoveL(away, tool, builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
+    builder.emit(LinearMove(away, tool, builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
 
 
 def _opening(gripper: EndEffector, width: float) -> float:
@@ -274,20 +274,20 @@ def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef
     name = task.id
     if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
-        builder.emit(MoveL(place, tool, speeds.approach * 2, 0.0, source))
+        builder.emit(LinearMove(place, tool, speeds.approach * 2, 0.0, source))
     else:
         retreat = Pose((0.0, 0.0, -spec.grasp.approach))
-        builder.emit(MoveL(pick_above, tool, speeds.approach, speeds.blend / 2, source))
+        builder.emit(LinearMove(pick_above, tool, speeds.approach, speeds.blend / 2, source))
         place_above = builder.target(f"{name}_place_above", place_wobj, place_tcp.compose(retreat))
-        builder.emit(MoveJ(place_above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+        builder.emit(JointMove(place_above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
         if task.motion_pattern == "PickInsert":
             near = builder.target(f"{name}_place_near", place_wobj, place_tcp.compose(Pose((0.0, 0.0, -INSERT_STRETCH))))
-            builder.emit(MoveL(near, tool, speeds.approach, 0.0, source))
+            builder.emit(LinearMove(near, tool, speeds.approach, 0.0, source))
             place = builder.target(f"{name}_place", place_wobj, place_tcp)
-            builder.emit(MoveL(place, tool, speeds.approach / 2, 0.0, source))
+            builder.emit(LinearMove(place, tool, speeds.approach / 2, 0.0, source))
         else:
             place = builder.target(f"{name}_place", place_wobj, place_tcp)
-            builder.emit(MoveL(place, tool, speeds.approach, 0.0, source))
+            builder.emit(LinearMove(place, tool, speeds.approach, 0.0, source))
     _let_go(builder, task, part, place_wobj, place_tcp, specs, source, payload=True)
 
 
@@ -318,12 +318,12 @@ def _press_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) 
     above = builder.target(f"{task.id}_press_above", wobj, contact.compose(Pose((0.0, 0.0, -0.04))))
     on = builder.target(f"{task.id}_press_on", wobj, contact)
     pressed = builder.target(f"{task.id}_pressed", wobj, contact.compose(Pose((0.0, 0.0, spec.stroke or 0.004))))
-    builder.emit(MoveJ(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
-    builder.emit(MoveL(on, tool, speeds.approach, 0.0, source))
-    builder.emit(MoveL(pressed, tool, speeds.approach / 2, 0.0, source))
+    builder.emit(JointMove(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+    builder.emit(LinearMove(on, tool, speeds.approach, 0.0, source))
+    builder.emit(LinearMove(pressed, tool, speeds.approach / 2, 0.0, source))
     builder.emit(WaitTime(0.2, source))
-    builder.emit(MoveL(on, tool, speeds.approach / 2, 0.0, source))
-    builder.emit(MoveL(above, tool, speeds.approach, speeds.blend / 2, source))
+    builder.emit(LinearMove(on, tool, speeds.approach / 2, 0.0, source))
+    builder.emit(LinearMove(above, tool, speeds.approach, speeds.blend / 2, source))
 
 
 def _flip_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
@@ -352,10 +352,10 @@ def _flip_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -
     behind = builder.target(f"{task.id}_flip_from", wobj, start)
     through = builder.target(f"{task.id}_flip_to", wobj, end)
     above_end = builder.target(f"{task.id}_flip_clear", wobj, Pose(tuple(end.p + rise), end.orientation))
-    builder.emit(MoveJ(above_start, tool, speeds.transfer, speeds.joint, speeds.blend, source))
-    builder.emit(MoveL(behind, tool, speeds.approach, 0.0, source))
-    builder.emit(MoveL(through, tool, speeds.approach, 0.0, source))
-    builder.emit(MoveL(above_end, tool, speeds.approach, speeds.blend / 2, source))
+    builder.emit(JointMove(above_start, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+    builder.emit(LinearMove(behind, tool, speeds.approach, 0.0, source))
+    builder.emit(LinearMove(through, tool, speeds.approach, 0.0, source))
+    builder.emit(LinearMove(above_end, tool, speeds.approach, speeds.blend / 2, source))
 
 
 def _turn_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
@@ -373,7 +373,7 @@ def _turn_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -
     for k in range(1, arcs + 1):
         via = builder.target(f"{task.id}_turn_{k}_via", wobj, _about_z(knob, task.rotation * (k - 0.5) / arcs))
         to = builder.target(f"{task.id}_turn_{k}", wobj, _about_z(knob, task.rotation * k / arcs))
-        builder.emit(MoveC(via, to, tool, speed, 0.0, source))
+        builder.emit(CircularMove(via, to, tool, speed, 0.0, source))
     _let_go(builder, task, target, wobj, _about_z(knob, task.rotation), specs, source, payload=False)
 
 
@@ -394,13 +394,13 @@ def _follow_taught(builder: _Builder, task: Task, objects, specs, source: Source
         if point.motion == "free":
             for j, step in enumerate(_free_path(builder, point, layout.compose(relative), frame, layout), 1):
                 builder.target(f"{name}_path_{j}", wobj, step)
-                builder.emit(MoveL(f"{name}_path_{j}", tool, speeds.transfer, speeds.blend, source))
+                builder.emit(LinearMove(f"{name}_path_{j}", tool, speeds.transfer, speeds.blend, source))
         target = builder.target(name, wobj, relative, point.joints if layout == frame else None)
         if point.motion == "joint":
-            builder.emit(MoveJ(target, tool, speeds.transfer, speeds.joint, speeds.blend if not point.gripper else 0.0, source))
+            builder.emit(JointMove(target, tool, speeds.transfer, speeds.joint, speeds.blend if not point.gripper else 0.0, source))
         else:
             speed = speeds.transfer if point.motion == "free" else speeds.approach
-            builder.emit(MoveL(target, tool, speed, speeds.blend if not point.gripper else 0.0, source))
+            builder.emit(LinearMove(target, tool, speed, speeds.blend if not point.gripper else 0.0, source))
         if point.gripper == "close":
             builder.emit(GripperClose(device.id, _width(specs, part), device.force, device.actuation_time, source))
             builder.emit(SetPayload(tool, mass, device.tcp.position, source))
@@ -449,9 +449,9 @@ def _tool_at_target(builder: _Builder, task: Task, objects, specs, source: Sourc
     above = builder.target(f"{task.id}_tool_above", wobj, offset.compose(Pose((0.0, 0.0, -approach))))
     on = builder.target(f"{task.id}_tool_on", wobj, offset)
     emit = builder.emit
-    emit(MoveJ(above, tool_name, speeds.transfer, speeds.joint, speeds.blend, source))
-    emit(MoveL(on, tool_name, speeds.approach, 0.0, source))
+    emit(JointMove(above, tool_name, speeds.transfer, speeds.joint, speeds.blend, source))
+    emit(LinearMove(on, tool_name, speeds.approach, 0.0, source))
     emit(SetOutput(f"{tool.id}_run", True, source))
     emit(WaitTime(tool.run_time, source))
     emit(SetOutput(f"{tool.id}_run", False, source))
-    emit(MoveL(above, tool_name, speeds.approach, speeds.blend / 2, source))
+    emit(LinearMove(above, tool_name, speeds.approach, speeds.blend / 2, source))
