@@ -27,7 +27,7 @@ from demo2prog.ir.tasks import Tasks
 from demo2prog.kb import Inconsistent, KnowledgeBase, OntologySource, UnknownName, classify_actions
 from demo2prog.lowering.motions import expand
 from demo2prog.lowering.tasks import Unreproducible, construct_tasks
-from demo2prog.passes import CheckCellLimits, run_passes
+from demo2prog.passes import PassContext, Pipeline
 from demo2prog.perception import PerceptionOptions, perceive
 from demo2prog.perception.markers import locate_marked_objects
 from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, segment
@@ -49,6 +49,10 @@ class CompileOptions:
     learned_segmentation: bool = True  # the shipped action segmenter on top of the FSM
     kb_store: str | None = None  # an owlready2 SQLite quadstore shared by compiles
     emit_kb: bool = False  # keep the materialised KB as Turtle (CompileResult.kb_turtle)
+    passes: tuple[str, ...] | None = None  # None: the default pipeline (docs/passes.md)
+    pass_options: dict[str, dict[str, str]] = field(default_factory=dict)
+    print_after: tuple[str, ...] = ()  # pass names, or "all"
+    printer: Callable[[str, object], None] | None = None  # gets (pass name, IR) for print_after
 
 
 @dataclass
@@ -93,14 +97,15 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
     timer = _Timer()
     cell = timer.run("cell", lambda: load_cell(cell_path))
     targets = _targets(options.targets, cell)
+    passes = Pipeline.build(options.passes, options.pass_options, print_after=set(options.print_after), printer=options.printer)
     kb = timer.run("ontologies", lambda: _knowledge_base(demo, cell, options))
     try:
-        return _compile(demo, cell, targets, kb, options, timer)
+        return _compile(demo, cell, targets, kb, passes, options, timer)
     finally:
         kb.close()
 
 
-def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, options: CompileOptions, timer: _Timer) -> CompileResult:
+def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passes: Pipeline, options: CompileOptions, timer: _Timer) -> CompileResult:
     cell_classes = {o.id: o.owl_class for o in cell.objects}
     recording = timer.run("frontend", lambda: read_recording(demo, options.topics, cell_classes))
     _resolve_objects(demo, recording, cell, kb)
@@ -125,14 +130,16 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, optio
             raise _inconsistency(demo, problem, segments, recording) from None
 
     actions = timer.run("kb", populate_and_classify)
-    tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording))
     objects = {o.id: o for o in recording.objects}
+    context = PassContext(cell=cell, demo=demo, objects=objects, specs=specs)
+    tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording))
+    tasks = timer.run("task passes", lambda: passes.run_tasks(tasks, context))
     programs = timer.run("lowering", lambda: expand(tasks, cell, objects, specs, demo))
-    programs = timer.run("passes", lambda: run_passes(programs, [CheckCellLimits(cell, demo)]))
-    context = backends.EmitContext(demo=demo, cell=cell, programs=programs, tasks=tasks, options={"crcl_xml": str(options.crcl_xml)})
+    programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
+    emit = backends.EmitContext(demo=demo, cell=cell, programs=programs, tasks=tasks, options={"crcl_xml": str(options.crcl_xml)})
     artifacts: dict[str, str] = {}
     for target in targets:
-        artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(context)))
+        artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(emit)))
     warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings
     result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
     if options.emit_kb:

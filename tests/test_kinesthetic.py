@@ -76,7 +76,8 @@ def test_dmp_paths_follow_a_moved_fixture(tmp_path):
     cell += "\nobjects:\n  b0: {class: Duplo2x2, pose: {position: [0.52, 0.17, 0.0196]}}\n"
     path = tmp_path / "cell.yaml"
     path.write_text(cell)
-    result = compile_demo(str(DUPLO / "demo.mcap"), str(path), CompileOptions(targets=("urscript",)))
+    # The rollout as lowering writes it, before simplify-paths thins it out.
+    result = compile_demo(str(DUPLO / "demo.mcap"), str(path), CompileOptions(targets=("urscript",), passes=("check-cell-limits",)))
     from demo2prog.passes import target_in_world
 
     program = result.programs.programs[0]

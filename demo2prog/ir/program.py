@@ -306,10 +306,20 @@ class NativeCode(Primitive):
     source: SourceRef
 
 
+@dataclass
+class CallRoutine(Primitive):
+    """Run a routine of the same program (a long program split into parts)."""
+
+    OP: ClassVar[str] = "CallRoutine"
+    routine: str
+    source: SourceRef
+
+
 INSTRUCTIONS = (
     AbsJointMove, JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove,
     GripperOpen, GripperClose, FingerPosition, SuctionOn, SuctionOff, Locate,
     SetPayload, SetOutput, WaitTime, HandOver, AwaitTurn, SyncPoint, SyncMoveOn, SyncMoveOff, NativeCode,
+    CallRoutine,
 )  # fmt: skip
 Instruction = Union[INSTRUCTIONS]  # type: ignore[valid-type]
 MOTIONS = (AbsJointMove, JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove)
@@ -329,6 +339,12 @@ class Signal:
 
 
 @dataclass
+class Routine:
+    name: str
+    instructions: list[Instruction] = field(default_factory=list)
+
+
+@dataclass
 class Program:
     name: str
     robot: str
@@ -339,7 +355,20 @@ class Program:
     wobjs: list[WorkObject] = field(default_factory=list)
     targets: list[Target] = field(default_factory=list)
     signals: list[Signal] = field(default_factory=list)
-    instructions: list[Instruction] = field(default_factory=list)
+    instructions: list[Instruction] = field(default_factory=list)  # the main routine
+    routines: list[Routine] = field(default_factory=list)  # called from it
+    cycle_time: float | None = None  # s, estimated by the timing pass
+
+    def all_instructions(self) -> list[Instruction]:
+        """Every instruction in the order the controller runs them (routines inlined)."""
+        routines = {r.name: r for r in self.routines}
+        out: list[Instruction] = []
+        for instruction in self.instructions:
+            if isinstance(instruction, CallRoutine):
+                out += routines[instruction.routine].instructions
+            else:
+                out.append(instruction)
+        return out
 
     def target(self, name: str) -> Target:
         return next(t for t in self.targets if t.name == name)
@@ -360,3 +389,4 @@ class Programs:
     cell: str
     programs: list[Program] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    cycle_time: float | None = None  # s, the cell's: robots taking turns or working side by side

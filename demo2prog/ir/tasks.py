@@ -34,6 +34,7 @@ class Task:
     start_ns: int
     end_ns: int
     taught: list[ViaPoint] = field(default_factory=list)  # kinesthetic: reproduce these via points
+    batch: str | None = None  # batch-picks: tasks of one batch take all their parts first
 
     def parameter(self, name: str) -> str | None:
         return next((p.value for p in self.parameters if p.name == name), None)
@@ -66,6 +67,7 @@ class Tasks:
     objects: list[Typed] = field(default_factory=list)  # everything the world state mentions
     parameter_types: list[Typed] = field(default_factory=list)  # of the templates used
     planning: PlanningModel | None = None  # the same, as the knowledge base gives it to a planner
+    handles: list[tuple[str, str]] = field(default_factory=list)  # (end effector, object) from canHandle
     warnings: list[str] = field(default_factory=list)
 
     def object_class(self, object_id: str) -> Typed | None:

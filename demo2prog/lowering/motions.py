@@ -105,15 +105,19 @@ def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dic
     _check_interlocks(builders, cell)
     shared = len(builders) > 1
     active: Task | None = None
-    for task in tasks.tasks:
+    for group in _batches(tasks.tasks):
+        task = group[0]
         builder = builders[task.robot]
         source = _source(task, tasks.start_ns)
         if not builder.program.instructions:
             _start(builder, source, shared)
         if active is not None and active.robot != task.robot:
             _take_turns(builders[active.robot], builder, _source(active, tasks.start_ns), source)
-        _expand_task(builder, task, objects, specs, source, demo)
-        active = task
+        if len(group) == 1:
+            _expand_task(builder, task, objects, specs, source, demo)
+        else:
+            _pick_batch(builder, group, objects, specs, tasks.start_ns)
+        active = group[-1]
     for builder in builders.values():
         _go_home(builder, builder.program.instructions[-1].source)
     return Programs(source=tasks.source, cell=cell.name, programs=[builders[r.id].program for r in cell.robots if r.id in builders])
@@ -229,8 +233,8 @@ def _gripper_for(builder: _Builder, task: Task, object_id: str, specs, source: S
     return gripper, spec
 
 
-def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, source: SourceRef, payload: bool) -> str:
-    """Approach, open, go down, close (and take the load): returns the stand-off target."""
+def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, source: SourceRef, payload: float | None) -> str:
+    """Approach, open, go down, close (and set the load to `payload` kg): returns the stand-off target."""
     gripper, spec = _gripper_for(builder, task, object_id, specs, source)
     grasp, speeds, tool = spec.grasp, builder.robot.speeds, f"tool_{gripper.id}"
     above = builder.target(f"{task.id}_pick_above", wobj, grasp.offset.compose(Pose((0.0, 0.0, -grasp.approach))))
@@ -239,18 +243,18 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     builder.emit(GripperOpen(gripper.id, _opening(gripper, grasp.width), gripper.actuation_time, source))
     builder.emit(LinearMove(on, tool, speeds.approach, 0.0, source))
     builder.emit(GripperClose(gripper.id, grasp.width, gripper.force, gripper.actuation_time, source))
-    if payload:
-        builder.emit(SetPayload(tool, spec.mass or 0.0, gripper.tcp.position, source))
+    if payload is not None:
+        builder.emit(SetPayload(tool, payload, gripper.tcp.position, source))
     return above
 
 
-def _let_go(builder: _Builder, task: Task, object_id: str, wobj: str, tcp: Pose, specs, source: SourceRef, payload: bool) -> None:
-    """Open at the current target, clear the load, back off along the TCP z axis."""
+def _let_go(builder: _Builder, task: Task, object_id: str, wobj: str, tcp: Pose, specs, source: SourceRef, payload: float | None) -> None:
+    """Open at the current target, set the load to what is still carried (`payload` kg), back off along the TCP z axis."""
     gripper, spec = _gripper_for(builder, task, object_id, specs, source)
     tool = f"tool_{gripper.id}"
     builder.emit(GripperOpen(gripper.id, _opening(gripper, spec.grasp.width), gripper.actuation_time, source))
-    if payload:
-        builder.emit(SetPayload(tool, 0.0, (0.0, 0.0, 0.0), source))
+    if payload is not None:
+        builder.emit(SetPayload(tool, payload, (0.0, 0.0, 0.0) if payload == 0 else gripper.tcp.position, source))
     away = builder.target(f"{task.id}_place_above", wobj, tcp.compose(Pose((0.0, 0.0, -spec.grasp.approach))))
     builder.emit(LinearMove(away, tool, builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
 
@@ -261,23 +265,35 @@ def _opening(gripper: EndEffector, width: float) -> float:
 
 def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
     """PickPlace, PickInsert (slow last stretch) and GraspSlide (no lift: along the support)."""
+    pick_above = _pick(builder, task, specs, source, payload=(specs[task.parameter("part")].mass or 0.0))
+    _place(builder, task, objects, specs, source, pick_above, remaining_payload=0.0)
+
+
+def _pick(builder: _Builder, task: Task, specs, source: SourceRef, payload: float) -> str:
+    """Take the task's part (`payload`: kg the flange carries then); returns its stand-off target."""
+    part = task.parameter("part")
+    pick_wobj = builder.wobj(part, task.pick_pose)
+    return _take(builder, task, part, pick_wobj, specs, source, payload=payload)
+
+
+def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pick_above: str, remaining_payload: float) -> None:
+    """Carry the part from above where it was taken to the destination and let go of it."""
     part = task.parameter("part")
     destination = task.parameter("destination")
     gripper, spec = _gripper_for(builder, task, part, specs, source)
     speeds = builder.robot.speeds
     tool = f"tool_{gripper.id}"
-    pick_wobj = builder.wobj(part, task.pick_pose)
     place_frame_pose = objects[destination].pose_at(task.end_ns) if destination in objects else Pose()
     place_wobj = builder.wobj(destination, place_frame_pose) if destination in objects else builder.wobj("world", Pose())
     place_tcp = task.place_pose.compose(spec.grasp.offset).relative_to(place_frame_pose)
-    pick_above = _take(builder, task, part, pick_wobj, specs, source, payload=True)
     name = task.id
     if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
         builder.emit(LinearMove(place, tool, speeds.approach * 2, 0.0, source))
     else:
         retreat = Pose((0.0, 0.0, -spec.grasp.approach))
-        builder.emit(LinearMove(pick_above, tool, speeds.approach, speeds.blend / 2, source))
+        if pick_above is not None:
+            builder.emit(LinearMove(pick_above, tool, speeds.approach, speeds.blend / 2, source))
         place_above = builder.target(f"{name}_place_above", place_wobj, place_tcp.compose(retreat))
         builder.emit(JointMove(place_above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
         if task.motion_pattern == "PickInsert":
@@ -288,7 +304,30 @@ def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef
         else:
             place = builder.target(f"{name}_place", place_wobj, place_tcp)
             builder.emit(LinearMove(place, tool, speeds.approach, 0.0, source))
-    _let_go(builder, task, part, place_wobj, place_tcp, specs, source, payload=True)
+    _let_go(builder, task, part, place_wobj, place_tcp, specs, source, payload=remaining_payload)
+
+
+def _batches(tasks: list[Task]) -> list[list[Task]]:
+    """Tasks one by one, those of a batch (batch-picks) together."""
+    groups: list[list[Task]] = []
+    for task in tasks:
+        if task.batch and groups and groups[-1][0].batch == task.batch:
+            groups[-1].append(task)
+        else:
+            groups.append([task])
+    return groups
+
+
+def _pick_batch(builder: _Builder, group: list[Task], objects, specs, start_ns: int) -> None:
+    """Take every part of the batch, each with its own gripper, then place them in order."""
+    masses = [specs[t.parameter("part")].mass or 0.0 for t in group]
+    aboves = []
+    for k, task in enumerate(group):
+        source = _source(task, start_ns)
+        aboves.append(_pick(builder, task, specs, source, payload=sum(masses[: k + 1])))
+        builder.emit(LinearMove(aboves[-1], f"tool_{task.device}", builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
+    for k, task in enumerate(group):
+        _place(builder, task, objects, specs, _source(task, start_ns), None, remaining_payload=sum(masses[k + 1 :]))
 
 
 def _pusher(builder: _Builder, task: Task, source: SourceRef) -> tuple[str, str]:
@@ -365,7 +404,7 @@ def _turn_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -
         raise DemoError(builder.cell.path, f"'{target}' did not turn in the recording", Location(detail=source.describe()))
     gripper, spec = _gripper_for(builder, task, target, specs, source)
     wobj = builder.wobj(target, task.pick_pose)
-    _take(builder, task, target, wobj, specs, source, payload=False)
+    _take(builder, task, target, wobj, specs, source, payload=None)
     knob = spec.grasp.offset
     arcs = int(np.ceil(abs(task.rotation) / (np.pi / 2)))
     tool = f"tool_{gripper.id}"
@@ -374,7 +413,7 @@ def _turn_at(builder: _Builder, task: Task, objects, specs, source: SourceRef) -
         via = builder.target(f"{task.id}_turn_{k}_via", wobj, _about_z(knob, task.rotation * (k - 0.5) / arcs))
         to = builder.target(f"{task.id}_turn_{k}", wobj, _about_z(knob, task.rotation * k / arcs))
         builder.emit(CircularMove(via, to, tool, speed, 0.0, source))
-    _let_go(builder, task, target, wobj, _about_z(knob, task.rotation), specs, source, payload=False)
+    _let_go(builder, task, target, wobj, _about_z(knob, task.rotation), specs, source, payload=None)
 
 
 def _follow_taught(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:

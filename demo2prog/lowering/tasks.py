@@ -100,7 +100,7 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
     capable = _Capabilities(_id_pairs(kb, HANDLE_QUERY), _id_pairs(kb, REACH_QUERY))
     bindings = _bindings(kb)
     needed = _template_parameters(kb)
-    result = Tasks(source=classified.source, start_ns=classified.start_ns)
+    result = Tasks(source=classified.source, start_ns=classified.start_ns, handles=sorted(capable.handles))
     for item in classified.actions:
         action = item.action
         candidates = matches.get(item.individual, [])

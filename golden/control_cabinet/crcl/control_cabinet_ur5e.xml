@@ -319,21 +319,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>27</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>28</CommandID>
+    <CommandID>27</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>29</CommandID>
+    <CommandID>28</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -355,17 +350,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>30</CommandID>
+    <CommandID>29</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>31</CommandID>
+    <CommandID>30</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>32</CommandID>
+    <CommandID>31</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -387,14 +382,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>33</CommandID>
+    <CommandID>32</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>34</CommandID>
+    <CommandID>33</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -416,14 +411,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>35</CommandID>
+    <CommandID>34</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>36</CommandID>
+    <CommandID>35</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -445,14 +440,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>37</CommandID>
+    <CommandID>36</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>38</CommandID>
+    <CommandID>37</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -474,24 +469,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>39</CommandID>
+    <CommandID>38</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>40</CommandID>
+    <CommandID>39</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>41</CommandID>
+    <CommandID>40</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>42</CommandID>
+    <CommandID>41</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -513,14 +508,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>43</CommandID>
+    <CommandID>42</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>44</CommandID>
+    <CommandID>43</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -540,21 +535,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>45</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>46</CommandID>
+    <CommandID>44</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>47</CommandID>
+    <CommandID>45</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -576,17 +566,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>48</CommandID>
+    <CommandID>46</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>49</CommandID>
+    <CommandID>47</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>50</CommandID>
+    <CommandID>48</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -608,14 +598,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>51</CommandID>
+    <CommandID>49</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>52</CommandID>
+    <CommandID>50</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -637,14 +627,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>53</CommandID>
+    <CommandID>51</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>54</CommandID>
+    <CommandID>52</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -666,14 +656,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>55</CommandID>
+    <CommandID>53</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>56</CommandID>
+    <CommandID>54</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -695,24 +685,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>57</CommandID>
+    <CommandID>55</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>58</CommandID>
+    <CommandID>56</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>59</CommandID>
+    <CommandID>57</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>60</CommandID>
+    <CommandID>58</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -734,14 +724,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>61</CommandID>
+    <CommandID>59</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>62</CommandID>
+    <CommandID>60</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -761,21 +751,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>63</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>64</CommandID>
+    <CommandID>61</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>65</CommandID>
+    <CommandID>62</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -797,17 +782,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>66</CommandID>
+    <CommandID>63</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>67</CommandID>
+    <CommandID>64</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>68</CommandID>
+    <CommandID>65</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -829,14 +814,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>69</CommandID>
+    <CommandID>66</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>70</CommandID>
+    <CommandID>67</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -858,14 +843,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>71</CommandID>
+    <CommandID>68</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>72</CommandID>
+    <CommandID>69</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -887,14 +872,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>73</CommandID>
+    <CommandID>70</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>74</CommandID>
+    <CommandID>71</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -916,24 +901,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>75</CommandID>
+    <CommandID>72</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>76</CommandID>
+    <CommandID>73</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>77</CommandID>
+    <CommandID>74</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>78</CommandID>
+    <CommandID>75</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -955,14 +940,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>79</CommandID>
+    <CommandID>76</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>80</CommandID>
+    <CommandID>77</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -982,21 +967,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>81</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>82</CommandID>
+    <CommandID>78</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>83</CommandID>
+    <CommandID>79</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1018,17 +998,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>84</CommandID>
+    <CommandID>80</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>85</CommandID>
+    <CommandID>81</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>86</CommandID>
+    <CommandID>82</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1050,14 +1030,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>87</CommandID>
+    <CommandID>83</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>88</CommandID>
+    <CommandID>84</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1079,14 +1059,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>89</CommandID>
+    <CommandID>85</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>90</CommandID>
+    <CommandID>86</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1108,14 +1088,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>91</CommandID>
+    <CommandID>87</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>92</CommandID>
+    <CommandID>88</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1137,24 +1117,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>93</CommandID>
+    <CommandID>89</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>94</CommandID>
+    <CommandID>90</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>95</CommandID>
+    <CommandID>91</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>96</CommandID>
+    <CommandID>92</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1176,14 +1156,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>97</CommandID>
+    <CommandID>93</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>98</CommandID>
+    <CommandID>94</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1205,19 +1185,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>99</CommandID>
+    <CommandID>95</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>100</CommandID>
+    <CommandID>96</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>101</CommandID>
+    <CommandID>97</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1239,17 +1219,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>102</CommandID>
+    <CommandID>98</CommandID>
     <Setting>0.0965</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>103</CommandID>
+    <CommandID>99</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>104</CommandID>
+    <CommandID>100</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1271,14 +1251,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>105</CommandID>
+    <CommandID>101</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>106</CommandID>
+    <CommandID>102</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1300,14 +1280,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>107</CommandID>
+    <CommandID>103</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>108</CommandID>
+    <CommandID>104</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1329,14 +1309,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>109</CommandID>
+    <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>110</CommandID>
+    <CommandID>106</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1358,24 +1338,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>111</CommandID>
+    <CommandID>107</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>112</CommandID>
+    <CommandID>108</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>113</CommandID>
+    <CommandID>109</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>114</CommandID>
+    <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1397,14 +1377,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>115</CommandID>
+    <CommandID>111</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>116</CommandID>
+    <CommandID>112</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1426,19 +1406,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>117</CommandID>
+    <CommandID>113</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>118</CommandID>
+    <CommandID>114</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>119</CommandID>
+    <CommandID>115</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1460,17 +1440,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>120</CommandID>
+    <CommandID>116</CommandID>
     <Setting>0.1059</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>121</CommandID>
+    <CommandID>117</CommandID>
     <Message>payload: 0.008 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>122</CommandID>
+    <CommandID>118</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1492,14 +1472,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>123</CommandID>
+    <CommandID>119</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>124</CommandID>
+    <CommandID>120</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1521,14 +1501,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>125</CommandID>
+    <CommandID>121</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>126</CommandID>
+    <CommandID>122</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1550,17 +1530,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>127</CommandID>
+    <CommandID>123</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>128</CommandID>
+    <CommandID>124</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>129</CommandID>
+    <CommandID>125</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1582,14 +1562,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>130</CommandID>
+    <CommandID>126</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>131</CommandID>
+    <CommandID>127</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1609,21 +1589,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>132</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>133</CommandID>
+    <CommandID>128</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>134</CommandID>
+    <CommandID>129</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1645,17 +1620,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>135</CommandID>
+    <CommandID>130</CommandID>
     <Setting>0.0706</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>136</CommandID>
+    <CommandID>131</CommandID>
     <Message>payload: 0.002 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>137</CommandID>
+    <CommandID>132</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1677,14 +1652,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>138</CommandID>
+    <CommandID>133</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>139</CommandID>
+    <CommandID>134</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1706,14 +1681,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>140</CommandID>
+    <CommandID>135</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>141</CommandID>
+    <CommandID>136</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1735,17 +1710,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>142</CommandID>
+    <CommandID>137</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>143</CommandID>
+    <CommandID>138</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>144</CommandID>
+    <CommandID>139</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1767,14 +1742,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>145</CommandID>
+    <CommandID>140</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>146</CommandID>
+    <CommandID>141</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1796,19 +1771,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>147</CommandID>
+    <CommandID>142</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>148</CommandID>
+    <CommandID>143</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>149</CommandID>
+    <CommandID>144</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1830,17 +1805,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>150</CommandID>
+    <CommandID>145</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>151</CommandID>
+    <CommandID>146</CommandID>
     <Message>payload: 0.03 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>152</CommandID>
+    <CommandID>147</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1862,14 +1837,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>153</CommandID>
+    <CommandID>148</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>154</CommandID>
+    <CommandID>149</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1891,14 +1866,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>155</CommandID>
+    <CommandID>150</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>156</CommandID>
+    <CommandID>151</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1920,17 +1895,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>157</CommandID>
+    <CommandID>152</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>158</CommandID>
+    <CommandID>153</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>159</CommandID>
+    <CommandID>154</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1952,7 +1927,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>160</CommandID>
+    <CommandID>155</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -1998,24 +1973,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>161</CommandID>
+    <CommandID>156</CommandID>
     <Message>hand over turn 1 to irb120: digital output turn_out on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>162</CommandID>
+    <CommandID>157</CommandID>
     <Message>await turn 2 from irb120: wait until digital input turn_in is off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>163</CommandID>
+    <CommandID>158</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>164</CommandID>
+    <CommandID>159</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2035,21 +2010,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>165</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>166</CommandID>
+    <CommandID>160</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>167</CommandID>
+    <CommandID>161</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2071,17 +2041,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>168</CommandID>
+    <CommandID>162</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>169</CommandID>
+    <CommandID>163</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>170</CommandID>
+    <CommandID>164</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2103,14 +2073,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>171</CommandID>
+    <CommandID>165</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>172</CommandID>
+    <CommandID>166</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2132,14 +2102,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>173</CommandID>
+    <CommandID>167</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>174</CommandID>
+    <CommandID>168</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2161,14 +2131,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>175</CommandID>
+    <CommandID>169</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>176</CommandID>
+    <CommandID>170</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2190,24 +2160,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>177</CommandID>
+    <CommandID>171</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>178</CommandID>
+    <CommandID>172</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>179</CommandID>
+    <CommandID>173</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>180</CommandID>
+    <CommandID>174</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2229,14 +2199,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>181</CommandID>
+    <CommandID>175</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>182</CommandID>
+    <CommandID>176</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2258,19 +2228,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>183</CommandID>
+    <CommandID>177</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>184</CommandID>
+    <CommandID>178</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>185</CommandID>
+    <CommandID>179</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2292,17 +2262,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>186</CommandID>
+    <CommandID>180</CommandID>
     <Setting>0.0965</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>187</CommandID>
+    <CommandID>181</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>188</CommandID>
+    <CommandID>182</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2324,14 +2294,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>189</CommandID>
+    <CommandID>183</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>190</CommandID>
+    <CommandID>184</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2353,14 +2323,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>191</CommandID>
+    <CommandID>185</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>192</CommandID>
+    <CommandID>186</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2382,14 +2352,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>193</CommandID>
+    <CommandID>187</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>194</CommandID>
+    <CommandID>188</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2411,24 +2381,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>195</CommandID>
+    <CommandID>189</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>196</CommandID>
+    <CommandID>190</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>197</CommandID>
+    <CommandID>191</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>198</CommandID>
+    <CommandID>192</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2450,7 +2420,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>199</CommandID>
+    <CommandID>193</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -2495,6 +2465,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>200</CommandID>
+    <CommandID>194</CommandID>
   </EndCanon>
 </CRCLProgram>

@@ -273,21 +273,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>22</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>23</CommandID>
+    <CommandID>22</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>24</CommandID>
+    <CommandID>23</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -309,17 +304,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>25</CommandID>
+    <CommandID>24</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>26</CommandID>
+    <CommandID>25</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>27</CommandID>
+    <CommandID>26</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -341,14 +336,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>28</CommandID>
+    <CommandID>27</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>29</CommandID>
+    <CommandID>28</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -370,14 +365,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>30</CommandID>
+    <CommandID>29</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>31</CommandID>
+    <CommandID>30</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -399,14 +394,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>32</CommandID>
+    <CommandID>31</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>33</CommandID>
+    <CommandID>32</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -428,24 +423,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>34</CommandID>
+    <CommandID>33</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>35</CommandID>
+    <CommandID>34</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>36</CommandID>
+    <CommandID>35</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>37</CommandID>
+    <CommandID>36</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -467,14 +462,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>38</CommandID>
+    <CommandID>37</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>39</CommandID>
+    <CommandID>38</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -496,19 +491,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>40</CommandID>
+    <CommandID>39</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>41</CommandID>
+    <CommandID>40</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>42</CommandID>
+    <CommandID>41</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -530,17 +525,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>43</CommandID>
+    <CommandID>42</CommandID>
     <Setting>0.5882</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>44</CommandID>
+    <CommandID>43</CommandID>
     <Message>payload: 0.2 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>45</CommandID>
+    <CommandID>44</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -562,14 +557,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>46</CommandID>
+    <CommandID>45</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>47</CommandID>
+    <CommandID>46</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -591,14 +586,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>48</CommandID>
+    <CommandID>47</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>49</CommandID>
+    <CommandID>48</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -620,17 +615,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>50</CommandID>
+    <CommandID>49</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>51</CommandID>
+    <CommandID>50</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>52</CommandID>
+    <CommandID>51</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -652,7 +647,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>53</CommandID>
+    <CommandID>52</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -697,6 +692,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>54</CommandID>
+    <CommandID>53</CommandID>
   </EndCanon>
 </CRCLProgram>

@@ -679,21 +679,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>55</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>56</CommandID>
+    <CommandID>55</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>57</CommandID>
+    <CommandID>56</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -715,17 +710,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>58</CommandID>
+    <CommandID>57</CommandID>
     <Setting>0.3571</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>59</CommandID>
+    <CommandID>58</CommandID>
     <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>60</CommandID>
+    <CommandID>59</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -747,14 +742,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>61</CommandID>
+    <CommandID>60</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>62</CommandID>
+    <CommandID>61</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -776,14 +771,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>63</CommandID>
+    <CommandID>62</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>64</CommandID>
+    <CommandID>63</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -805,17 +800,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>65</CommandID>
+    <CommandID>64</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>66</CommandID>
+    <CommandID>65</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>67</CommandID>
+    <CommandID>66</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -837,14 +832,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>68</CommandID>
+    <CommandID>67</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>69</CommandID>
+    <CommandID>68</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -864,21 +859,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a05 25-27.27s t05</Name>
-    <CommandID>70</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>71</CommandID>
+    <CommandID>69</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>72</CommandID>
+    <CommandID>70</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -900,17 +890,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>73</CommandID>
+    <CommandID>71</CommandID>
     <Setting>0.1429</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>74</CommandID>
+    <CommandID>72</CommandID>
     <Message>payload: 0.02 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>75</CommandID>
+    <CommandID>73</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -932,14 +922,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>76</CommandID>
+    <CommandID>74</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>77</CommandID>
+    <CommandID>75</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -961,14 +951,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>78</CommandID>
+    <CommandID>76</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>79</CommandID>
+    <CommandID>77</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -990,17 +980,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>80</CommandID>
+    <CommandID>78</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>81</CommandID>
+    <CommandID>79</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>82</CommandID>
+    <CommandID>80</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1022,7 +1012,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>83</CommandID>
+    <CommandID>81</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -1067,6 +1057,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>84</CommandID>
+    <CommandID>82</CommandID>
   </EndCanon>
 </CRCLProgram>

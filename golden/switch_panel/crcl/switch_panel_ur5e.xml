@@ -1557,21 +1557,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>83</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>84</CommandID>
+    <CommandID>83</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>85</CommandID>
+    <CommandID>84</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1593,19 +1588,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>86</CommandID>
+    <CommandID>85</CommandID>
     <Setting>0.2353</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>87</CommandID>
+    <CommandID>86</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>88</CommandID>
+    <CommandID>87</CommandID>
     <MoveStraight>true</MoveStraight>
     <Waypoint>
       <Point>
@@ -1747,7 +1742,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>89</CommandID>
+    <CommandID>88</CommandID>
     <MoveStraight>true</MoveStraight>
     <Waypoint>
       <Point>
@@ -1889,7 +1884,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>90</CommandID>
+    <CommandID>89</CommandID>
     <MoveStraight>true</MoveStraight>
     <Waypoint>
       <Point>
@@ -2031,19 +2026,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>91</CommandID>
+    <CommandID>90</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>92</CommandID>
+    <CommandID>91</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>93</CommandID>
+    <CommandID>92</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2065,19 +2060,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>94</CommandID>
+    <CommandID>93</CommandID>
     <Setting>0</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>95</CommandID>
+    <CommandID>94</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>96</CommandID>
+    <CommandID>95</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2099,14 +2094,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>97</CommandID>
+    <CommandID>96</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>98</CommandID>
+    <CommandID>97</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2128,14 +2123,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>99</CommandID>
+    <CommandID>98</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.025</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>100</CommandID>
+    <CommandID>99</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2157,12 +2152,12 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="DwellType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>101</CommandID>
+    <CommandID>100</CommandID>
     <DwellTime>0.2</DwellTime>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>102</CommandID>
+    <CommandID>101</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2184,14 +2179,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>103</CommandID>
+    <CommandID>102</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>104</CommandID>
+    <CommandID>103</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2213,19 +2208,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>105</CommandID>
+    <CommandID>104</CommandID>
     <Setting>0</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>106</CommandID>
+    <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.5</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>107</CommandID>
+    <CommandID>106</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2247,14 +2242,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>108</CommandID>
+    <CommandID>107</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>109</CommandID>
+    <CommandID>108</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2276,7 +2271,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>110</CommandID>
+    <CommandID>109</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2298,7 +2293,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>111</CommandID>
+    <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2320,7 +2315,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>112</CommandID>
+    <CommandID>111</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -2365,6 +2360,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>113</CommandID>
+    <CommandID>112</CommandID>
   </EndCanon>
 </CRCLProgram>
