@@ -166,27 +166,57 @@ def train_segmenter_command(output: str | None, seed: int, epochs: int) -> None:
 # ----------------------------------------------------------------------- compile
 
 
-def _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier="lstm", kb_store=None, emit_kb=False):
+def _compile_options(params: dict, **extra):
+    """CompileOptions from the shared compile options (`params`) and command-specific ones."""
     from demo2prog.frontend import TopicMap
     from demo2prog.perception import PerceptionOptions
     from demo2prog.pipeline import CompileOptions
     from demo2prog.segmentation import SegmentationOptions
 
-    targets = None
-    if target:
-        targets = tuple(t.strip() for t in target.split(",") if t.strip())
+    target = extra.pop("target", params["target"])
+    targets = tuple(t.strip() for t in target.split(",") if t.strip()) if target else None
     return CompileOptions(
         targets=targets,
-        emit_ir=emit_ir,
-        crcl_xml=crcl_xml,
-        reasoner=reasoner,
-        topics=TopicMap.from_options(topic),
-        ontologies=tuple(ontology),
-        perception=PerceptionOptions(grasp_classifier=grasp_classifier, confidence_threshold=confidence),
-        kb_store=kb_store,
-        emit_kb=emit_kb,
-        segmentation=SegmentationOptions(velocity_threshold=velocity_threshold),
+        reasoner=params["reasoner"],
+        topics=TopicMap.from_options(params["topic"]),
+        ontologies=tuple(params["ontology"]),
+        perception=PerceptionOptions(grasp_classifier=params["grasp_classifier"], confidence_threshold=params["confidence"]),
+        kb_store=params["kb_store"],
+        segmentation=SegmentationOptions(velocity_threshold=params["velocity_threshold"]),
+        passes=_pass_names(params["passes"], params["enable_pass"], params["disable_pass"]),
+        pass_options=_pass_options(params["pass_option"]),
+        **extra,
     )
+
+
+def _print_listing(name: str, ir) -> None:
+    from demo2prog.ir.listing import listing
+
+    click.echo(f"; after {name}")
+    click.echo(listing(ir))
+
+
+def _pass_names(passes: str | None, enable: tuple[str, ...], disable: tuple[str, ...]) -> tuple[str, ...] | None:
+    """The passes to run: --passes, or the default pipeline with --enable-pass / --disable-pass."""
+    from demo2prog.passes import default_pipeline, registry
+
+    if passes is None and not enable and not disable:
+        return None
+    names = [n.strip() for n in passes.split(",") if n.strip()] if passes is not None else default_pipeline()
+    order = list(registry())
+    names = sorted(set(names) | set(enable), key=lambda n: order.index(n) if n in order else -1) if enable else names
+    return tuple(n for n in names if n not in disable)
+
+
+def _pass_options(values: tuple[str, ...]) -> dict[str, dict[str, str]]:
+    options: dict[str, dict[str, str]] = {}
+    for value in values:
+        key, equals, text = value.partition("=")
+        name, dot, option = key.partition(".")
+        if not equals or not dot or not name or not option:
+            raise click.BadParameter(f"'{value}' is not PASS.OPTION=VALUE", param_hint="--pass-option")
+        options.setdefault(name, {})[option] = text
+    return options
 
 
 def compile_options(function):
@@ -200,6 +230,10 @@ def compile_options(function):
         click.option("--velocity-threshold", default=0.3, show_default=True, type=click.FloatRange(min=0, min_open=True), help="m/s separating Move from Grasp/Hold."),
         click.option("--grasp-classifier", type=click.Choice(["lstm", "prototype"]), default="lstm", show_default=True, help="The shipped LSTM, or the per-frame prototype baseline."),
         click.option("--kb-store", metavar="FILE.sqlite3", help="Keep the knowledge base in this owlready2 quadstore, shared by compiles."),
+        click.option("--passes", metavar="P1,P2,...", help="The passes to run, in order (default: docs/passes.md)."),
+        click.option("--enable-pass", multiple=True, metavar="PASS", help="Add an opt-in pass (e.g. reorder-tasks) to the default pipeline."),
+        click.option("--disable-pass", multiple=True, metavar="PASS", help="Leave a pass out."),
+        click.option("--pass-option", multiple=True, metavar="PASS.OPTION=VALUE", help="Set an option of a pass, e.g. simplify-paths.tolerance=0.004."),
     ]
     for option in reversed(options):
         function = option(function)
@@ -215,14 +249,17 @@ def compile_options(function):
 @click.option("--emit-kb", metavar="FILE.ttl", help="Also write the materialised knowledge base as Turtle.")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary.")
 @click.option("--time-stages", is_flag=True, help="Print the time each stage took to stderr.")
-def compile_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, output, emit_ir, crcl_xml, emit_kb, as_json, time_stages):
+@click.option("--print-after", multiple=True, metavar="PASS", help="Print the tasks or programs after this pass ('all': after each).")
+def compile_command(demo, output, emit_ir, crcl_xml, emit_kb, as_json, time_stages, print_after, **params):
     """Compile the demonstration DEMO (an MCAP file) into robot programs under OUTPUT."""
 
     def work():
         from demo2prog.pipeline import compile_demo, write_file, write_tree
 
-        options = _compile_options(target, emit_ir, crcl_xml, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, bool(emit_kb))
-        result = compile_demo(demo, cell, options)
+        options = _compile_options(
+            params, emit_ir=emit_ir, crcl_xml=crcl_xml, emit_kb=bool(emit_kb), print_after=tuple(print_after), printer=_print_listing
+        )
+        result = compile_demo(demo, params["cell"], options)
         write_tree(result.artifacts, output)
         if emit_kb:
             write_file(emit_kb, result.kb_turtle)
@@ -275,15 +312,15 @@ def _summary(result, output: str) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
 @click.option("--min-edit", type=float, default=None, help="Exit 1 if the action-level Edit score is below this.")
 @click.option("--min-f1", type=float, default=None, help="Exit 1 if the action-level F1@50 is below this.")
-def eval_command(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, as_json, min_edit, min_f1):
+def eval_command(demo, as_json, min_edit, min_f1, **params):
     """Score the segmentation of DEMO against its /demo/labels: Edit and F1@{10,25,50}."""
 
     def work():
         from demo2prog.evaluation import evaluate
         from demo2prog.pipeline import compile_demo
 
-        options = _compile_options("pddl", False, False, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store)
-        result = compile_demo(demo, cell, options)
+        options = _compile_options(params, target="pddl")
+        result = compile_demo(demo, params["cell"], options)
         if not result.recording.labels:
             raise DemoError(demo, f"no ground truth: the recording has no messages on {options.topics.labels}")
         return evaluate(result)
@@ -320,15 +357,15 @@ def _scores_json(scores) -> dict:
 @compile_options
 @click.option("--golden", required=True, help="Directory of expected artifacts and IR.")
 @click.option("--update", is_flag=True, help="Rewrite the golden directory from this compile (deliberately).")
-def check(demo, cell, target, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store, golden, update):
+def check(demo, golden, update, **params):
     """Compile DEMO and compare every artifact and IR file with GOLDEN; exit 1 on any difference."""
 
     def work():
         from demo2prog.golden import compare, update_golden
         from demo2prog.pipeline import compile_demo
 
-        options = _compile_options(target, True, True, reasoner, topic, ontology, confidence, velocity_threshold, grasp_classifier, kb_store)
-        result = compile_demo(demo, cell, options)
+        options = _compile_options(params, emit_ir=True, crcl_xml=True)
+        result = compile_demo(demo, params["cell"], options)
         if update:
             update_golden(result, golden)
             return None

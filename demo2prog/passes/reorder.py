@@ -70,8 +70,9 @@ class ReorderTasks:
         for run in robot_runs(tasks.tasks):
             order += self._reordered([tasks.tasks[i] for i in run])
         gained = _travel(tasks.tasks) - _travel(order)
+        moved_tasks = sum(a is not b for a, b in zip(tasks.tasks, order))
         if gained > 1e-9:
-            tasks.warnings.append(f"reorder-tasks: {len(tasks.tasks)} tasks reordered, {gained:.2f} m less travel")
+            tasks.warnings.append(f"reorder-tasks: {moved_tasks} tasks in a new place, {gained:.3f} m less travel than demonstrated")
         tasks.tasks = order
         return tasks
 
