@@ -3,6 +3,8 @@
 Shipped: ur5e.urdf (Universal Robots' DH parameters) and irb120.urdf (ABB's product
 specification), both with simple collision cylinders. A cell names one with `model:` or
 points `urdf:` at its own file. The flange frame is `tool0`; TCPs are relative to it.
+Inverse kinematics for programs (every solution, configurations, ABB confdata, paths in
+one configuration, linear moves) is in `demo2prog.robots.ik`; see docs/robots.md.
 """
 
 from __future__ import annotations
