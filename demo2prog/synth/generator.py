@@ -8,13 +8,20 @@ import numpy as np
 
 from demo2prog import handmodel
 from demo2prog.ir.geometry import Pose, quat_from_axis_angle, quat_from_matrix, quat_multiply, quat_to_matrix, rotate
+from demo2prog.synth.bimanual import BimanualCarry
 from demo2prog.synth.motion import HandPath, Phase, orbit_rotation, render_path
-from demo2prog.synth.scenarios import Scenario, SceneObject, Step
+from demo2prog.synth.scenarios import HandGrasp, Scenario, SceneObject, Step
 
 FPS = 30.0
 START_NS = 1_700_000_000_000_000_000  # a fixed epoch keeps files byte-identical across runs
 LIFT = 0.06  # m above grasp and place poses
 AVERAGE_TRANSPORT_SPEED = 0.42  # m/s; minimum-jerk peaks at 1.875x this
+BIMANUAL_LIFT = 0.08  # m: a two-handed carry lifts higher (the part is large)
+BIMANUAL_SPEED = 0.7  # two hands carry more carefully: this fraction of the one-hand speed
+SIDES = ("right", "left")
+HANDS = ("right", "left", "both")
+# Palm down, fingers forward (+x): the hand lying on the table.
+_PALM_DOWN = np.column_stack([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
 
 
 @dataclass
@@ -62,25 +69,26 @@ class Demonstration:
     end_ns: int
     hand_length: float
     notes: list[str] = field(default_factory=list)
+    paths: dict[str, HandPath] = field(default_factory=dict)  # noise-free wrist paths and hand shapes of the acting hands
+    carries: list[BimanualCarry] = field(default_factory=list)  # two-handed carries, with their noise-free object paths
 
 
 def generate(scenario: Scenario, seed: int, noise: NoiseModel | None = None) -> Demonstration:
     noise = noise or NoiseModel()
     rng = np.random.default_rng(seed)
     hand_length = float(rng.uniform(0.080, 0.100))  # wrist to middle-finger MCP
-    planner = _Planner(scenario, rng, hand_length)
-    path = render_path(scenario.right_rest, planner.phases(), FPS)
-    t_ns = START_NS + np.round(path.t * 1e9).astype(np.int64)
+    schedule = _Schedule(scenario, rng, hand_length)
+    paths = schedule.render()
+    t_ns = START_NS + np.round(paths["right"].t * 1e9).astype(np.int64)
 
-    right_clean = _landmarks_world(path.wrist_position, path.wrist_orientation, path.angles, hand_length, "right")
-    left_clean = _resting_left_hand(scenario.left_rest, len(path.t), hand_length, rng)
-    hands = [
-        _tracker_output("right", t_ns, right_clean, noise, rng),
-        _tracker_output("left", t_ns, left_clean, noise, rng),
-    ]
-    events = _object_events(scenario, planner, path, t_ns, noise, rng)
-    labels = _labels(path, t_ns)
-    return Demonstration(scenario, seed, hands, events, labels, int(t_ns[-1]), hand_length)
+    clean = {side: _landmarks_world(p.wrist_position, p.wrist_orientation, p.angles, hand_length, side) for side, p in paths.items()}
+    if "left" not in clean:  # a hand with no steps rests on the table
+        clean["left"] = _resting_left_hand(scenario.left_rest, len(t_ns), hand_length, rng)
+    hands = [_tracker_output(side, t_ns, clean[side], noise, rng) for side in SIDES]
+    events = _object_events(scenario, schedule, paths, t_ns, noise, rng)
+    labels = [label for side, path in paths.items() for label in _labels(path, t_ns, side)]
+    labels.sort(key=lambda l: (l.start_ns, l.level, l.hand))
+    return Demonstration(scenario, seed, hands, events, labels, int(t_ns[-1]), hand_length, paths=paths, carries=schedule.carries)
 
 
 # ------------------------------------------------------------------------- planning
@@ -94,33 +102,167 @@ class _Carry:
     wrist_to_object: Pose
 
 
-class _Planner:
-    """Builds the phase list of the right hand, step by step."""
+class _Schedule:
+    """The timelines of the hands: each hand's steps in order, synchronised at two-handed steps.
+
+    Single-hand steps of different hands run concurrently. A two-handed step starts when
+    both hands are free (the earlier one waits idle where it is), and a hand waits for an
+    object that the other hand moved in an earlier step until that hand has let go of it.
+    A scenario whose steps are all right-handed is planned exactly as a one-hand scenario.
+    """
 
     def __init__(self, scenario: Scenario, rng: np.random.Generator, hand_length: float):
+        for step in scenario.steps:
+            if step.hand not in HANDS:
+                raise ValueError(f"step {step.label!r} on {step.obj!r}: hand must be one of {', '.join(HANDS)}, not {step.hand!r}")
+            if (step.hand == "both") != (step.kind == "bimanual_carry"):
+                raise ValueError(f"step {step.label!r} on {step.obj!r}: kind 'bimanual_carry' goes with hand 'both' and only with it")
+        sides = ["right"] + (["left"] if any(step.hand != "right" for step in scenario.steps) else [])
+        poses = {o.id: o.pose for o in scenario.objects}
+        self.scenario = scenario
+        self.rng = rng
+        self.planners = {side: _Planner(scenario, rng, hand_length, side, poses) for side in sides}
+        self.carries: list[BimanualCarry] = []
+        self._moved: dict[str, tuple[str, float]] = {}  # object -> (hand that moved it last, when it let go)
+        for planner in self.planners.values():
+            planner._pause(0.8, 1.4)
+        for index, step in enumerate(scenario.steps):
+            if step.hand == "both":
+                self._bimanual(index, step)
+            else:
+                self._single(index, step)
+        for planner in self.planners.values():
+            planner._move_free(planner.rest, "Idle")
+            planner._pause(0.8, 1.0)
+        end = max(planner.time for planner in self.planners.values())
+        for planner in self.planners.values():
+            planner.wait_until(end)
+
+    def render(self) -> dict[str, HandPath]:
+        """Noise-free paths of the acting hands, on the same frames."""
+        paths = {side: render_path(planner.rest, planner._phases, FPS) for side, planner in self.planners.items()}
+        frames = min(len(path.t) for path in paths.values())
+        paths = {side: _first_frames(path, frames) for side, path in paths.items()}
+        for carry in self.carries:
+            carry.attach(paths)
+        return paths
+
+    def _single(self, index: int, step: Step) -> None:
+        planner = self.planners[step.hand]
+        moved_by, free_at = self._moved.get(step.obj, (step.hand, 0.0))
+        if moved_by != step.hand:
+            planner.wait_until(free_at)
+        if step.delay > 0:
+            planner._pause(step.delay, step.delay)
+        planner._step(index, step)
+        self._moved[step.obj] = (step.hand, planner.time)
+        self._after(planner, step)
+
+    def _after(self, planner: "_Planner", step: Step) -> None:
+        if step.rest_after:
+            planner._move_free(planner.rest, "Idle")
+            planner._pause(0.6, 1.2)
+        else:
+            planner._pause(0.15, 0.5)
+
+    def _bimanual(self, index: int, step: Step) -> None:
+        """Both hands reach the object together, grasp it, carry it rigidly, let go."""
+        if step.place is None:
+            raise ValueError(f"step {step.label!r} on {step.obj!r}: a bimanual_carry needs a place pose")
+        obj = self.scenario.object(step.obj)
+        hands = [self.planners[side] for side in SIDES]
+        start = max([planner.time for planner in hands] + [self._moved.get(obj.id, ("", 0.0))[1]])
+        for planner in hands:  # the hand that is done first waits for the other
+            planner.wait_until(start)
+        if step.delay > 0:
+            for planner in hands:
+                planner._pause(step.delay, step.delay)
+        pose = hands[0].poses[obj.id]
+        shapes, grasp_wrists, wrist_to_object = {}, {}, {}
+        for planner in hands:
+            grasp = self._hand_grasp(obj, step, planner.side)
+            name = grasp.shape or step.grasp_shape or obj.grasp_shape
+            if name not in handmodel.GRASP_SHAPES or not handmodel.GRASP_SHAPES[name].prehensile:
+                raise ValueError(f"{obj.id}: the {planner.side} hand's grasp shape {name!r} is not a prehensile grasp of data/grasp_shapes.yaml")
+            shapes[planner.side] = planner._jittered(name)
+            wrist = planner._grasp_wrist(obj, pose, handmodel.GRASP_SHAPES[name], point=grasp.point, style=grasp.style)
+            grasp_wrists[planner.side] = wrist
+            wrist_to_object[planner.side] = pose.relative_to(wrist)
+        label = dict(action=step.label, action_index=index)
+        # Reach together: the same duration for both hands, set by the longer way.
+        reach = max(planner._transport_time(_raised(grasp_wrists[planner.side])) for planner in hands)
+        for planner in hands:
+            wrist = grasp_wrists[planner.side]
+            planner._add(reach, _raised(wrist), planner.open_shape, planner.open_shape, "Idle")
+            planner._add(0.45, wrist, planner.open_shape, planner.open_shape, "Idle")
+        # Each hand closes at its own pace; the quicker one then holds still.
+        closing = {planner.side: float(self.rng.uniform(0.30, 0.42)) for planner in hands}
+        for planner in hands:
+            planner._add(closing[planner.side], grasp_wrists[planner.side], planner.open_shape, shapes[planner.side], "Grasp", **label)
+        grasped = max(planner.time for planner in hands)
+        for planner in hands:
+            planner.wait_until(grasped, shapes[planner.side], "Grasp", **label)
+        # One object path: lift, carry, lower onto the place pose; both wrists follow it.
+        lifted, above = _raised(pose, BIMANUAL_LIFT), _raised(step.place, BIMANUAL_LIFT)
+        speed = AVERAGE_TRANSPORT_SPEED * BIMANUAL_SPEED * float(self.rng.uniform(0.9, 1.1))
+        carry_time = max(0.9, float(np.linalg.norm(above.p - lifted.p)) / speed)
+        waypoints = [(0.5, lifted, "Grasp"), (carry_time, above, "Move"), (0.6, step.place, "Hold")]
+        carry = BimanualCarry(obj.id, index, hands[0].time, pose, [(d, target) for d, target, _ in waypoints], wrist_to_object)
+        for planner in hands:
+            shape = shapes[planner.side]
+            for duration, target, primitive in waypoints:
+                planner._add(duration, carry.wrist(planner.side, target), shape, shape, primitive, **label)
+        # Let go together-ish: the releases start a few frames apart.
+        for planner in hands:
+            wrist, shape = carry.wrist(planner.side, step.place), shapes[planner.side]
+            planner._add(float(self.rng.uniform(0.25, 0.40)), wrist, shape, shape, "Hold", **label)
+            planner._add(float(self.rng.uniform(0.30, 0.40)), wrist, shape, planner.open_shape, "Release", **label)
+        carry.released_s = max(planner.time for planner in hands)
+        for planner in hands:
+            planner.poses[obj.id] = step.place
+            planner._add(0.4, _raised(planner.wrist), planner.open_shape, planner.open_shape, "Idle")
+        self.carries.append(carry)
+        self._moved[obj.id] = ("both", carry.released_s)
+        for planner in hands:
+            self._after(planner, step)
+
+    @staticmethod
+    def _hand_grasp(obj: SceneObject, step: Step, side: str) -> HandGrasp:
+        grasp = (step.hand_grasps or {}).get(side) or obj.hand_grasps.get(side)
+        if grasp is None:
+            raise ValueError(f"{obj.id}: a bimanual_carry needs a grasp for the {side} hand (Step.hand_grasps or SceneObject.hand_grasps)")
+        return grasp
+
+
+def _first_frames(path: HandPath, frames: int) -> HandPath:
+    if len(path.t) == frames:
+        return path
+    return HandPath(path.t[:frames], path.wrist_position[:frames], path.wrist_orientation[:frames], path.angles[:frames], path.phase_index[:frames], path.phases)
+
+
+class _Planner:
+    """Builds the phase list of one hand, step by step."""
+
+    def __init__(self, scenario: Scenario, rng: np.random.Generator, hand_length: float, side: str = "right", poses: dict[str, Pose] | None = None):
         self.scenario = scenario
         self.rng = rng
         self.hand_length = hand_length
+        self.side = side
         self.open_shape = self._jittered("NoGrasp")
-        self.wrist = scenario.right_rest
-        self.poses = {o.id: o.pose for o in scenario.objects}
+        self.rest = scenario.right_rest if side == "right" else _resting_wrist(scenario.left_rest)
+        self.wrist = self.rest
+        self.time = 0.0  # s: end of the last phase (summed as render_path sums)
+        self.poses = poses if poses is not None else {o.id: o.pose for o in scenario.objects}  # shared by the hands
         self.carries: dict[int, _Carry] = {}  # phase index -> carried object
         self.changes: list[tuple[int, str, Pose]] = []  # (phase index, object, pose it has after that phase)
         self.orbits: dict[int, tuple[str, Pose]] = {}  # phase index -> (object turned with the hand, its pose before)
         self._phases: list[Phase] = []
 
-    def phases(self) -> list[Phase]:
-        self._pause(0.8, 1.4)
-        for index, step in enumerate(self.scenario.steps):
-            self._step(index, step)
-            if step.rest_after:
-                self._move_free(self.scenario.right_rest, "Idle")
-                self._pause(0.6, 1.2)
-            else:
-                self._pause(0.15, 0.5)
-        self._move_free(self.scenario.right_rest, "Idle")
-        self._pause(0.8, 1.0)
-        return self._phases
+    def wait_until(self, time: float, shape: np.ndarray | None = None, primitive: str = "Idle", **extra) -> None:
+        """Stay still (with the hand open, or in `shape`) until `time`."""
+        if time - self.time > 1e-6:
+            shape = self.open_shape if shape is None else shape
+            self._add(time - self.time, self.wrist, shape, shape, primitive, **extra)
 
     # -- the parts of one step
 
@@ -217,7 +359,7 @@ class _Planner:
         pitch = np.radians(float(self.rng.uniform(40.0, 55.0)))
         yaw = float(self.rng.normal(0.0, np.radians(8.0)))
         rotation = quat_to_matrix(quat_from_axis_angle([0, 0, 1], yaw)) @ quat_to_matrix(quat_from_axis_angle([0, 1, 0], pitch)) @ palm
-        tip = handmodel.landmarks_local(handmodel.GRASP_SHAPES["Point"].angles()[None])[0, handmodel.INDEX_TIP] * self.hand_length
+        tip = handmodel.landmarks_local(handmodel.GRASP_SHAPES["Point"].angles()[None], self.side)[0, handmodel.INDEX_TIP] * self.hand_length
         return Pose.from_arrays(contact - rotation @ tip, quat_from_matrix(rotation))
 
     def _use_tool(self, tool: SceneObject, target_id: str, wrist_to_object: Pose, shape: np.ndarray, label: dict) -> None:
@@ -253,6 +395,7 @@ class _Planner:
             self.carries[len(self._phases)] = carrying
         self._phases.append(Phase(duration, wrist, shape_from, shape_to, primitive, **extra))
         self.wrist = wrist
+        self.time += duration
 
     def _carry(self, object_id: str, wrist_to_object: Pose) -> None:
         """The phase just added (closing the hand) ends with the object in the hand."""
@@ -268,23 +411,47 @@ class _Planner:
     def _jittered(self, grasp: str) -> np.ndarray:
         return handmodel.GRASP_SHAPES[grasp].angles() + np.radians(self.rng.normal(0.0, 3.0, 20))
 
-    def _grasp_wrist(self, obj: SceneObject, object_pose: Pose, shape: handmodel.GraspShape) -> Pose:
-        """Wrist pose that puts the hand's grasp point on the object's grasp point."""
+    def _grasp_wrist(
+        self, obj: SceneObject, object_pose: Pose, shape: handmodel.GraspShape,
+        point: tuple[float, float, float] | None = None, style: str | None = None,
+    ) -> Pose:
+        """Wrist pose that puts the hand's grasp point on the object's grasp point
+        (or on `point`, object frame, held in `style`)."""
+        style = style or obj.grasp_style
+        grasp_point = object_pose.compose(Pose(obj.grasp_point if point is None else point)).p
         yaw = float(self.rng.normal(0.0, np.radians(8.0)))
-        if obj.grasp_style == "side":
+        if style == "rim":
+            palm = self._rim_palm(object_pose.p, grasp_point, obj.id)
+        elif style == "side" and self.side == "left":
+            # Thumb up around a vertical handle, palm facing -y (the mirror image of the right hand's).
+            palm = np.column_stack([[0, 0, -1.0], [1.0, 0, 0], [0, -1.0, 0]])
+        elif style == "side":
             # Thumb up around a vertical handle, palm facing +y.
             palm = np.column_stack([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
         else:
             # Palm down, fingers forward (+x) and pitched towards the table.
-            palm = np.column_stack([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
+            palm = _PALM_DOWN
             pitch = np.radians(float(self.rng.uniform(25.0, 40.0)))
             palm = quat_to_matrix(quat_from_axis_angle([0, 1, 0], pitch)) @ palm
-        object_yaw = _yaw_matrix(object_pose.q) if obj.grasp_style == "top" else np.eye(3)
+        object_yaw = _yaw_matrix(object_pose.q) if style == "top" else np.eye(3)
         rotation = quat_to_matrix(quat_from_axis_angle([0, 0, 1], yaw)) @ object_yaw @ palm
-        grasp_point = object_pose.compose(Pose(obj.grasp_point)).p
-        local = handmodel.grasp_point_local(shape) * self.hand_length
+        local = handmodel.grasp_point_local(shape, self.side) * self.hand_length
         wrist = grasp_point - rotation @ local
         return Pose.from_arrays(wrist, quat_from_matrix(rotation))
+
+    def _rim_palm(self, centre: np.ndarray, grasp_point: np.ndarray, object_id: str) -> np.ndarray:
+        """Palm on the object near its edge, facing down and towards its centre, the fingers
+        reaching over the edge (outwards and down) to wrap around it; thumb forward.
+        Tipped 50-65 degrees from upright, so the open hand stays above the table."""
+        inward = (centre - grasp_point) * np.array([1.0, 1.0, 0.0])
+        if np.linalg.norm(inward) < 1e-6:
+            raise ValueError(f"{object_id}: a rim grasp point must lie off the object's vertical axis")
+        inward /= np.linalg.norm(inward)
+        tilt = np.radians(float(self.rng.uniform(50.0, 65.0)))
+        up = np.array([0.0, 0.0, 1.0])
+        fingers = -np.cos(tilt) * up - np.sin(tilt) * inward
+        normal = np.cos(tilt) * inward - np.sin(tilt) * up
+        return np.column_stack([np.cross(fingers, normal), fingers, normal])
 
 
 def _raised(pose: Pose, height: float = LIFT) -> Pose:
@@ -315,13 +482,17 @@ def _landmarks_world(position: np.ndarray, orientation: np.ndarray, angles: np.n
     return position[:, None, :] + np.einsum("nij,nkj->nki", rotations, local)
 
 
+def _resting_wrist(rest: Pose) -> Pose:
+    """The wrist of a hand lying palm down on the table at `rest` (a scenario's left_rest)."""
+    return Pose.from_arrays(rest.p, quat_multiply(rest.q, quat_from_matrix(_PALM_DOWN)))
+
+
 def _resting_left_hand(rest: Pose, frames: int, hand_length: float, rng: np.random.Generator) -> np.ndarray:
     """The idle hand lies on the table and drifts a little."""
     t = np.arange(frames) / FPS
     drift = 0.01 * np.stack([np.sin(0.31 * t), np.sin(0.17 * t + 1.0), 0.3 * np.sin(0.23 * t)], axis=1)
     position = rest.p + drift
-    palm = np.column_stack([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
-    q = quat_multiply(rest.q, quat_from_matrix(palm))
+    q = quat_multiply(rest.q, quat_from_matrix(_PALM_DOWN))
     orientation = np.repeat(q[None], frames, axis=0)
     angles = np.repeat(handmodel.GRASP_SHAPES[handmodel.NO_GRASP].angles()[None], frames, axis=0)
     angles = angles + np.radians(rng.normal(0.0, 2.0, 20))[None]
@@ -351,18 +522,34 @@ def _tracker_output(side: str, t_ns: np.ndarray, clean: np.ndarray, noise: Noise
 
 
 def _object_events(
-    scenario: Scenario, planner: _Planner, path: HandPath, t_ns: np.ndarray, noise: NoiseModel, rng: np.random.Generator
+    scenario: Scenario, schedule: _Schedule, paths: dict[str, HandPath], t_ns: np.ndarray, noise: NoiseModel, rng: np.random.Generator
 ) -> list[ObjectPoseEvent]:
     events = [ObjectPoseEvent(int(t_ns[0]), o.id, o.pose) for o in scenario.objects]
-    carried_frames = [k for k in range(len(t_ns)) if int(path.phase_index[k]) in planner.carries]
-    last_pose: dict[str, Pose] = {}
-    for k in carried_frames:
-        carry = planner.carries[int(path.phase_index[k])]
-        wrist = Pose.from_arrays(path.wrist_position[k], path.wrist_orientation[k])
-        pose = wrist.compose(carry.wrist_to_object)
-        last_pose[carry.object_id] = pose
-        jitter = rng.normal(0.0, noise.object_sigma, 3)
-        events.append(ObjectPoseEvent(int(t_ns[k]), carry.object_id, Pose(tuple(pose.p + jitter), pose.orientation)))
+    for side, planner in schedule.planners.items():
+        path = paths[side]
+        carried_frames = [k for k in range(len(t_ns)) if int(path.phase_index[k]) in planner.carries]
+        for k in carried_frames:
+            carry = planner.carries[int(path.phase_index[k])]
+            wrist = Pose.from_arrays(path.wrist_position[k], path.wrist_orientation[k])
+            pose = wrist.compose(carry.wrist_to_object)
+            jitter = rng.normal(0.0, noise.object_sigma, 3)
+            events.append(ObjectPoseEvent(int(t_ns[k]), carry.object_id, Pose(tuple(pose.p + jitter), pose.orientation)))
+    for both in schedule.carries:  # carried by two hands: the object path itself
+        for k, position, orientation in zip(both.frames, both.position, both.orientation):
+            jitter = rng.normal(0.0, noise.object_sigma, 3)
+            events.append(ObjectPoseEvent(int(t_ns[k]), both.object_id, Pose.from_arrays(position + jitter, orientation)))
+    for side, planner in schedule.planners.items():
+        events += _resting_events(scenario, planner, paths[side], t_ns)
+    for both in schedule.carries:  # at rest where it was put once both hands let go
+        frame = min(int(np.searchsorted(paths["right"].t, both.released_s - 1e-9)), len(t_ns) - 1)
+        events.append(ObjectPoseEvent(int(t_ns[frame]), both.object_id, both.place))
+    events.sort(key=lambda e: (e.t_ns, e.object_id))
+    return events
+
+
+def _resting_events(scenario: Scenario, planner: _Planner, path: HandPath, t_ns: np.ndarray) -> list[ObjectPoseEvent]:
+    """Switches flipped, cranks turned, and objects released by one hand."""
+    events = []
     boundaries = np.concatenate([[0.0], np.cumsum([p.duration for p in path.phases])])
     for phase_index, object_id, pose in planner.changes:
         frame = min(int(np.searchsorted(path.t, boundaries[phase_index + 1])), len(t_ns) - 1)
@@ -381,27 +568,26 @@ def _object_events(
             step = scenario.steps[phase.action_index]
             if step.place is not None:
                 events.append(ObjectPoseEvent(int(t_ns[min(frame, len(t_ns) - 1)]), object_id, step.place))
-    events.sort(key=lambda e: (e.t_ns, e.object_id))
     return events
 
 
-def _labels(path: HandPath, t_ns: np.ndarray) -> list[LabelSpan]:
+def _labels(path: HandPath, t_ns: np.ndarray, side: str = "right") -> list[LabelSpan]:
     labels: list[LabelSpan] = []
     frame_phase = path.phase_index
     # Primitive level: runs of frames with the same primitive label.
     primitive = np.array([path.phases[i].primitive for i in frame_phase])
-    labels += _runs(primitive, t_ns, "primitive")
+    labels += _runs(primitive, t_ns, "primitive", side)
     action = np.array([path.phases[i].action or "" for i in frame_phase], dtype=object)
     action_index = np.array([-1 if path.phases[i].action_index is None else path.phases[i].action_index for i in frame_phase])
     for index in sorted(set(action_index.tolist()) - {-1}):
         rows = np.flatnonzero(action_index == index)
-        labels.append(LabelSpan(int(t_ns[rows[0]]), int(t_ns[rows[-1]]), str(action[rows[0]]), "right", "action"))
+        labels.append(LabelSpan(int(t_ns[rows[0]]), int(t_ns[rows[-1]]), str(action[rows[0]]), side, "action"))
     labels.sort(key=lambda l: (l.start_ns, l.level))
     return labels
 
 
-def _runs(values: np.ndarray, t_ns: np.ndarray, level: str) -> list[LabelSpan]:
+def _runs(values: np.ndarray, t_ns: np.ndarray, level: str, side: str = "right") -> list[LabelSpan]:
     change = np.flatnonzero(values[1:] != values[:-1]) + 1
     starts = np.concatenate([[0], change])
     ends = np.concatenate([change - 1, [len(values) - 1]])
-    return [LabelSpan(int(t_ns[s]), int(t_ns[e]), str(values[s]), "right", level) for s, e in zip(starts, ends)]
+    return [LabelSpan(int(t_ns[s]), int(t_ns[e]), str(values[s]), side, level) for s, e in zip(starts, ends)]

@@ -93,6 +93,25 @@ def render_path(start: Pose, phases: list[Phase], fps: float) -> HandPath:
     return HandPath(t, position, orientation, angles, phase_index, phases)
 
 
+def pose_path(start: Pose, waypoints: list[tuple[float, Pose]], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, 3) and orientations (N, 4) at times `t` (s) along minimum-jerk
+    segments from `start` through each `(duration, pose)` waypoint in turn, the same
+    profile as `render_path`'s phases; times outside the path are clamped to its ends."""
+    boundaries = np.concatenate([[0.0], np.cumsum([duration for duration, _ in waypoints])])
+    t = np.clip(np.asarray(t, dtype=float), 0.0, boundaries[-1])
+    index = np.clip(np.searchsorted(boundaries, t, side="right") - 1, 0, len(waypoints) - 1)
+    position = np.empty((len(t), 3))
+    orientation = np.empty((len(t), 4))
+    previous = start
+    for i, (duration, target) in enumerate(waypoints):
+        rows = index == i
+        blend = minimum_jerk(np.clip((t[rows] - boundaries[i]) / duration, 0.0, 1.0))
+        position[rows] = previous.p + blend[:, None] * (target.p - previous.p)
+        orientation[rows] = slerp(previous.q, target.q, blend)
+        previous = target
+    return position, orientation
+
+
 def _axis_angle(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """Quaternions (N, 4) of rotations by `angles` about one axis."""
     axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)

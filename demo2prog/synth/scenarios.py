@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from demo2prog.ir.geometry import Pose, quat_from_rpy
+from demo2prog.ir.geometry import Pose, quat_from_matrix, quat_from_rpy, quat_multiply
 
 
 @dataclass
@@ -20,6 +20,15 @@ class SceneMarker:
     id: int
     size: float  # m, edge of the black square
     pose: Pose  # marker centre in the object frame, z out of the face
+
+
+@dataclass
+class HandGrasp:
+    """Where one hand of a two-handed grasp holds an object, and how."""
+
+    point: tuple[float, float, float]  # the hand's grasp point, object frame
+    shape: str | None = None  # grasp shape (default: the step's or the object's grasp_shape)
+    style: str = "rim"  # "rim": palm near the edge facing down and inwards, fingers over the edge; or "top" / "side"
 
 
 @dataclass
@@ -34,6 +43,7 @@ class SceneObject:
     tip: tuple[float, float, float] | None = None  # working point of a hand tool, object frame
     contact: tuple[float, float, float] | None = None  # where a finger pushes a switch or button, object frame
     marker: SceneMarker | None = None
+    hand_grasps: dict[str, HandGrasp] = field(default_factory=dict)  # two-handed objects: "left" / "right"
 
     @property
     def movable(self) -> bool:
@@ -48,7 +58,14 @@ class Step:
     `place`; "slide": grasp `obj` and move it along its support to `place` without lifting
     it; "flip" / "push": move a finger onto the object's contact point and flip the lever
     along `stroke` / press it by `stroke`; "turn": grasp the crank knob and circle the
-    object's z axis by `turn_deg`.
+    object's z axis by `turn_deg`; "bimanual_carry" (with hand "both"): both hands take
+    `obj` at their own grasp points (`hand_grasps`, else the object's), lift it together,
+    carry it rigidly to `place` and let go.
+
+    `hand` is the hand that acts: "right" (default), "left" or "both". Each hand works
+    through its own steps in order on its own timeline, so single-hand steps of the two
+    hands overlap in time; a "both" step starts when both hands are free (the earlier
+    one waits), and a hand waits for an object the other hand is still moving.
     """
 
     obj: str
@@ -61,6 +78,9 @@ class Step:
     kind: str = "pick_place"
     stroke: tuple[float, float, float] = (0.0, 0.0, 0.0)  # finger travel of flip / push, world frame (m)
     turn_deg: float = 0.0
+    hand: str = "right"  # "right", "left" or "both"
+    hand_grasps: dict[str, HandGrasp] | None = None  # bimanual_carry: per-hand grasps (default: the object's)
+    delay: float = 0.0  # s the hand waits before the step (staggers the two hands)
 
 
 @dataclass
@@ -69,8 +89,8 @@ class Scenario:
     task: str
     objects: list[SceneObject]
     steps: list[Step]
-    right_rest: Pose
-    left_rest: Pose
+    right_rest: Pose  # the right wrist's pose between steps
+    left_rest: Pose  # where the left hand lies on the table, palm down, fingers along this pose's x
     notes: list[str] = field(default_factory=list)
     marker_dictionary: str = "DICT_4X4_50"
 
@@ -231,4 +251,64 @@ def cabinet_markers() -> Scenario:
         steps=steps,
         right_rest=_pose(0.36, 0.02, 0.22, 0.0),
         left_rest=_pose(0.30, 0.52, 0.06, -20.0),
+    )
+
+
+# Toy-box geometry (metres): an open box, its lid, toy blocks and cups.
+BOX = (0.16, 0.26, 0.07)  # x, y, height; the floor inside is BOX_FLOOR thick
+BOX_FLOOR = 0.005
+BOX_LID = (0.17, 0.27, 0.025)
+TOY_BLOCK = (0.04, 0.04, 0.04)
+TOY_CUP = (0.05, 0.05, 0.06)
+
+
+def _hand_on_table(x: float, y: float, z: float, yaw_deg: float = 0.0) -> Pose:
+    """The wrist pose of a hand lying palm down on the table, fingers forward, turned by yaw."""
+    palm = np.column_stack([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
+    return Pose.from_arrays(np.array([x, y, z]), quat_multiply(quat_from_rpy(0.0, 0.0, np.radians(yaw_deg)), quat_from_matrix(palm)))
+
+
+def lid_box() -> Scenario:
+    """Seed 004, bi-manual pick and place of a toy box lid, for a dual-arm cell: each hand
+    puts the two toys on its side into the open box, the hands working at the same time,
+    then both hands take the lid lying in front of the box by its short edges and put it
+    on the box."""
+    box_x = 0.54
+    lid_edge = BOX_LID[1] / 2 - 0.01  # the hands hold the lid 1 cm in from its short edges
+    objects = [
+        SceneObject("box1", "Box", _pose(box_x, 0.0, BOX[2] / 2), BOX),
+        SceneObject(
+            "lid1", "BoxLid", _pose(0.30, 0.0, BOX_LID[2] / 2, 12.0), BOX_LID, grasp_shape="SmallDiameter",
+            hand_grasps={"left": HandGrasp((0.0, lid_edge, 0.0)), "right": HandGrasp((0.0, -lid_edge, 0.0))},
+        ),
+    ]
+    for side, y in (("right", -1.0), ("left", 1.0)):
+        objects += [
+            SceneObject(
+                f"block_{side}", "ToyBlock", _pose(0.38 if side == "right" else 0.50, y * 0.25, TOY_BLOCK[2] / 2, -y * 15.0), TOY_BLOCK,
+                grasp_shape="Tripod", grasp_point=(0.0, 0.0, TOY_BLOCK[2] / 2 - 0.008),
+            ),
+            SceneObject(
+                f"cup_{side}", "ToyCup", _pose(0.50 if side == "right" else 0.38, y * 0.27, TOY_CUP[2] / 2), TOY_CUP,
+                grasp_shape="SmallDiameter", grasp_style="side", grasp_point=(0.0, 0.0, 0.0),
+            ),
+        ]
+
+    def in_box(x: float, y: float, size: tuple[float, float, float]) -> Pose:
+        return _pose(box_x + x, y, BOX_FLOOR + size[2] / 2)
+
+    steps = [
+        Step("block_right", in_box(-0.04, -0.06, TOY_BLOCK), "PutInBox", hand="right"),
+        Step("cup_left", in_box(-0.04, 0.06, TOY_CUP), "PutInBox", hand="left", delay=1.0),
+        Step("cup_right", in_box(0.04, -0.06, TOY_CUP), "PutInBox", hand="right", rest_after=True),
+        Step("block_left", in_box(0.04, 0.06, TOY_BLOCK), "PutInBox", hand="left", rest_after=True),
+        Step("lid1", _pose(box_x, 0.0, BOX[2] + BOX_LID[2] / 2), "PlaceLid", hand="both", kind="bimanual_carry", rest_after=True),
+    ]
+    return Scenario(
+        name="lid-box",
+        task="Toy box, two hands: each hand puts the toys on its side into the box, then both hands put the lid on the box",
+        objects=objects,
+        steps=steps,
+        right_rest=_hand_on_table(0.26, -0.36, 0.06, 20.0),
+        left_rest=_pose(0.26, 0.36, 0.06, -20.0),
     )
