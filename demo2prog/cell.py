@@ -37,6 +37,11 @@ class Limits:
     max_tcp_speed: float  # m/s
     workspace_min: tuple[float, float, float]  # world frame, m
     workspace_max: tuple[float, float, float]
+    joints_min: tuple[float, ...] | None = None  # rad; narrower than the URDF's, if given
+    joints_max: tuple[float, ...] | None = None
+    joint_acceleration: tuple[float, ...] | None = None  # rad/s²; one value or one per joint (default: the model's)
+    joint_jerk: tuple[float, ...] | None = None  # rad/s³
+    line: int = 0  # of the limits mapping, for diagnostics
 
 
 @dataclass
@@ -437,7 +442,7 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Ro
     low, high = reader.vector(workspace, "min", 3), reader.vector(workspace, "max", 3)
     if not all(a < b for a, b in zip(low, high)):
         raise reader.fail(workspace, "workspace 'min' must be below 'max' on every axis")
-    limits = Limits(reader.positive(limits_node, "max_tcp_speed"), low, high)
+    limits = _limits(reader, limits_node, low, high)
     speeds_node = reader.mapping(node, "speeds")
     speeds = Speeds(
         transfer=reader.positive(speeds_node, "transfer", 0.25),
@@ -469,6 +474,26 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Ro
         signals=reader.signals(node),
         line=node.line,
     )
+
+
+def _limits(reader: _Reader, node: _Mapping, low, high) -> Limits:
+    joints = reader.mapping(node, "joints_deg")
+    joints_min = _radians(reader.vector(joints, "min", None, None))
+    joints_max = _radians(reader.vector(joints, "max", None, None))
+    if joints_min and joints_max and (len(joints_min) != len(joints_max) or not all(a < b for a, b in zip(joints_min, joints_max))):
+        raise reader.fail(joints, "'joints_deg' needs as many 'min' as 'max' values, each below its 'max'")
+    dynamics = []
+    for key in ("joint_acceleration_deg", "joint_jerk_deg"):
+        value = node.get(key)
+        vector = (reader.positive(node, key),) if isinstance(value, (int, float)) else reader.vector(node, key, None, None)
+        if vector is not None and not all(v > 0 for v in vector):
+            raise reader.fail(reader.mark(node, key), f"'{key}' must be positive")
+        dynamics.append(_radians(vector))
+    return Limits(reader.positive(node, "max_tcp_speed"), low, high, joints_min, joints_max, dynamics[0], dynamics[1], node.line)
+
+
+def _radians(values: tuple[float, ...] | None) -> tuple[float, ...] | None:
+    return tuple(math.radians(v) for v in values) if values else None
 
 
 def _choice(reader: _Reader, node: _Mapping, key: str, choices: tuple[str, ...], default: str) -> str:

@@ -140,7 +140,7 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
     artifacts: dict[str, str] = {}
     for target in targets:
         artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(emit)))
-    warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings
+    warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings + context.warnings
     result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
     if options.emit_kb:
         from demo2prog.kb_export import turtle

@@ -140,6 +140,47 @@ class _LinePath:
         return np.zeros((s.shape[0], self.dof))
 
 
+class _PolylinePath:
+    """p(s) piecewise linear through the points: the TCP's speed bound per waypoint interval
+    is then exactly the chord's, where a spline would ring at a change of TCP speed limit."""
+
+    def __init__(self, ss: np.ndarray, points: np.ndarray) -> None:
+        self.ss = np.asarray(ss, dtype=float)
+        self.points = np.asarray(points, dtype=float)
+        self.slopes = np.diff(self.points, axis=0) / np.diff(self.ss)[:, None]
+        self.path_interval = np.array([self.ss[0], self.ss[-1]])
+
+    @property
+    def dof(self) -> int:
+        return int(self.points.shape[1])
+
+    def __call__(self, s: np.ndarray | float, order: int = 0) -> np.ndarray:
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        if order == 0:
+            return np.stack([np.interp(s, self.ss, self.points[:, k]) for k in range(self.dof)], axis=1)
+        if order == 1:
+            right = np.clip(np.searchsorted(self.ss, s, side="right") - 1, 0, len(self.slopes) - 1)
+            left = np.clip(np.searchsorted(self.ss, s, side="left") - 1, 0, len(self.slopes) - 1)
+            # on a waypoint the steeper of its two intervals: the bound holds on both sides
+            steeper = np.linalg.norm(self.slopes[left], axis=1) > np.linalg.norm(self.slopes[right], axis=1)
+            return np.where(steeper[:, None], self.slopes[left], self.slopes[right])
+        return np.zeros((s.shape[0], self.dof))
+
+
+class _Steps:
+    """A value per waypoint interval of s; on a waypoint the smaller of its two intervals'."""
+
+    def __init__(self, ss: np.ndarray, values: np.ndarray) -> None:
+        self.ss, self.values = np.asarray(ss, dtype=float), np.asarray(values, dtype=float)
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        last = len(self.values) - 1
+        right = np.clip(np.searchsorted(self.ss, s, side="right") - 1, 0, last)
+        left = np.clip(np.searchsorted(self.ss, s, side="left") - 1, 0, last)
+        return np.minimum(self.values[left], self.values[right])
+
+
 Evaluator = Callable[..., np.ndarray]  # path(s, order) -> (M, D)
 
 
@@ -237,6 +278,12 @@ def _grid_times(gridpoints: np.ndarray, sd: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(2.0 * np.diff(gridpoints) / mean_speed)])
 
 
+def _distinct_mask(waypoints: np.ndarray) -> np.ndarray:
+    """Waypoints that do not repeat the previous one."""
+    step = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    return np.concatenate([[True], step > DISTINCT_TOLERANCE])
+
+
 def _distinct(waypoints: np.ndarray, tcp: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
     """Drop waypoints that repeat the previous one (a spline needs increasing s)."""
     step = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
@@ -273,7 +320,7 @@ def _path_speed(velocity: np.ndarray | float | None, tangent: np.ndarray, label:
     return sd
 
 
-def _speed_bounds(path: Evaluator, tcp_path: Evaluator | None, s: np.ndarray, limits: JointLimits, tcp_speed: float | None) -> np.ndarray:
+def _speed_bounds(path: Evaluator, tcp_path: Evaluator | None, s: np.ndarray, limits: JointLimits, tcp_speed: float | None, caps: "_Steps | None" = None) -> np.ndarray:
     """(M, J) per-joint velocity bound combining the joint limit with the TCP speed:
     |q_i'(s)| ṡ <= |q_i'(s)| v_tcp / |p'(s)| is ṡ <= v_tcp / |p'(s)| for any moving joint."""
     dq = np.abs(path(s, 1))
@@ -282,23 +329,25 @@ def _speed_bounds(path: Evaluator, tcp_path: Evaluator | None, s: np.ndarray, li
         dp = np.linalg.norm(tcp_path(s, 1), axis=1)
         ratio = np.divide(tcp_speed, dp, out=np.full_like(dp, np.inf), where=dp > 1e-12)
         bound = np.minimum(bound, dq * ratio[:, None])
+    if caps is not None:
+        bound = np.minimum(bound, caps(s)[:, None])
     return np.maximum(bound, 1e-9)  # a joint with q_i' = 0 bounds nothing
 
 
-def _varying_limit(path: Evaluator, tcp_path: Evaluator, grid: np.ndarray, limits: JointLimits, tcp_speed: float) -> Callable[[float], np.ndarray]:
+def _varying_limit(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray, limits: JointLimits, tcp_speed: float | None, caps: "_Steps | None" = None) -> Callable[[float], np.ndarray]:
     """toppra's vlim_func(s) -> (J, 2), tabulated on the grid (vectorised) with an exact
     fallback for other s."""
-    table = _speed_bounds(path, tcp_path, grid, limits, tcp_speed)
+    table = _speed_bounds(path, tcp_path, grid, limits, tcp_speed, caps)
 
     def vlim(s: float) -> np.ndarray:
         i = int(np.searchsorted(grid, s))
-        row = table[i] if i < grid.shape[0] and abs(grid[i] - s) <= 1e-12 * max(1.0, grid[-1]) else _speed_bounds(path, tcp_path, np.array([s]), limits, tcp_speed)[0]
+        row = table[i] if i < grid.shape[0] and abs(grid[i] - s) <= 1e-12 * max(1.0, grid[-1]) else _speed_bounds(path, tcp_path, np.array([s]), limits, tcp_speed, caps)[0]
         return np.stack([-row, row], axis=1)
 
     return vlim
 
 
-def _limit_ratios(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray, sd: np.ndarray, limits: JointLimits, tcp_speed: float | None) -> tuple[float, float]:
+def _limit_ratios(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray, sd: np.ndarray, limits: JointLimits, tcp_speed: float | None, caps: "_Steps | None" = None) -> tuple[float, float]:
     """Largest (velocity, acceleration) limit ratio along the time law, checked at
     CHECK_SUBSAMPLES points per interval including both ends (x = ṡ² is linear in s)."""
     if grid.shape[0] < 2:
@@ -310,7 +359,8 @@ def _limit_ratios(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray,
     u = np.repeat(u, f.shape[0])
     speed = np.sqrt(np.maximum(x, 0.0))
     dq = path(s, 1)
-    velocity = np.max(np.abs(dq) * speed[:, None] / limits.velocity)
+    joint_limit = limits.velocity if caps is None else np.minimum(limits.velocity, caps(s)[:, None])
+    velocity = np.max(np.abs(dq) * speed[:, None] / joint_limit)
     acceleration = np.max(np.abs(path(s, 2) * x[:, None] + dq * u[:, None]) / limits.acceleration)
     if tcp_path is not None and tcp_speed is not None:
         velocity = max(velocity, float(np.max(np.linalg.norm(tcp_path(s, 1), axis=1) * speed)) / tcp_speed)
@@ -341,12 +391,12 @@ def _line_law(length: float, speed: float, acceleration: float, sd0: float, sd1:
     return grid, sd
 
 
-def _toppra_law(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray, limits: JointLimits, tcp_speed: float | None, sd0: float, sd1: float) -> np.ndarray:
+def _toppra_law(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray, limits: JointLimits, tcp_speed: float | None, sd0: float, sd1: float, caps: "_Steps | None" = None) -> np.ndarray:
     """TOPP-RA path velocities at the grid points; TimingError when toppra fails."""
     from toppra import algorithm, constraint
 
-    if tcp_path is not None and tcp_speed is not None:
-        velocity = constraint.JointVelocityConstraintVarying(_varying_limit(path, tcp_path, grid, limits, tcp_speed))
+    if (tcp_path is not None and tcp_speed is not None) or caps is not None:
+        velocity = constraint.JointVelocityConstraintVarying(_varying_limit(path, tcp_path, grid, limits, tcp_speed, caps))
     else:
         velocity = constraint.JointVelocityConstraint(np.array(limits.velocity))
     acceleration = constraint.JointAccelerationConstraint(np.array(limits.acceleration))
@@ -395,18 +445,26 @@ def time_optimal(
     start_velocity: np.ndarray | float | None = None,
     end_velocity: np.ndarray | float | None = None,
     grid_points: int = 1000,
+    tcp_polyline: bool = False,
+    joint_speed_caps: np.ndarray | None = None,
 ) -> TimedPath:
     """Time-optimal timing of the joint path through `waypoints` (N, J).
 
     The path is a not-a-knot cubic spline q(s) through the waypoints with s the cumulative
     joint-space distance (rad); two distinct waypoints give a straight joint line timed in
     closed form. Limits: |q̇_i| <= velocity_i, |q̈_i| <= acceleration_i and, with `tcp`
-    (N, 3) and `tcp_speed` (m/s), |ṗ| <= tcp_speed for the TCP spline p(s) through `tcp`.
+    (N, 3) and `tcp_speed` (m/s), |ṗ| <= tcp_speed for the TCP spline p(s) through `tcp`,
+    or with `tcp_polyline` the polyline through it (for dense waypoints: its chords keep a
+    TCP bound that changes from one waypoint interval to the next exact, where a spline
+    would ring). `joint_speed_caps` (N-1,) caps every joint's speed per waypoint interval (a
+    controller's programmed joint speed for some motions of a chain); with it the path
+    needs at least three distinct waypoints.
     Boundary velocities are joint velocity vectors along the path (or scalar joint-space
     speeds); rest-to-rest by default. Raises TimingError when no timing is found.
     """
     q, p = _validated(waypoints, limits, tcp, tcp_speed)
-    q, p = _distinct(q, p)
+    keep = _distinct_mask(q)
+    q, p = q[keep], None if p is None else p[keep]
     if q.shape[0] == 1:
         if _nonzero(start_velocity) or _nonzero(end_velocity):
             raise ValueError("a path with a single distinct waypoint can only be timed at rest")
@@ -415,14 +473,18 @@ def time_optimal(
         return TimedPath.build(_LinePath(q[0], np.zeros(limits.dof), 0.0), zero, zero, zero, "stationary", tcp_path)
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
     if q.shape[0] == 2:
+        if joint_speed_caps is not None:
+            cap = float(np.asarray(joint_speed_caps, dtype=float)[keep[1:]].min())
+            limits = JointLimits(np.minimum(limits.velocity, cap), limits.acceleration, limits.jerk)
         return _time_line(q, p, ss, limits, tcp_speed, start_velocity, end_velocity)
     path = _spline(ss, q)
-    tcp_path = None if p is None else _spline(ss, p)
+    tcp_path = None if p is None else (_PolylinePath(ss, p) if tcp_polyline else _spline(ss, p))
     sd0 = _path_speed(start_velocity, path(np.array([0.0]), 1)[0], "start_velocity")
     sd1 = _path_speed(end_velocity, path(np.array([ss[-1]]), 1)[0], "end_velocity")
     grid = _grid(ss, max(int(grid_points), 2))
-    sd = _toppra_law(path, tcp_path, grid, limits, tcp_speed, sd0, sd1)
-    sd, slowdown = _enforce_limits(path, tcp_path, grid, sd, limits, tcp_speed, sd0, sd1)
+    caps = None if joint_speed_caps is None else _Steps(ss, np.asarray(joint_speed_caps, dtype=float)[keep[1:]])
+    sd = _toppra_law(path, tcp_path, grid, limits, tcp_speed, sd0, sd1, caps)
+    sd, slowdown = _enforce_limits(path, tcp_path, grid, sd, limits, tcp_speed, sd0, sd1, caps)
     return TimedPath.build(path, grid, sd, ss, "toppra", tcp_path, slowdown)
 
 
@@ -445,12 +507,12 @@ def _time_line(q: np.ndarray, p: np.ndarray | None, ss: np.ndarray, limits: Join
     return TimedPath.build(path, grid, sd, ss, "line", tcp_path)
 
 
-def _enforce_limits(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray, sd: np.ndarray, limits: JointLimits, tcp_speed: float | None, sd0: float, sd1: float) -> tuple[np.ndarray, float]:
+def _enforce_limits(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarray, sd: np.ndarray, limits: JointLimits, tcp_speed: float | None, sd0: float, sd1: float, caps: "_Steps | None" = None) -> tuple[np.ndarray, float]:
     """TOPP-RA enforces the limits at the grid points; between them the cubic path can
     overshoot. Verify densely and, if needed, slow down: uniformly in time when the law
     starts and ends at rest, otherwise by re-solving with tightened limits (keeping the
     boundary speeds). Returns the path velocities and the slowdown factor applied."""
-    rv, ra = _limit_ratios(path, tcp_path, grid, sd, limits, tcp_speed)
+    rv, ra = _limit_ratios(path, tcp_path, grid, sd, limits, tcp_speed, caps)
     if max(rv, ra) <= 1.0 + LIMIT_TOLERANCE:
         return sd, 1.0
     if sd0 == 0.0 and sd1 == 0.0:
@@ -460,8 +522,9 @@ def _enforce_limits(path: Evaluator, tcp_path: Evaluator | None, grid: np.ndarra
     for _ in range(4):
         scale_v, scale_a = scale_v * max(rv, 1.0), scale_a * max(ra, 1.0)
         tighter = JointLimits(limits.velocity / scale_v, limits.acceleration / scale_a, limits.jerk)
-        sd = _toppra_law(path, tcp_path, grid, tighter, None if tcp_speed is None else tcp_speed / scale_v, sd0, sd1)
-        rv, ra = _limit_ratios(path, tcp_path, grid, sd, limits, tcp_speed)
+        tighter_caps = None if caps is None else _Steps(caps.ss, caps.values / scale_v)
+        sd = _toppra_law(path, tcp_path, grid, tighter, None if tcp_speed is None else tcp_speed / scale_v, sd0, sd1, tighter_caps)
+        rv, ra = _limit_ratios(path, tcp_path, grid, sd, limits, tcp_speed, caps)
         if max(rv, ra) <= 1.0 + LIMIT_TOLERANCE:
             return sd, float(max(scale_v, np.sqrt(scale_a)))
     raise TimingError(f"the TOPP-RA result exceeds the limits (velocity x{rv:.4f}, acceleration x{ra:.4f}) with the boundary speeds requested")

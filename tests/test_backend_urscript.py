@@ -38,7 +38,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "examples" / "control_cabinet" / "cell.yaml"
 SOURCE_COMMENT = re.compile(r"  # \S+ \d+(\.\d+)?-\d+(\.\d+)?s \S+$")
 DECLARATION = re.compile(r"^\s*([A-Za-z]\w*) = p\[([^\]]*)\]")
-MOVE = re.compile(r"^\s*(movej|movel)\((pose_trans\((\w+), (\w+)\)|\[[^\]]*\]), a=[\d.]+, v=[\d.]+(?:, r=([\d.]+))?\)")
+JOINTS_DECLARATION = re.compile(r"^\s*([A-Za-z]\w*) = \[([^\]]*)\]$")
+# group 3, 4: work object and target of a pose move; group 5: a joint-target variable; group 6: r
+MOVE = re.compile(r"^\s*(movej|movel)\((pose_trans\((\w+), (\w+)\)|\[[^\]]*\]|(\w+_q)), a=[\d.]+, v=[\d.]+(?:, r=([\d.]+))?\)")
 POSITION_TOLERANCE = 2e-6  # poses are printed with 6 decimals: wobj and target rounding add up
 
 
@@ -88,6 +90,10 @@ def declarations(text: str) -> dict[str, np.ndarray]:
     return out
 
 
+def joint_declarations(text: str) -> dict[str, np.ndarray]:
+    return {m.group(1): np.array([float(v) for v in m.group(2).split(",")]) for m in map(JOINTS_DECLARATION.match, text.splitlines()) if m}
+
+
 def code(line: str) -> str:
     return line.split("#", 1)[0].strip()
 
@@ -97,18 +103,24 @@ def body(text: str) -> list[str]:
     lines = text.splitlines()
     start = next(k for k, line in enumerate(lines) if line.startswith("def "))
     end = len(lines) - 1 - lines[::-1].index("end")
-    return [line for line in lines[start + 1 : end] if code(line) and not DECLARATION.match(line)]
+    return [line for line in lines[start + 1 : end] if code(line) and not DECLARATION.match(line) and not JOINTS_DECLARATION.match(code(line))]
 
 
-def motions(text: str) -> list[tuple[int, np.ndarray | None, float]]:
-    """(index in body, TCP position in the base frame or None for joint targets, r) per move."""
+def motions(text: str, program: Program) -> list[tuple[int, np.ndarray | None, float]]:
+    """(index in body, TCP position in the base frame or None for the home joints, r) per move."""
     poses = declarations(text)
     out = []
     for k, line in enumerate(body(text)):
         match = MOVE.match(line)
         if match:
-            position = (poses[match.group(3)] @ poses[match.group(4)])[:3, 3] if match.group(3) else None
-            out.append((k, position, float(match.group(5) or 0.0)))
+            if match.group(3):
+                position = (poses[match.group(3)] @ poses[match.group(4)])[:3, 3]
+            elif match.group(5):  # a joint target: the IR target it stands for
+                target = program.target(match.group(5).removesuffix("_q"))
+                position = program.wobj(target.wobj).pose.compose(target.pose).p
+            else:
+                position = None
+            out.append((k, position, float(match.group(6) or 0.0)))
     return out
 
 
@@ -173,9 +185,15 @@ def test_half_turn_prints_one_vector():
 
 
 def test_every_move_reaches_the_ir_pose(script, ur_program):
-    poses = declarations(script)
+    """Pose moves compose to the IR target; joint moves go to joints whose forward
+    kinematics (the UR5e model, written independently of the IK) put the TCP there."""
+    from demo2prog.robots import load_robot, shipped_urdf
+
+    model = load_robot(str(shipped_urdf("ur5e")))
+    poses, joints = declarations(script), joint_declarations(script)
     wobjs = {w.name: w.pose for w in ur_program.wobjs}
     expected = {t.name: wobjs[t.wobj].compose(t.pose).matrix() for t in ur_program.targets}
+    tcp = ur_program.tool("tool_gripper").tcp
     checked = 0
     for line in body(script):
         match = MOVE.match(line)
@@ -183,9 +201,15 @@ def test_every_move_reaches_the_ir_pose(script, ur_program):
             wobj, target = match.group(3), match.group(4)
             assert ur_program.target(target).wobj == wobj  # the IR names are identifiers already
             reached = poses[wobj] @ poses[target]
-            np.testing.assert_allclose(reached[:3, 3], expected[target][:3, 3], atol=POSITION_TOLERANCE)
-            np.testing.assert_allclose(reached[:3, :3], expected[target][:3, :3], atol=1e-5)
-            checked += 1
+        elif match and match.group(5):
+            target = match.group(5).removesuffix("_q")
+            np.testing.assert_allclose(joints[match.group(5)], ur_program.target(target).joints, atol=1e-6)
+            reached = model.flange_pose(joints[match.group(5)]).compose(tcp).matrix()
+        else:
+            continue
+        np.testing.assert_allclose(reached[:3, 3], expected[target][:3, 3], atol=5e-6)
+        np.testing.assert_allclose(reached[:3, :3], expected[target][:3, :3], atol=1e-5)
+        checked += 1
     assert checked == sum(isinstance(i, (JointMove, LinearMove)) for i in ur_program.instructions)
 
 
@@ -204,11 +228,13 @@ def test_moves_use_speeds_and_accelerations(script, ur_program):
     lines = [line for line in body(script) if MOVE.match(line)]
     assert len(lines) == len(moves)
     for instruction, line in zip(moves, lines):
+        default = 1.2 if isinstance(instruction, LinearMove) else 1.4  # a move time-motions found nothing to time for (zero length)
+        assert f", a={number(instruction.acceleration or default, 3)}, " in line
         if isinstance(instruction, LinearMove):
-            assert line.lstrip().startswith("movel(pose_trans(") and ", a=1.2, " in line
+            assert line.lstrip().startswith("movel(pose_trans(")
             assert f"v={instruction.tcp_speed:g}," in line
         else:
-            assert line.lstrip().startswith("movej(") and ", a=1.4, " in line
+            assert line.lstrip().startswith("movej(")
             speed = instruction.joint_speed
             assert f"v={speed:g}" in line
         if isinstance(instruction, AbsJointMove):
@@ -216,9 +242,9 @@ def test_moves_use_speeds_and_accelerations(script, ur_program):
             np.testing.assert_allclose(joints, instruction.joints, atol=1e-6)
 
 
-def test_blend_radii_never_overlap(script):
+def test_blend_radii_never_overlap(script, ur_program):
     steps = body(script)
-    moves = motions(script)
+    moves = motions(script, ur_program)
     blended = 0
     for n, (k, position, radius) in enumerate(moves):
         if radius == 0:
@@ -263,7 +289,7 @@ def test_gripper_payload_and_interlock(script, ur_program, synth_compiled):
     steps = [code(line) for line in body(script)]
     close = steps.index("set_standard_digital_out(0, True)")
     assert steps[close - 1] == "set_standard_digital_out(1, False)"
-    assert steps[close + 1] == "sleep(0.5)"
+    assert steps[close + 1] == f"sleep({number(load_cell(str(CELL)).end_effector('gripper').actuation_time, 3)})"
     # set_payload is the total on the flange: the gripper (0.925 kg, cog z 0.087) plus the block (0.012 kg at the TCP)
     assert steps[close + 2] == f"set_payload(0.937, [0, 0, {round((0.925 * 0.087 + 0.012 * 0.174) / 0.937, 6):g}])"
     assert "set_payload(0.925, [0, 0, 0.087])" in steps
@@ -317,8 +343,9 @@ def test_hostile_names_are_mangled():
 def test_blend_radius_is_clamped_to_half_the_neighbour_distance():
     targets = [Target(f"t{k}", "wobj_a", Pose((0.02 * k, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0))) for k in range(4)]
     instructions = [LinearMove(t.name, "tool_gripper", 0.1, 0.05, source()) for t in targets] + [WaitTime(0.5, source())]
-    text = next(iter(BACKEND.emit(context_for(small_program("blends", targets, instructions))).values()))
-    radii = [r for _, _, r in motions(text)]
+    program = small_program("blends", targets, instructions)
+    text = next(iter(BACKEND.emit(context_for(program)).values()))
+    radii = [r for _, _, r in motions(text, program)]
     assert radii == [0.0, 0.01, 0.01, 0.0]  # first: comes from nowhere; last: a wait follows
 
 
@@ -333,7 +360,7 @@ def test_tool_change_sets_the_tcp_and_stops_first():
     steps = [code(line) for line in body(text)]
     assert [s for s in steps if s.startswith("set_tcp(")] == ["set_tcp(p[0, 0, 0.174, 0, 0, 0])", "set_tcp(p[0, 0.05, 0.1, 3.141593, 0, 0])"]
     assert steps.index("set_tcp(p[0, 0.05, 0.1, 3.141593, 0, 0])") == 3
-    assert [r for _, _, r in motions(text)] == [0.0, 0.0, 0.02, 0.0]  # no blend across the tool change
+    assert [r for _, _, r in motions(text, program)] == [0.0, 0.0, 0.02, 0.0]  # no blend across the tool change
 
 
 def test_a_missing_or_wrong_signal_is_an_error():

@@ -82,7 +82,7 @@ def test_workspace_limit_is_enforced(tmp_path):
 
 
 def test_speed_above_the_limit_is_rejected_with_its_line(tmp_path):
-    text = CELL.read_text().replace("speeds: {transfer: 0.5,", "speeds: {transfer: 1.2,")
+    text = CELL.read_text().replace("speeds: {transfer: 1.0,", "speeds: {transfer: 1.2,")
     cell = tmp_path / "cell.yaml"
     cell.write_text(text)
     with pytest.raises(DemoError) as error:

@@ -67,6 +67,17 @@ def _zonedata(zone: float) -> str:
     return f"[FALSE, {number(mm, 1)}, {number(1.5 * mm, 1)}, {number(1.5 * mm, 1)}, {number(0.15 * mm, 2)}, {number(1.5 * mm, 1)}, {number(0.15 * mm, 2)}]"
 
 
+def _cycle_time(program: Program) -> str | None:
+    if program.cycle_time is None or program.timing is None:
+        return None
+    t = program.timing
+    return f"{number(program.cycle_time, 1)} s (moving {number(t.motion, 1)} s, time-optimal bound {number(t.optimal_motion, 1)} s; dwell {number(t.dwell, 1)} s; waiting {number(t.waiting, 1)} s)"
+
+
+def _confdata(config: tuple[int, int, int, int] | None) -> str:
+    return "[" + ", ".join(str(int(v)) for v in (config or (0, 0, 0, 0))) + "]"
+
+
 def _joint_target(joints: tuple[float, ...]) -> str:
     degrees = [number(np.degrees(v), 4) for v in joints]
     robax = (degrees + [NINE_E9] * 6)[:6]
@@ -103,11 +114,12 @@ class RapidBackend:
         targets = [
             {
                 "name": names(t.name),
-                "value": f"[{_position_mm(t.pose)}, {_orient(t.pose)}, [0, 0, 0, 0], [{', '.join([NINE_E9] * 6)}]]",
+                "value": f"[{_position_mm(t.pose)}, {_orient(t.pose)}, {_confdata(t.config)}, [{', '.join([NINE_E9] * 6)}]]",
                 "wobj": names(t.wobj),
             }
             for t in program.targets
         ]
+        configured = bool(program.targets) and all(t.config is not None for t in program.targets)
         wobj_of = {t.name: names(t.wobj) for t in program.targets}
         signals = {s.name: s for s in program.signals}
         transfer = context.cell.robot(program.robot).speeds.transfer
@@ -132,6 +144,8 @@ class RapidBackend:
             zones=sorted(zones.items()),
             loads=sorted(loads.items()),
             instructions=instructions,
+            configured=configured,
+            cycle_time=_cycle_time(program),
         )
 
     def _instruction(self, i, program, transfer, names, wobj_of, signals, speeds, zones, loads) -> list[str]:

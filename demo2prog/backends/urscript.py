@@ -127,6 +127,13 @@ def _base_positions(program: Program) -> dict[str, np.ndarray]:
     return {t.name: wobjs[t.wobj].compose(t.pose).p for t in program.targets}
 
 
+def _cycle_time(program: Program) -> str | None:
+    if program.cycle_time is None or program.timing is None:
+        return None
+    t = program.timing
+    return f"{number(program.cycle_time, 1)} s (moving {number(t.motion, 1)} s, time-optimal bound {number(t.optimal_motion, 1)} s; dwell {number(t.dwell, 1)} s; waiting {number(t.waiting, 1)} s)"
+
+
 class URScriptBackend:
     name = "urscript"
     controllers = ("ur",)
@@ -149,7 +156,10 @@ class URScriptBackend:
             {"name": names(w.name), "pose": pose_literal(w.pose), "comment": quote_comment(w.object_id)}
             for w in program.wobjs
         ]
-        targets = [{"name": names(t.name), "pose": pose_literal(t.pose), "wobj": names(t.wobj)} for t in program.targets]
+        targets = [
+            {"name": names(t.name), "pose": pose_literal(t.pose), "wobj": names(t.wobj), "joints": _vector(t.joints) if t.joints else None, "joints_name": names(f"{t.name}_q")}
+            for t in program.targets
+        ]
         writer = _Writer(context, program, names)
         instructions = [{"lines": writer.lines(k, i), "comment": quote_comment(_source_map(i))} for k, i in enumerate(program.instructions)]
         return render(
@@ -163,7 +173,13 @@ class URScriptBackend:
             wobjs=wobjs,
             targets=targets,
             instructions=instructions,
+            cycle_time=_cycle_time(program),
         )
+
+
+def _accel(i, default: float) -> float:
+    """The move's acceleration from time-motions (the arm's limit along its path), else the default."""
+    return i.acceleration if i.acceleration else default
 
 
 def _source_map(i: Instruction) -> str:
@@ -181,18 +197,19 @@ class _Writer:
         self.radii = blend_radii(program)
         self.signals = {s.name: s for s in program.signals}
         self.wobj_of = {t.name: names(t.wobj) for t in program.targets}
+        self.joints_of = {t.name: names(f"{t.name}_q") for t in program.targets if t.joints}
         self.tool: str | None = None
 
     def lines(self, k: int, i: Instruction) -> list[str]:
         if isinstance(i, AbsJointMove):
-            return [f"movej({_vector(i.joints)}, a={number(JOINT_ACCEL, 3)}, v={number(i.joint_speed, 3)})"]
+            return [f"movej({_vector(i.joints)}, a={number(_accel(i, JOINT_ACCEL), 3)}, v={number(i.joint_speed, 3)})"]
         if isinstance(i, (JointMove, LinearMove)):
             return self._tool(i.tool) + [self._move(i, self.radii[k])]
         if isinstance(i, CircularMove):
             via = f"pose_trans({self.wobj_of[i.via]}, {self.names(i.via)})"
             to = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"
             # mode=0: the tool keeps the orientation of the target (the knob spins in the fingers)
-            return self._tool(i.tool) + [f"movec({via}, {to}, a={number(LINEAR_ACCEL, 3)}, v={number(i.tcp_speed, 3)}, r=0, mode=0)"]
+            return self._tool(i.tool) + [f"movec({via}, {to}, a={number(_accel(i, LINEAR_ACCEL), 3)}, v={number(i.tcp_speed, 3)}, r=0, mode=0)"]
         if isinstance(i, GripperClose):
             return [self._out(f"{i.device}_open", False), self._out(f"{i.device}_close", True), f"sleep({number(i.settle, 3)})"]
         if isinstance(i, GripperOpen):
@@ -219,8 +236,10 @@ class _Writer:
     def _move(self, i: JointMove | LinearMove, radius: float) -> str:
         where = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"
         if isinstance(i, JointMove):
-            return f"movej({where}, a={number(JOINT_ACCEL, 3)}, v={number(i.joint_speed, 3)}, r={number(radius, 6)})"
-        return f"movel({where}, a={number(LINEAR_ACCEL, 3)}, v={number(i.tcp_speed, 3)}, r={number(radius, 6)})"
+            # to the joints demo2prog solved (one arm configuration for the program), else to the pose
+            where = self.joints_of.get(i.target, where)
+            return f"movej({where}, a={number(_accel(i, JOINT_ACCEL), 3)}, v={number(i.joint_speed, 3)}, r={number(radius, 6)})"
+        return f"movel({where}, a={number(_accel(i, LINEAR_ACCEL), 3)}, v={number(i.tcp_speed, 3)}, r={number(radius, 6)})"
 
     def _payload(self, i: SetPayload) -> str:
         tool = self.program.tool(i.tool)

@@ -98,7 +98,9 @@ class AbsJointMove(FreeMotion):
     joints: tuple[float, ...]  # rad
     joint_speed: float  # rad/s
     source: SourceRef
-    sync_id: int | None = None  # step number inside a synchronised block
+    sync_id: int | None = None
+    acceleration: float | None = None  # rad/s² (joint moves) or m/s² (linear, circular); set by time-motions
+ # step number inside a synchronised block
 
 
 @dataclass
@@ -111,6 +113,7 @@ class JointMove(FreeMotion):
     zone: float  # blend radius in m, 0 = stop exactly at the target
     source: SourceRef
     sync_id: int | None = None
+    acceleration: float | None = None  # rad/s² (joint moves) or m/s² (linear, circular); set by time-motions
 
 
 @dataclass
@@ -122,6 +125,7 @@ class LinearMove(FreeMotion):
     zone: float
     source: SourceRef
     sync_id: int | None = None
+    acceleration: float | None = None  # rad/s² (joint moves) or m/s² (linear, circular); set by time-motions
 
 
 @dataclass
@@ -136,6 +140,7 @@ class CircularMove(FreeMotion):
     zone: float
     source: SourceRef
     sync_id: int | None = None
+    acceleration: float | None = None  # rad/s² (joint moves) or m/s² (linear, circular); set by time-motions
 
 
 @dataclass
@@ -339,6 +344,16 @@ class Signal:
 
 
 @dataclass
+class ProgramTiming:
+    """What time-motions found (seconds)."""
+
+    motion: float = 0.0  # moving, as the program's speed data make the arm move
+    optimal_motion: float = 0.0  # the time-optimal bound for the same paths and limits (TOPP-RA)
+    dwell: float = 0.0  # gripper settling, waits, tool runs
+    waiting: float = 0.0  # for the other robot: turns, synchronisation
+
+
+@dataclass
 class Routine:
     name: str
     instructions: list[Instruction] = field(default_factory=list)
@@ -358,6 +373,7 @@ class Program:
     instructions: list[Instruction] = field(default_factory=list)  # the main routine
     routines: list[Routine] = field(default_factory=list)  # called from it
     cycle_time: float | None = None  # s, estimated by the timing pass
+    timing: ProgramTiming | None = None
 
     def all_instructions(self) -> list[Instruction]:
         """Every instruction in the order the controller runs them (routines inlined)."""
@@ -390,3 +406,4 @@ class Programs:
     programs: list[Program] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     cycle_time: float | None = None  # s, the cell's: robots taking turns or working side by side
+    optimal_cycle_time: float | None = None  # s, the same with every motion at its time-optimal bound

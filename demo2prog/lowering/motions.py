@@ -84,8 +84,16 @@ class _Builder:
         return self.frames[key]
 
     def target(self, name: str, wobj: str, pose: Pose, joints: tuple[float, ...] | None = None) -> str:
-        self.program.targets.append(Target(name, wobj, pose.rounded(6), joints))
-        return name
+        """A target of the program; the same name twice is the same target, or gets a suffix."""
+        pose = pose.rounded(6)
+        taken = {t.name: t for t in self.program.targets}
+        if name in taken and taken[name].wobj == wobj and taken[name].pose == pose:
+            return name
+        unique, index = name, 2
+        while unique in taken:
+            unique, index = f"{name}_{index}", index + 1
+        self.program.targets.append(Target(unique, wobj, pose, joints))
+        return unique
 
     def emit(self, instruction: Instruction) -> None:
         self.program.instructions.append(instruction)

@@ -28,6 +28,7 @@ class PassContext:
     demo: str
     objects: dict[str, Any] = field(default_factory=dict)  # object id -> ObjectTrack
     specs: dict[str, Any] = field(default_factory=dict)  # object id -> ObjectSpec
+    warnings: list[str] = field(default_factory=list)  # the passes' warnings, reported with the compile's
 
 
 class TaskPass(Protocol):
@@ -54,11 +55,13 @@ def registry() -> dict[str, type]:
     """Every pass by name, in the order of the default pipeline."""
     from demo2prog.passes.batching import BatchPicks
     from demo2prog.passes.cleanup import MergeRedundantMoves, SimplifyPaths
+    from demo2prog.passes.kinematics import SolveKinematics
     from demo2prog.passes.limits import CheckCellLimits
     from demo2prog.passes.reorder import ReorderTasks
     from demo2prog.passes.split import SplitPrograms
+    from demo2prog.passes.timing import TimeMotions
 
-    passes = [ReorderTasks, BatchPicks, MergeRedundantMoves, SimplifyPaths, CheckCellLimits, SplitPrograms]
+    passes = [ReorderTasks, BatchPicks, MergeRedundantMoves, SimplifyPaths, CheckCellLimits, SolveKinematics, TimeMotions, SplitPrograms]
     return {p.name: p for p in passes}
 
 

@@ -43,6 +43,7 @@ class MergeRedundantMoves:
             program.instructions = self._merged(program)
             for routine in program.routines:
                 routine.instructions = self._merged(program, routine.instructions)
+            prune_targets(program)
         return programs
 
     def _merged(self, program: Program, instructions=None) -> list:
@@ -102,8 +103,7 @@ class SimplifyPaths:
             program.instructions = self._simplified(program, program.instructions)
             for routine in program.routines:
                 routine.instructions = self._simplified(program, routine.instructions)
-            used = {t for i in program.all_instructions() for t in _targets(i)}
-            program.targets = [t for t in program.targets if t.name in used]
+            prune_targets(program)
         return programs
 
     def _simplified(self, program: Program, instructions: list) -> list:
@@ -137,6 +137,12 @@ class SimplifyPaths:
         points = np.array([target_in_world(program, m.target).p for m in run])
         keep = simplify(points, self.tolerance)
         return [run[k] for k in keep]
+
+
+def prune_targets(program: Program) -> None:
+    """Drop the targets no instruction goes to any more."""
+    used = {t for i in program.all_instructions() for t in _targets(i)}
+    program.targets = [t for t in program.targets if t.name in used]
 
 
 def _targets(instruction) -> list[str]:

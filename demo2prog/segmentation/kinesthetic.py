@@ -97,9 +97,11 @@ def _gripper_changes(track: TcpTrack) -> dict[int, str]:
 def _motion(track: TcpTrack, first: int, last: int, model: RobotModel, base: Pose, tool: Pose, options: TeachingOptions) -> tuple[str, list[Pose]]:
     """How the robot went from via point `first` to `last`: linear, joint, or free (with a path)."""
     samples = track.position[first : last + 1]
-    if len(samples) < 3:
+    # a joint turned more than half a turn: a linear move would turn the tool the short way round
+    half_turn = bool(np.abs(track.joints[last] - track.joints[first]).max() > np.pi)
+    if len(samples) < 3 and not half_turn:
         return "linear", []
-    if distance_to_segment(samples, samples[0], samples[-1]).max() <= options.linear_tolerance:
+    if not half_turn and distance_to_segment(samples, samples[0], samples[-1]).max() <= options.linear_tolerance:
         return "linear", []
     fractions = np.linspace(0, 1, 12)
     interpolated = track.joints[first] + fractions[:, None] * (track.joints[last] - track.joints[first])
@@ -108,9 +110,20 @@ def _motion(track: TcpTrack, first: int, last: int, model: RobotModel, base: Pos
     at = first + np.round(fractions * (last - first)).astype(int)
     if np.linalg.norm(track.position[at] - joint_path, axis=1).max() <= options.joint_tolerance:
         return "joint", []
-    keep = simplify(samples, options.path_tolerance)[1:-1]
+    keep = sorted(set(simplify(samples, options.path_tolerance)[1:-1]) | set(_turn_points(track.joints[first : last + 1])))
     path = [Pose.from_arrays(track.position[first + k], track.orientation[first + k]) for k in keep]
     return "free", path
+
+
+def _turn_points(joints: np.ndarray, most: float = np.pi / 2) -> list[int]:
+    """Samples to keep so that no joint turns more than `most` between kept ones: moves
+    between them then turn the tool the way it was turned, not the short way round."""
+    out, last = [], 0
+    for k in range(1, len(joints) - 1):
+        if np.abs(joints[k] - joints[last]).max() > most:
+            out.append(k)
+            last = k
+    return out
 
 
 def _primitive_of(track: TcpTrack, first: int, last: int) -> MovementPrimitive:

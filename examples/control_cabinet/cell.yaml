@@ -21,7 +21,7 @@ robots:
     limits:
       max_tcp_speed: 1.0            # m/s
       workspace: {min: [-0.1, -0.6, 0.0], max: [0.85, 0.6, 0.6]}
-    speeds: {transfer: 0.5, approach: 0.05, joint: 1.05, blend: 0.02}
+    speeds: {transfer: 1.0, approach: 0.12, joint: 2.0, blend: 0.02}
     signals:
       turn_out: {output: 4}         # wired to irb120's turn_in
       turn_in: {input: 4}           # wired to irb120's turn_out
@@ -34,7 +34,7 @@ robots:
     limits:
       max_tcp_speed: 1.5
       workspace: {min: [0.35, -0.4, 0.0], max: [1.2, 0.4, 0.5]}
-    speeds: {transfer: 0.4, approach: 0.02, joint: 1.0, blend: 0.01}
+    speeds: {transfer: 1.0, approach: 0.05, joint: 3.0, blend: 0.01}
     signals:
       turn_out: {output: 1, abb_name: do_turn_out}
       turn_in: {input: 1, abb_name: di_turn_in}
@@ -43,6 +43,7 @@ end_effectors:
   gripper:
     class: ParallelGripper
     model: Robotiq 2F-85
+    actuation_time: 0.3             # s the fingers take to open or close on a part
     skills: [Grasp, Release, PickAndPlace, InsertTerminalBlock]
     tcp: {position: [0, 0, 0.174]}
     mass: 0.925

@@ -25,12 +25,13 @@ robots:
     limits:
       max_tcp_speed: 1.0            # m/s
       workspace: {min: [-0.1, -0.6, 0.0], max: [0.85, 0.6, 0.6]}
-    speeds: {transfer: 0.5, approach: 0.05, joint: 1.05, blend: 0.02}
+    speeds: {transfer: 1.0, approach: 0.12, joint: 2.0, blend: 0.02}
 
 end_effectors:
   gripper:
     class: ParallelGripper
     model: Robotiq 2F-85
+    actuation_time: 0.3             # s the fingers take to open or close on a part
     skills: [Grasp, Release, PickAndPlace, InsertTerminalBlock]
     tcp: {position: [0, 0, 0.174]}
     mass: 0.925

@@ -15,7 +15,7 @@ robots:
     limits:
       max_tcp_speed: 1.0
       workspace: {min: [-0.1, -0.6, 0.0], max: [0.85, 0.6, 0.7]}
-    speeds: {transfer: 0.5, approach: 0.05, joint: 1.05, blend: 0.02}
+    speeds: {transfer: 1.0, approach: 0.1, joint: 2.0, blend: 0.02}
 
 end_effectors:
   gripper:

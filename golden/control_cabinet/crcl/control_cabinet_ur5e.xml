@@ -20,42 +20,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
@@ -73,7 +73,7 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>7</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -107,7 +107,7 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>10</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -168,7 +168,7 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>15</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -197,7 +197,7 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>17</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -226,7 +226,7 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>19</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -265,7 +265,7 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>23</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -294,7 +294,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>25</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -323,7 +323,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>27</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -384,7 +384,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>32</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -413,7 +413,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>34</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -442,7 +442,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>36</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -481,7 +481,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>40</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -510,7 +510,7 @@
     <Name>a05 30.43-32.73s t05</Name>
     <CommandID>42</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -539,7 +539,7 @@
     <Name>a05 30.43-32.73s t05</Name>
     <CommandID>44</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -600,7 +600,7 @@
     <Name>a05 30.43-32.73s t05</Name>
     <CommandID>49</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -629,7 +629,7 @@
     <Name>a05 30.43-32.73s t05</Name>
     <CommandID>51</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -658,7 +658,7 @@
     <Name>a05 30.43-32.73s t05</Name>
     <CommandID>53</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -697,7 +697,7 @@
     <Name>a05 30.43-32.73s t05</Name>
     <CommandID>57</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -726,7 +726,7 @@
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>59</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -755,7 +755,7 @@
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>61</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -816,7 +816,7 @@
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>66</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -845,7 +845,7 @@
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>68</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -874,7 +874,7 @@
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>70</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -913,7 +913,7 @@
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>74</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -942,7 +942,7 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>76</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -971,7 +971,7 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>78</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1032,7 +1032,7 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>83</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1061,7 +1061,7 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>85</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1090,7 +1090,7 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>87</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1129,7 +1129,7 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>91</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1158,7 +1158,7 @@
     <Name>a08 45.33-47.63s t08</Name>
     <CommandID>93</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1192,7 +1192,7 @@
     <Name>a08 45.33-47.63s t08</Name>
     <CommandID>96</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1253,7 +1253,7 @@
     <Name>a08 45.33-47.63s t08</Name>
     <CommandID>101</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1282,7 +1282,7 @@
     <Name>a08 45.33-47.63s t08</Name>
     <CommandID>103</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1311,7 +1311,7 @@
     <Name>a08 45.33-47.63s t08</Name>
     <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1350,7 +1350,7 @@
     <Name>a08 45.33-47.63s t08</Name>
     <CommandID>109</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1379,7 +1379,7 @@
     <Name>a09 49.8-52.13s t09</Name>
     <CommandID>111</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1413,7 +1413,7 @@
     <Name>a09 49.8-52.13s t09</Name>
     <CommandID>114</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1474,7 +1474,7 @@
     <Name>a09 49.8-52.13s t09</Name>
     <CommandID>119</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1503,7 +1503,7 @@
     <Name>a09 49.8-52.13s t09</Name>
     <CommandID>121</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1564,7 +1564,7 @@
     <Name>a10 54.5-57.3s t10</Name>
     <CommandID>126</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1593,7 +1593,7 @@
     <Name>a10 54.5-57.3s t10</Name>
     <CommandID>128</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1654,7 +1654,7 @@
     <Name>a10 54.5-57.3s t10</Name>
     <CommandID>133</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1683,7 +1683,7 @@
     <Name>a10 54.5-57.3s t10</Name>
     <CommandID>135</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1744,7 +1744,7 @@
     <Name>a11 59.7-62.37s t11</Name>
     <CommandID>140</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1778,7 +1778,7 @@
     <Name>a11 59.7-62.37s t11</Name>
     <CommandID>143</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1839,7 +1839,7 @@
     <Name>a11 59.7-62.37s t11</Name>
     <CommandID>148</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1868,7 +1868,7 @@
     <Name>a11 59.7-62.37s t11</Name>
     <CommandID>150</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1932,42 +1932,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
@@ -1985,7 +1985,7 @@
     <Name>a14 85.4-87.67s t14</Name>
     <CommandID>158</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2014,7 +2014,7 @@
     <Name>a14 85.4-87.67s t14</Name>
     <CommandID>160</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2075,7 +2075,7 @@
     <Name>a14 85.4-87.67s t14</Name>
     <CommandID>165</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2104,7 +2104,7 @@
     <Name>a14 85.4-87.67s t14</Name>
     <CommandID>167</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2133,7 +2133,7 @@
     <Name>a14 85.4-87.67s t14</Name>
     <CommandID>169</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2172,7 +2172,7 @@
     <Name>a14 85.4-87.67s t14</Name>
     <CommandID>173</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2201,7 +2201,7 @@
     <Name>a15 90-92.3s t15</Name>
     <CommandID>175</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2235,7 +2235,7 @@
     <Name>a15 90-92.3s t15</Name>
     <CommandID>178</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2296,7 +2296,7 @@
     <Name>a15 90-92.3s t15</Name>
     <CommandID>183</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2325,7 +2325,7 @@
     <Name>a15 90-92.3s t15</Name>
     <CommandID>185</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2354,7 +2354,7 @@
     <Name>a15 90-92.3s t15</Name>
     <CommandID>187</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2393,7 +2393,7 @@
     <Name>a15 90-92.3s t15</Name>
     <CommandID>191</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2425,42 +2425,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.595</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.595</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.595</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.595</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.595</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.595</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>

@@ -117,9 +117,60 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
+  <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a01 10.86-25.26s t01</Name>
     <CommandID>9</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.25</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a01 10.86-25.26s t01</Name>
+    <CommandID>10</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.425669</X>
+        <Y>0.009226</Y>
+        <Z>0.237849</Z>
+      </Point>
+      <XAxis>
+        <I>0.9595</I>
+        <J>-0.28171</J>
+        <K>0.000063</K>
+      </XAxis>
+      <ZAxis>
+        <I>0.000068</I>
+        <J>0.000008</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a01 10.86-25.26s t01</Name>
+    <CommandID>11</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.362095</X>
+        <Y>-0.109939</Y>
+        <Z>0.141688</Z>
+      </Point>
+      <XAxis>
+        <I>0.58281</I>
+        <J>0.812608</J>
+        <K>0.000002</K>
+      </XAxis>
+      <ZAxis>
+        <I>0.000044</I>
+        <J>-0.000029</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a01 10.86-25.26s t01</Name>
+    <CommandID>12</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -139,9 +190,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a01 10.86-25.26s t01</Name>
+    <CommandID>13</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.03</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>10</CommandID>
+    <CommandID>14</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -163,17 +221,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>11</CommandID>
+    <CommandID>15</CommandID>
     <Setting>0.3741</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>12</CommandID>
+    <CommandID>16</CommandID>
     <Message>payload: 0.006 kg carried by tool_gripper, centre of gravity [0, 0, 0.15] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>13</CommandID>
+    <CommandID>17</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -195,14 +253,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>14</CommandID>
+    <CommandID>18</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.25</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>15</CommandID>
+    <CommandID>19</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -224,7 +282,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>16</CommandID>
+    <CommandID>20</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -246,7 +304,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>17</CommandID>
+    <CommandID>21</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -268,7 +326,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>18</CommandID>
+    <CommandID>22</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -290,7 +348,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>19</CommandID>
+    <CommandID>23</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -312,7 +370,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>20</CommandID>
+    <CommandID>24</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -334,14 +392,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>21</CommandID>
+    <CommandID>25</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.03</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>22</CommandID>
+    <CommandID>26</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -363,17 +421,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>23</CommandID>
+    <CommandID>27</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>24</CommandID>
+    <CommandID>28</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 10.86-25.26s t01</Name>
-    <CommandID>25</CommandID>
+    <CommandID>29</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -395,14 +453,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>26</CommandID>
+    <CommandID>30</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.25</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>27</CommandID>
+    <CommandID>31</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -424,7 +482,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>28</CommandID>
+    <CommandID>32</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -446,7 +504,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>29</CommandID>
+    <CommandID>33</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -468,7 +526,29 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>30</CommandID>
+    <CommandID>34</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.408061</X>
+        <Y>-0.051349</Y>
+        <Z>0.134069</Z>
+      </Point>
+      <XAxis>
+        <I>-0.917816</I>
+        <J>0.397005</J>
+        <K>0.000022</K>
+      </XAxis>
+      <ZAxis>
+        <I>-0.000028</I>
+        <J>-0.000009</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a02 37.88-51.58s t02</Name>
+    <CommandID>35</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -490,14 +570,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>31</CommandID>
+    <CommandID>36</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.03</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>32</CommandID>
+    <CommandID>37</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -519,17 +599,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>33</CommandID>
+    <CommandID>38</CommandID>
     <Setting>0.3741</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>34</CommandID>
+    <CommandID>39</CommandID>
     <Message>payload: 0.011 kg carried by tool_gripper, centre of gravity [0, 0, 0.15] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>35</CommandID>
+    <CommandID>40</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -551,14 +631,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>36</CommandID>
+    <CommandID>41</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.25</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>37</CommandID>
+    <CommandID>42</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -580,7 +660,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>38</CommandID>
+    <CommandID>43</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -602,7 +682,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>39</CommandID>
+    <CommandID>44</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -624,7 +704,29 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>40</CommandID>
+    <CommandID>45</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.519766</X>
+        <Y>0.042785</Y>
+        <Z>0.171094</Z>
+      </Point>
+      <XAxis>
+        <I>-0.433007</I>
+        <J>0.901391</J>
+        <K>-0.000018</K>
+      </XAxis>
+      <ZAxis>
+        <I>-0.000001</I>
+        <J>-0.000021</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a02 37.88-51.58s t02</Name>
+    <CommandID>46</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -646,7 +748,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>41</CommandID>
+    <CommandID>47</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -668,14 +770,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>42</CommandID>
+    <CommandID>48</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.03</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>43</CommandID>
+    <CommandID>49</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -697,17 +799,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>44</CommandID>
+    <CommandID>50</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>45</CommandID>
+    <CommandID>51</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 37.88-51.58s t02</Name>
-    <CommandID>46</CommandID>
+    <CommandID>52</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -729,14 +831,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>47</CommandID>
+    <CommandID>53</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.25</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>48</CommandID>
+    <CommandID>54</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -758,7 +860,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>49</CommandID>
+    <CommandID>55</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -780,7 +882,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>50</CommandID>
+    <CommandID>56</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -802,7 +904,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>51</CommandID>
+    <CommandID>57</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -824,14 +926,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>52</CommandID>
+    <CommandID>58</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.03</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>53</CommandID>
+    <CommandID>59</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -853,17 +955,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>54</CommandID>
+    <CommandID>60</CommandID>
     <Setting>0.3741</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>55</CommandID>
+    <CommandID>61</CommandID>
     <Message>payload: 0.006 kg carried by tool_gripper, centre of gravity [0, 0, 0.15] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>56</CommandID>
+    <CommandID>62</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -885,14 +987,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>57</CommandID>
+    <CommandID>63</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.25</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>58</CommandID>
+    <CommandID>64</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -914,7 +1016,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>59</CommandID>
+    <CommandID>65</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -936,7 +1038,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>60</CommandID>
+    <CommandID>66</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -958,7 +1060,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>61</CommandID>
+    <CommandID>67</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -980,7 +1082,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>62</CommandID>
+    <CommandID>68</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1002,14 +1104,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>63</CommandID>
+    <CommandID>69</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.03</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>64</CommandID>
+    <CommandID>70</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1031,17 +1133,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>65</CommandID>
+    <CommandID>71</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>66</CommandID>
+    <CommandID>72</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>67</CommandID>
+    <CommandID>73</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1063,14 +1165,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>68</CommandID>
+    <CommandID>74</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.25</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>69</CommandID>
+    <CommandID>75</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1090,9 +1192,45 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 64.62-78.78s t03</Name>
+    <CommandID>76</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.247</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>70</CommandID>
+    <CommandID>77</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.489153</X>
+        <Y>0.167453</Y>
+        <Z>0.284695</Z>
+      </Point>
+      <XAxis>
+        <I>0.999921</I>
+        <J>-0.012596</J>
+        <K>0.000022</K>
+      </XAxis>
+      <ZAxis>
+        <I>0.000022</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 64.62-78.78s t03</Name>
+    <CommandID>78</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.198</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 64.62-78.78s t03</Name>
+    <CommandID>79</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1112,9 +1250,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 64.62-78.78s t03</Name>
+    <CommandID>80</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.15</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>71</CommandID>
+    <CommandID>81</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1134,9 +1279,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 64.62-78.78s t03</Name>
+    <CommandID>82</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.126</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>72</CommandID>
+    <CommandID>83</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1158,14 +1310,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>73</CommandID>
+    <CommandID>84</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.03</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>74</CommandID>
+    <CommandID>85</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1187,7 +1339,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a03 64.62-78.78s t03</Name>
-    <CommandID>75</CommandID>
+    <CommandID>86</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>3.141593</JointPosition>
@@ -1232,6 +1384,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>76</CommandID>
+    <CommandID>87</CommandID>
   </EndCanon>
 </CRCLProgram>

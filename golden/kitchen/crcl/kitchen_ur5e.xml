@@ -20,42 +20,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
@@ -63,7 +63,7 @@
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>5</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -97,7 +97,7 @@
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>8</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -158,7 +158,7 @@
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>13</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -187,7 +187,7 @@
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>15</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -248,7 +248,7 @@
     <Name>a02 7.1-9.3s t02</Name>
     <CommandID>20</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -282,7 +282,7 @@
     <Name>a02 7.1-9.3s t02</Name>
     <CommandID>23</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -343,7 +343,7 @@
     <Name>a02 7.1-9.3s t02</Name>
     <CommandID>28</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -372,7 +372,7 @@
     <Name>a02 7.1-9.3s t02</Name>
     <CommandID>30</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -401,7 +401,7 @@
     <Name>a02 7.1-9.3s t02</Name>
     <CommandID>32</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -440,7 +440,7 @@
     <Name>a02 7.1-9.3s t02</Name>
     <CommandID>36</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -469,7 +469,7 @@
     <Name>a03 12.7-14.9s t03</Name>
     <CommandID>38</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -503,7 +503,7 @@
     <Name>a03 12.7-14.9s t03</Name>
     <CommandID>41</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -564,7 +564,7 @@
     <Name>a03 12.7-14.9s t03</Name>
     <CommandID>46</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -593,7 +593,7 @@
     <Name>a03 12.7-14.9s t03</Name>
     <CommandID>48</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -654,7 +654,7 @@
     <Name>a04 16.93-21.63s t04</Name>
     <CommandID>53</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -683,7 +683,7 @@
     <Name>a04 16.93-21.63s t04</Name>
     <CommandID>55</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -744,7 +744,7 @@
     <Name>a04 16.93-21.63s t04</Name>
     <CommandID>60</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -773,7 +773,7 @@
     <Name>a04 16.93-21.63s t04</Name>
     <CommandID>62</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -834,7 +834,7 @@
     <Name>a05 25-27.27s t05</Name>
     <CommandID>67</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -863,7 +863,7 @@
     <Name>a05 25-27.27s t05</Name>
     <CommandID>69</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -924,7 +924,7 @@
     <Name>a05 25-27.27s t05</Name>
     <CommandID>74</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -953,7 +953,7 @@
     <Name>a05 25-27.27s t05</Name>
     <CommandID>76</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1017,42 +1017,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.889</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.889</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.889</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.889</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.889</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>1.889</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>

@@ -20,42 +20,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
@@ -68,7 +68,7 @@
     <Name>a01 2.03-3s t01</Name>
     <CommandID>6</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -97,7 +97,7 @@
     <Name>a01 2.03-3s t01</Name>
     <CommandID>8</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -175,7 +175,7 @@
     <Name>a02 4.83-6.27s t02</Name>
     <CommandID>13</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -204,7 +204,7 @@
     <Name>a02 4.83-6.27s t02</Name>
     <CommandID>15</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -233,7 +233,7 @@
     <Name>a02 4.83-6.27s t02</Name>
     <CommandID>17</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -289,7 +289,7 @@
     <Name>a02 4.83-6.27s t02</Name>
     <CommandID>21</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -318,7 +318,7 @@
     <Name>a03 8.4-11.13s t03</Name>
     <CommandID>23</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -352,7 +352,7 @@
     <Name>a03 8.4-11.13s t03</Name>
     <CommandID>26</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -386,7 +386,7 @@
     <Name>a03 8.4-11.13s t03</Name>
     <CommandID>29</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
+      <Setting>0.2</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
@@ -966,7 +966,7 @@
     <Name>a03 8.4-11.13s t03</Name>
     <CommandID>35</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -995,7 +995,7 @@
     <Name>a04 14.47-16.4s t04</Name>
     <CommandID>37</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1029,7 +1029,7 @@
     <Name>a04 14.47-16.4s t04</Name>
     <CommandID>40</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1068,7 +1068,7 @@
     <Name>a04 14.47-16.4s t04</Name>
     <CommandID>44</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
+      <Setting>0.2</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1107,7 +1107,7 @@
     <Name>a04 14.47-16.4s t04</Name>
     <CommandID>48</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1141,7 +1141,7 @@
     <Name>a05 18.5-19.47s t05</Name>
     <CommandID>51</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1170,7 +1170,7 @@
     <Name>a05 18.5-19.47s t05</Name>
     <CommandID>53</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1248,7 +1248,7 @@
     <Name>a06 21.27-22.73s t06</Name>
     <CommandID>58</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1277,7 +1277,7 @@
     <Name>a06 21.27-22.73s t06</Name>
     <CommandID>60</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1306,7 +1306,7 @@
     <Name>a06 21.27-22.73s t06</Name>
     <CommandID>62</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1362,7 +1362,7 @@
     <Name>a06 21.27-22.73s t06</Name>
     <CommandID>66</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1391,7 +1391,7 @@
     <Name>a07 26-27.97s t07</Name>
     <CommandID>68</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1425,7 +1425,7 @@
     <Name>a07 26-27.97s t07</Name>
     <CommandID>71</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1464,7 +1464,7 @@
     <Name>a07 26-27.97s t07</Name>
     <CommandID>75</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
+      <Setting>0.2</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1503,7 +1503,7 @@
     <Name>a07 26-27.97s t07</Name>
     <CommandID>79</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1532,7 +1532,7 @@
     <Name>a08 29.83-32.27s t08</Name>
     <CommandID>81</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1561,7 +1561,7 @@
     <Name>a08 29.83-32.27s t08</Name>
     <CommandID>83</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1595,7 +1595,7 @@
     <Name>a08 29.83-32.27s t08</Name>
     <CommandID>86</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
+      <Setting>0.2</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
@@ -2033,7 +2033,7 @@
     <Name>a08 29.83-32.27s t08</Name>
     <CommandID>91</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2067,7 +2067,7 @@
     <Name>a09 34.4-35.87s t09</Name>
     <CommandID>94</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2096,7 +2096,7 @@
     <Name>a09 34.4-35.87s t09</Name>
     <CommandID>96</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2125,7 +2125,7 @@
     <Name>a09 34.4-35.87s t09</Name>
     <CommandID>98</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.025</Setting>
+      <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2181,7 +2181,7 @@
     <Name>a09 34.4-35.87s t09</Name>
     <CommandID>102</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2215,7 +2215,7 @@
     <Name>a10 37.63-38.43s t10</Name>
     <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.5</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2244,7 +2244,7 @@
     <Name>a10 37.63-38.43s t10</Name>
     <CommandID>107</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.05</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -2320,42 +2320,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.05</JointSpeed>
+        <JointSpeed>2</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
