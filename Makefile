@@ -27,9 +27,10 @@ examples:
 	$(BIN)/demo2prog calibrate $(RGBD)/board.mcap --board $(RGBD)/board.yaml -o $(RGBD)/camera.yaml
 	$(BIN)/demo2prog synth switch-panel -o examples/switch_panel/demo.mcap --seed 1
 	$(BIN)/demo2prog synth duplo-tower -o examples/duplo_tower/demo.mcap --seed 1
+	$(BIN)/demo2prog synth lid-box -o examples/lid_box/demo.mcap --seed 1
 
 # Rewrite the golden files from the current compiler. Review `git diff golden/` before committing.
-GOLDEN_EXAMPLES = control_cabinet kitchen switch_panel duplo_tower control_cabinet_rgbd
+GOLDEN_EXAMPLES = control_cabinet kitchen switch_panel duplo_tower control_cabinet_rgbd lid_box
 
 goldens:
 	for e in $(GOLDEN_EXAMPLES); do $(BIN)/demo2prog check examples/$$e/demo.mcap --cell examples/$$e/cell.yaml --golden golden/$$e --update || exit 1; done

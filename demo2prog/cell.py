@@ -104,6 +104,36 @@ class GraspSpec:
 
 
 @dataclass
+class TwoArmGrasp:
+    """How the two arms of a dual-arm cell take a part together: each arm's TCP in the
+    part frame, by the operator's hand the arm stands for ("left", "right")."""
+
+    offsets: dict[str, Pose]
+    approach: float  # m, stand-off along each TCP's z axis
+    width: float  # finger opening on the part, m
+
+
+@dataclass
+class DualArm:
+    """Two robots of one controller that stand for the operator's two hands."""
+
+    left: str  # robot id doing the operator's left hand's work
+    right: str
+    master: str  # leads synchronised motions; the other arm follows its flange
+    line: int = 0
+
+    def arm_for(self, hand: str) -> str | None:
+        return {"left": self.left, "right": self.right}.get(hand)
+
+    @property
+    def slave(self) -> str:
+        return self.right if self.master == self.left else self.left
+
+    def hand_of(self, robot_id: str) -> str:
+        return "left" if robot_id == self.left else "right"
+
+
+@dataclass
 class MarkerSpec:
     """An ArUco marker stuck on an object, as written (a class gives size and pose, the object its id)."""
 
@@ -136,6 +166,7 @@ class ObjectSpec:
     place_offset: Pose | None = None  # TCP on a target the robot works on (screw head, button, lever tip), object frame
     stroke: float | None = None  # m a robot pushes a button in or moves a lever through
     marker: MarkerSpec | None = None  # ArUco marker for localisation from images
+    two_arm_grasp: TwoArmGrasp | None = None  # a part both arms of a dual-arm cell carry together
 
 
 @dataclass
@@ -161,6 +192,7 @@ class Cell:
     notes: list[str] = field(default_factory=list)
     marker_dictionary: str = DEFAULT_DICTIONARY  # ArUco dictionary of every marker of the cell
     cameras: dict[str, Any] = field(default_factory=dict)  # camera frame -> calibration.CameraCalibration
+    dual_arm: DualArm | None = None
 
     def robot(self, robot_id: str) -> Robot:
         return next(r for r in self.robots if r.id == robot_id)
@@ -182,7 +214,7 @@ class Cell:
         if own is not None:
             layers.append(own.spec)
         for layer in layers:
-            for name in ("size", "mass", "grasp", "tip", "place_offset", "stroke"):
+            for name in ("size", "mass", "grasp", "tip", "place_offset", "stroke", "two_arm_grasp"):
                 if getattr(layer, name) is not None:
                     setattr(merged, name, getattr(layer, name))
             if layer.marker is not None:  # marker fields merge one by one (class: size, pose; object: id)
@@ -418,6 +450,7 @@ def load_cell(path: str) -> Cell:
         place_tolerance=reader.positive(root, "place_tolerance", 0.005),
         marker_dictionary=dictionary,
         cameras=_cameras(reader, root, file.parent),
+        dual_arm=_dual_arm(reader, root, robots),
     )
 
 
@@ -596,6 +629,7 @@ def _object_spec(reader: _Reader, node: _Mapping, dictionary: str, object_level:
         )
     size = reader.vector(node, "size", 3, None)
     return ObjectSpec(
+        two_arm_grasp=_two_arm_grasp(reader, node),
         size=size,
         mass=reader.positive(node, "mass", None),
         grasp=grasp,
@@ -604,6 +638,39 @@ def _object_spec(reader: _Reader, node: _Mapping, dictionary: str, object_level:
         stroke=reader.positive(node, "stroke", None),
         marker=_marker(reader, node, object_level, dictionary),
     )
+
+
+def _two_arm_grasp(reader: _Reader, node: _Mapping) -> TwoArmGrasp | None:
+    if "two_arm_grasp" not in node:
+        return None
+    grasp = reader.mapping(node, "two_arm_grasp")
+    offsets = {}
+    for hand in ("left", "right"):
+        if hand not in grasp:
+            raise reader.fail(grasp, f"two_arm_grasp needs '{hand}' (the TCP of the arm doing the operator's {hand} hand)")
+        offsets[hand] = reader.pose(reader.mapping(grasp, hand), "offset", Pose())
+    return TwoArmGrasp(offsets, reader.positive(grasp, "approach", 0.05), reader.positive(grasp, "width", 0.0))
+
+
+def _dual_arm(reader: _Reader, root: _Mapping, robots: list[Robot]) -> DualArm | None:
+    if "dual_arm" not in root:
+        return None
+    node = reader.mapping(root, "dual_arm")
+    known = {r.id: r for r in robots}
+    arms = {}
+    for key in ("left", "right"):
+        arm = reader.value(node, key, str)
+        if arm not in known:
+            raise reader.fail(reader.mark(node, key), f"dual_arm '{key}' names an unknown robot '{arm}'")
+        arms[key] = arm
+    if arms["left"] == arms["right"]:
+        raise reader.fail(node, "dual_arm needs two different robots for 'left' and 'right'")
+    if known[arms["left"]].controller != known[arms["right"]].controller:
+        raise reader.fail(node, "the two arms of 'dual_arm' must have the same controller")
+    master = reader.value(node, "master", str, arms["left"])
+    if master not in arms.values():
+        raise reader.fail(reader.mark(node, "master"), f"dual_arm 'master' must be '{arms['left']}' or '{arms['right']}'")
+    return DualArm(arms["left"], arms["right"], master, node.line)
 
 
 def _cell_object(reader: _Reader, object_id: str, node: _Mapping, dictionary: str) -> CellObject:

@@ -140,7 +140,8 @@ def evaluate(result) -> list[LevelScores]:
     actions: dict[str, list[Segment]] = {}
     for item in result.actions.actions:
         a = item.action
-        actions.setdefault(a.hand, []).append(Segment(item.owl_class, seconds(a.start_ns), seconds(a.end_ns)))
+        for hand in ("left", "right") if a.hand == "both" else (a.hand,):  # a two-handed action is each hand's
+            actions.setdefault(hand, []).append(Segment(item.owl_class, seconds(a.start_ns), seconds(a.end_ns)))
     primitives: dict[str, list[Segment]] = {}
     for p in result.segments.primitives:
         primitives.setdefault(p.hand, []).append(Segment(p.kind.value, seconds(p.start_ns), seconds(p.end_ns)))

@@ -231,6 +231,9 @@ class KnowledgeBase:
         cell gives a working point); a robot reaches an object whose positions at rest
         (where it is picked, placed or worked on) all lie in its workspace box."""
         with self.run:
+            if cell.dual_arm is not None:
+                left, right = (self._objects[r] for r in (cell.dual_arm.left, cell.dual_arm.right))
+                left.armPartnerOf, right.armPartnerOf = [right], [left]
             for robot in cell.robots:
                 device = self._objects[robot.id]
                 low, high = np.array(robot.limits.workspace_min), np.array(robot.limits.workspace_max)
@@ -433,10 +436,15 @@ def _handles(tool, spec) -> bool:
         return False
     if spec.place_offset is not None:  # a working point: a screw head, a button, a lever
         return True
-    if spec.grasp is None or not tool.max_width:
+    if not tool.max_width:
         return False
-    light_enough = not tool.max_payload or (spec.mass or 0.0) <= tool.max_payload
-    return spec.grasp.width <= tool.max_width and light_enough
+    if spec.grasp is not None:
+        light_enough = not tool.max_payload or (spec.mass or 0.0) <= tool.max_payload
+        return spec.grasp.width <= tool.max_width and light_enough
+    if spec.two_arm_grasp is not None:  # carried by two arms: each takes half the weight
+        light_enough = not tool.max_payload or (spec.mass or 0.0) / 2 <= tool.max_payload
+        return spec.two_arm_grasp.width <= tool.max_width and light_enough
+    return False
 
 
 def classify_actions(kb: KnowledgeBase, segments: Segments, reasoner: str) -> ClassifiedActions:

@@ -233,8 +233,8 @@ def _segment(features: Features, geometry: dict[str, ObjectGeometry], options: C
 def _targets(requested: tuple[str, ...] | None, cell: Cell) -> list[str]:
     known = backends.available()
     controllers = {r.controller for r in cell.robots}
-    if requested is None:
-        return [t for t in known if t in TARGETS and _applies(t, controllers)]
+    if requested is None:  # a dual-arm cell: only targets that can synchronise the arms
+        return [t for t in known if t in TARGETS and _applies(t, controllers) and (cell.dual_arm is None or backends.load(t).synchronises_arms)]
     for target in requested:
         if target not in known:
             raise DemoError("--target", f"unknown target '{target}'; available: {', '.join(known)}")

@@ -12,7 +12,10 @@ DEMO = EXAMPLE / "demo.mcap"
 CELL = EXAMPLE / "cell.yaml"
 GOLDEN = ROOT / "golden" / "control_cabinet"
 # Every bundled example that has golden files: (name, scenario, seed).
-EXAMPLES = [("control_cabinet", "control-cabinet", 1), ("kitchen", "kitchen", 1), ("switch_panel", "switch-panel", 1), ("duplo_tower", "duplo-tower", 1)]
+EXAMPLES = [
+    ("control_cabinet", "control-cabinet", 1), ("kitchen", "kitchen", 1), ("switch_panel", "switch-panel", 1),
+    ("duplo_tower", "duplo-tower", 1), ("lid_box", "lid-box", 1),
+]  # fmt: skip
 # Examples with golden files: the above and the rendered RGB-D one, whose recording is
 # checked against the generator by tests/test_markers.py (re-rendering takes a minute).
 GOLDEN_EXAMPLES = [e[0] for e in EXAMPLES] + ["control_cabinet_rgbd"]

@@ -36,7 +36,9 @@ def test_recording_is_current(example, tmp_path):
 def test_actions_classified_as_labelled(example):
     *_, result = example
     labels = [l for l in result.recording.labels if l.level == "action"]
-    assert [a.owl_class for a in result.actions.actions] == [l.label for l in labels]
+    for hand in ("left", "right"):  # an action of both hands is each hand's
+        predicted = [a.owl_class for a in result.actions.actions if a.action.hand in (hand, "both")]
+        assert predicted == [l.label for l in labels if l.hand == hand]
     assert not result.warnings
 
 

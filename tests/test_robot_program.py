@@ -41,6 +41,8 @@ def test_every_target_has_joints_that_reach_it_in_one_configuration(results, nam
         for target in program.targets:
             assert target.joints is not None and target.config is not None, target.name
             q = np.array(target.joints)
+            if program.wobj(target.wobj).moved_by:
+                continue  # in the other arm's flange: tests/test_dual_arm.py checks it there
             tcp = program.tool(tools[target.name]).tcp
             reached = model.flange_pose(q).compose(tcp)
             wanted = program.wobj(target.wobj).pose.compose(target.pose)

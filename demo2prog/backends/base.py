@@ -33,6 +33,7 @@ class EmitContext:
 class Backend(Protocol):
     name: str  # the --target name
     controllers: tuple[str, ...]  # robot controllers it writes programs for; () = robot-independent
+    synchronises_arms: bool  # can write the synchronised programs of a dual-arm cell (MultiMove)
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         """Relative output path -> file text."""

@@ -43,6 +43,7 @@ import numpy as np
 
 from demo2prog.backends.base import EmitContext, number
 from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
     AwaitTurn,
@@ -57,6 +58,9 @@ from demo2prog.ir.program import (
     Program,
     SetOutput,
     SetPayload,
+    SyncMoveOff,
+    SyncMoveOn,
+    SyncPoint,
     WaitTime,
 )
 
@@ -97,6 +101,7 @@ def _on(value: bool) -> str:
 class CRCLBackend:
     name = "crcl"
     controllers = ()
+    synchronises_arms = False  # can it write the synchronised programs of a dual-arm cell
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}
@@ -200,6 +205,12 @@ class _Translator:
             return [{"xsi:type": "DwellType", "DwellTime": _num(i.seconds, 3)}]
         if isinstance(i, (SetPayload, SetOutput, HandOver, AwaitTurn)):
             return [{"xsi:type": "MessageType", "Message": _text(self._describe(i))}]
+        if isinstance(i, (SyncPoint, SyncMoveOn, SyncMoveOff)) or getattr(i, "sync_id", None) is not None:
+            raise DemoError(
+                self.context.demo,
+                f"CRCL has no synchronised multi-arm motion ({i.OP} of {self.program.robot}); compile dual-arm cells without the crcl target",
+                Location(detail=i.source.describe()),
+            )
         raise NotImplementedError(f"CRCL backend: no translation for {type(i).__name__}")
 
     def _actuate_joints(self, i: AbsJointMove) -> dict:

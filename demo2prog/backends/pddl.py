@@ -19,6 +19,7 @@ PROBLEM_TEMPLATE = "pddl/problem.pddl.tpl"
 class PddlBackend:
     name = "pddl"
     controllers = ()
+    synchronises_arms = True  # can it write the synchronised programs of a dual-arm cell
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         model = context.tasks.planning

@@ -24,6 +24,9 @@ from demo2prog.ir.program import (
     Program,
     SetOutput,
     SetPayload,
+    SyncMoveOff,
+    SyncMoveOn,
+    SyncPoint,
     WaitTime,
 )
 
@@ -78,6 +81,39 @@ def _confdata(config: tuple[int, int, int, int] | None) -> str:
     return "[" + ", ".join(str(int(v)) for v in (config or (0, 0, 0, 0))) + "]"
 
 
+def motion_task(robot_id: str) -> str:
+    """The RAPID motion task of a robot of a MultiMove controller, e.g. T_ROB_L."""
+    return f"T_{robot_id.upper()}"
+
+
+def mechanical_unit(robot_id: str) -> str:
+    return robot_id.upper()
+
+
+def _multimove(program: Program, names: Mangler) -> dict | None:
+    """The MultiMove data of a program that synchronises with the other arm: the PERS
+    task list (the same in every task) and a syncident per meeting."""
+    syncs = [i for i in program.all_instructions() if isinstance(i, (SyncPoint, SyncMoveOn, SyncMoveOff))]
+    if not syncs:
+        return None
+    arms = sorted({a for i in syncs for a in i.arms})
+    idents = []
+    for i in syncs:
+        ident = names(_sync_ident(i))
+        if ident not in idents:
+            idents.append(ident)
+    tasks = ", ".join(f'["{motion_task(a)}"]' for a in arms)
+    return {"task_list": f"tasks{{{len(arms)}}} := [{tasks}]", "idents": idents}
+
+
+def _sync_ident(i) -> str:
+    if isinstance(i, SyncMoveOn):
+        return f"{i.name}_on"
+    if isinstance(i, SyncMoveOff):
+        return f"{i.name}_off"
+    return i.name
+
+
 def _joint_target(joints: tuple[float, ...]) -> str:
     degrees = [number(np.degrees(v), 4) for v in joints]
     robax = (degrees + [NINE_E9] * 6)[:6]
@@ -87,6 +123,7 @@ def _joint_target(joints: tuple[float, ...]) -> str:
 class RapidBackend:
     name = "rapid"
     controllers = ("abb",)
+    synchronises_arms = True  # can it write the synchronised programs of a dual-arm cell
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}
@@ -108,7 +145,14 @@ class RapidBackend:
             for t in program.tools
         ]
         wobjs = [
-            {"name": names(w.name), "uframe": f"[{_position_mm(w.pose)}, {_orient(w.pose)}]", "comment": quote_comment(w.object_id)}
+            {
+                "name": names(w.name),
+                "uframe": f"[{_position_mm(w.pose)}, {_orient(w.pose)}]",
+                # held by the other arm: coordinated with its mechanical unit, the user frame in its flange
+                "frame": f'FALSE, FALSE, "{mechanical_unit(w.moved_by)}"' if w.moved_by else 'FALSE, TRUE, ""',  # robhold, ufprog, ufmec
+                "carried": bool(w.moved_by),
+                "comment": quote_comment(w.object_id if not w.moved_by else f"{w.object_id}, carried by {w.moved_by}"),
+            }
             for w in program.wobjs
         ]
         targets = [
@@ -146,6 +190,8 @@ class RapidBackend:
             instructions=instructions,
             configured=configured,
             cycle_time=_cycle_time(program),
+            multimove=_multimove(program, names),
+            task=motion_task(program.robot) if _multimove(program, names) else None,
         )
 
     def _instruction(self, i, program, transfer, names, wobj_of, signals, speeds, zones, loads) -> list[str]:
@@ -165,11 +211,18 @@ class RapidBackend:
 
         if isinstance(i, AbsJointMove):
             return [f"MoveAbsJ home, {speed(transfer)}, fine, tool0;"]
+        ident = f" \\ID:={i.sync_id}" if getattr(i, "sync_id", None) is not None else ""
         if isinstance(i, (JointMove, LinearMove)):
             verb = "MoveJ" if isinstance(i, JointMove) else "MoveL"
-            return [f"{verb} {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+            return [f"{verb} {names(i.target)}{ident}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, CircularMove):
-            return [f"MoveC {names(i.via)}, {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+            return [f"MoveC {names(i.via)}, {names(i.target)}{ident}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+        if isinstance(i, SyncPoint):
+            return [f"WaitSyncTask {names(_sync_ident(i))}, tasks;"]
+        if isinstance(i, SyncMoveOn):
+            return [f"SyncMoveOn {names(_sync_ident(i))}, tasks;"]
+        if isinstance(i, SyncMoveOff):
+            return [f"SyncMoveOff {names(_sync_ident(i))};"]
         if isinstance(i, GripperClose):
             return [do(f"{i.device}_open", False), do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]
         if isinstance(i, GripperOpen):

@@ -137,6 +137,7 @@ def _cycle_time(program: Program) -> str | None:
 class URScriptBackend:
     name = "urscript"
     controllers = ("ur",)
+    synchronises_arms = False  # can it write the synchronised programs of a dual-arm cell
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}

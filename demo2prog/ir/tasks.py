@@ -35,6 +35,9 @@ class Task:
     end_ns: int
     taught: list[ViaPoint] = field(default_factory=list)  # kinesthetic: reproduce these via points
     batch: str | None = None  # batch-picks: tasks of one batch take all their parts first
+    hand: str = ""  # the operator's hand that did it: "left", "right" or "both"
+    partner: str | None = None  # a two-arm task: the arm that follows `robot` (dual-arm cells)
+    partner_device: str | None = None
 
     def parameter(self, name: str) -> str | None:
         return next((p.value for p in self.parameters if p.name == name), None)

@@ -109,7 +109,35 @@ class _Builder:
 
 
 def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dict[str, ObjectSpec], demo: str) -> Programs:
-    builders = {r.id: _new_builder(r, cell) for r in cell.robots if any(t.robot == r.id for t in tasks.tasks)}
+    used = {t.robot for t in tasks.tasks} | {t.partner for t in tasks.tasks if t.partner}
+    builders = {r.id: _new_builder(r, cell) for r in cell.robots if r.id in used}
+    if cell.dual_arm is not None and set(builders) <= {cell.dual_arm.left, cell.dual_arm.right}:
+        _expand_dual_arm(builders, tasks, objects, specs, demo)
+    else:
+        _take_turns_between(builders, tasks, cell, objects, specs, demo)
+    for builder in builders.values():
+        _go_home(builder, builder.program.instructions[-1].source)
+    return Programs(source=tasks.source, cell=cell.name, programs=[builders[r.id].program for r in cell.robots if r.id in builders])
+
+
+def _expand_dual_arm(builders: dict[str, "_Builder"], tasks: Tasks, objects, specs, demo: str) -> None:
+    """The arms of one controller work side by side and synchronise (lowering/dual_arm.py)."""
+    from demo2prog.lowering.dual_arm import expand_side_by_side
+
+    def expand_one(builder: _Builder, group: list[Task], source: SourceRef) -> None:
+        if len(group) == 1:
+            _expand_task(builder, group[0], objects, specs, source, demo)
+        else:
+            _pick_batch(builder, group, objects, specs, tasks.start_ns)
+
+    expand_side_by_side(
+        builders, _batches(tasks.tasks), objects, specs,
+        lambda task: _source(task, tasks.start_ns), expand_one, lambda builder, source: _start(builder, source, shared=False),
+    )  # fmt: skip
+
+
+def _take_turns_between(builders: dict[str, "_Builder"], tasks: Tasks, cell: Cell, objects, specs, demo: str) -> None:
+    """Robots of separate controllers work one at a time, passing the turn by I/O."""
     _check_interlocks(builders, cell)
     shared = len(builders) > 1
     active: Task | None = None
@@ -126,9 +154,6 @@ def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dic
         else:
             _pick_batch(builder, group, objects, specs, tasks.start_ns)
         active = group[-1]
-    for builder in builders.values():
-        _go_home(builder, builder.program.instructions[-1].source)
-    return Programs(source=tasks.source, cell=cell.name, programs=[builders[r.id].program for r in cell.robots if r.id in builders])
 
 
 def _start(builder: _Builder, source: SourceRef, shared: bool) -> None:

@@ -50,6 +50,8 @@ SELECT ?device ?robot ?skill WHERE {
 
 HANDLE_QUERY = "SELECT ?device ?object WHERE { ?device wc:canHandle ?object . }"
 REACH_QUERY = "SELECT ?robot ?object WHERE { ?robot wc:canReach ?object . }"
+PARTNER_QUERY = "SELECT ?arm ?partner WHERE { ?arm wc:armPartnerOf ?partner . }"
+TWO_ARM_PATTERNS = ("BimanualCarry",)  # motion patterns both arms of a dual-arm cell perform together
 
 # owlready2's engine does not follow rdf:type/rdfs:subClassOf* between two variables
 # reliably, so the "value is an instance of the parameter type" test is made on the
@@ -97,17 +99,18 @@ class _SkillMatch:
 def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell) -> Tasks:
     matches = _skill_matches(kb)
     offers = _resources(kb, cell)
-    capable = _Capabilities(_id_pairs(kb, HANDLE_QUERY), _id_pairs(kb, REACH_QUERY))
+    capable = _Capabilities(_id_pairs(kb, HANDLE_QUERY), _id_pairs(kb, REACH_QUERY), _id_pairs(kb, PARTNER_QUERY))
     bindings = _bindings(kb)
     needed = _template_parameters(kb)
     result = Tasks(source=classified.source, start_ns=classified.start_ns, handles=sorted(capable.handles))
     for item in classified.actions:
         action = item.action
         candidates = matches.get(item.individual, [])
-        choice = _choose(candidates, offers, capable, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class)
+        preferred = _arm_for(cell, action.hand)
+        choice = _choose(candidates, offers, capable, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class, preferred)
         if choice is None:
             continue
-        match, device, robot = choice
+        match, (device, robot), partner = choice
         values = bindings[item.individual][match.template]
         parameters = [
             TaskParameter(name, values[name], kb.object_class(values[name]))
@@ -131,6 +134,9 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
                 taught=action.taught,
                 start_ns=action.start_ns,
                 end_ns=action.end_ns,
+                hand=action.hand,
+                partner=partner[1] if partner else None,
+                partner_device=partner[0] if partner else None,
             )
         )
     result.initial_state, result.final_state = world_states(classified, result.tasks)
@@ -202,6 +208,7 @@ def _template_parameters(kb: KnowledgeBase) -> dict[str, dict[str, str]]:
 class _Capabilities:
     handles: set[tuple[str, str]]  # (device, object)
     reaches: set[tuple[str, str]]  # (robot, object)
+    partners: set[tuple[str, str]]  # (arm, arm) of one dual-arm robot
 
     def missing(self, device: str, robot: str, values: dict[str, str]) -> list[str]:
         """Why the device and its robot cannot do a task with these parameter values:
@@ -211,9 +218,19 @@ class _Capabilities:
         return reasons + [f"{robot} does not reach {v}" for v in sorted(set(values.values())) if (robot, v) not in self.reaches]
 
 
-def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings, action_id, action_class):
+def _arm_for(cell: Cell, hand: str) -> str | None:
+    """In a dual-arm cell, the arm doing the work of the operator's hand (or, for both
+    hands, the master arm)."""
+    if cell.dual_arm is None:
+        return None
+    return cell.dual_arm.master if hand == "both" else cell.dual_arm.arm_for(hand)
+
+
+def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings, action_id, action_class, preferred: str | None = None):
     """The most specific skill whose template is fully parameterised and that a device
-    offers which handles the part and whose robot reaches the task's objects."""
+    offers which handles the part and whose robot reaches the task's objects: the device
+    on the `preferred` robot if it can, else the first able in the cell's order. A
+    two-arm pattern needs an able device on the robot and on its arm partner."""
     ranked = sorted(candidates, key=lambda m: (-len(m.skill_class.ancestors()), m.skill, m.template))
     for match in ranked:
         values = bound.get(match.template, {})
@@ -221,10 +238,14 @@ def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings,
             warnings.append(f"{action_id}: {action_class} does not fill every parameter of {match.template}; trying a more general task")
             continue
         reasons = {(d, r): capable.missing(d, r, values) for d, r in offers.get(match.skill, [])}
-        able = [pair for pair, missing in reasons.items() if not missing]
-        if able:
-            device, robot = able[0]
-            return match, device, robot
+        able = sorted((pair for pair, missing in reasons.items() if not missing), key=lambda pair: pair[1] != preferred)
+        if match.pattern in TWO_ARM_PATTERNS:
+            pairs = [(a, b) for a in able for b in able if (a[1], b[1]) in capable.partners]
+            if pairs:
+                return (match, *pairs[0])
+            reasons = {pair: missing or ["no arm partner can take part too"] for pair, missing in reasons.items()}
+        elif able:
+            return match, able[0], None
         why = "; ".join(m for missing in reasons.values() for m in missing)
         if match.skill == GENERAL_SKILL:
             if reasons:  # the cell lacks a capability the demonstration needs

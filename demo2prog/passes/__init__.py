@@ -55,18 +55,19 @@ def registry() -> dict[str, type]:
     """Every pass by name, in the order of the default pipeline."""
     from demo2prog.passes.batching import BatchPicks
     from demo2prog.passes.cleanup import MergeRedundantMoves, SimplifyPaths
+    from demo2prog.passes.dual_arm import ArmExchange, MasterSlaveExchange, MirrorTasks
     from demo2prog.passes.kinematics import SolveKinematics
     from demo2prog.passes.limits import CheckCellLimits
     from demo2prog.passes.reorder import ReorderTasks
     from demo2prog.passes.split import SplitPrograms
     from demo2prog.passes.timing import TimeMotions
 
-    passes = [ReorderTasks, BatchPicks, MergeRedundantMoves, SimplifyPaths, CheckCellLimits, SolveKinematics, TimeMotions, SplitPrograms]
+    passes = [ArmExchange, MirrorTasks, MasterSlaveExchange, ReorderTasks, BatchPicks, MergeRedundantMoves, SimplifyPaths, CheckCellLimits, SolveKinematics, TimeMotions, SplitPrograms]
     return {p.name: p for p in passes}
 
 
 # Passes that change what the robot does rather than how it is written run only when asked.
-OPT_IN = {"reorder-tasks"}
+OPT_IN = {"reorder-tasks", "arm-exchange", "mirror-tasks", "master-slave-exchange"}
 
 
 def default_pipeline() -> list[str]:

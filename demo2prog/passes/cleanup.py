@@ -52,7 +52,9 @@ class MergeRedundantMoves:
         grippers: dict[str, float | None] = {}  # device -> opening when known to be open, None when closed
         payloads: dict[str, tuple] = {}
         for instruction in program.instructions if instructions is None else instructions:
-            if isinstance(instruction, Motion):
+            if isinstance(instruction, Motion) and getattr(instruction, "sync_id", None) is not None:
+                at = None  # synchronised with the other arm: kept as the pair it belongs to
+            elif isinstance(instruction, Motion):
                 where = self._where(program, instruction)
                 if where is not None and at is not None and self._same(where, at) and not isinstance(instruction, CircularMove):
                     continue
@@ -79,6 +81,8 @@ class MergeRedundantMoves:
         if isinstance(motion, AbsJointMove):
             return ("joints", tuple(motion.joints))
         if isinstance(motion, (JointMove, LinearMove, CircularMove)):
+            if program.wobj(program.target(motion.target).wobj).moved_by:
+                return None  # in the other arm's flange: where depends on that arm
             pose = target_in_world(program, motion.target)
             return ("pose", motion.tool, pose.p, np.asarray(pose.orientation))
         return None  # contact motions end where contact happens
@@ -116,13 +120,13 @@ class SimplifyPaths:
                 run.append(instruction)
                 continue
             out += self._thinned(program, run)
-            run = [instruction] if isinstance(instruction, LinearMove) and instruction.zone > 0 else []
+            run = [instruction] if isinstance(instruction, LinearMove) and instruction.zone > 0 and instruction.sync_id is None else []
             if instruction is not None and not run:
                 out.append(instruction)
         return out
 
     def _continues(self, program: Program, run: list[LinearMove], instruction) -> bool:
-        if not isinstance(instruction, LinearMove) or not run:
+        if not isinstance(instruction, LinearMove) or not run or instruction.sync_id is not None:
             return False
         first = run[0]
         same_frame = program.target(instruction.target).wobj == program.target(first.target).wobj and instruction.tool == first.tool

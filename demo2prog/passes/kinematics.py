@@ -19,7 +19,7 @@ import numpy as np
 
 from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose
-from demo2prog.ir.program import CARTESIAN_MOTIONS, AbsJointMove, CircularMove, ForceControlledMove, GuardedSearch, JointMove, LinearMove, Program, Programs
+from demo2prog.ir.program import CARTESIAN_MOTIONS, AbsJointMove, CircularMove, ForceControlledMove, GuardedSearch, JointMove, LinearMove, Program, Programs, SyncMoveOff, SyncMoveOn
 from demo2prog.passes import PassContext
 
 LINEAR = (LinearMove, GuardedSearch, ForceControlledMove)
@@ -32,14 +32,22 @@ class SolveKinematics:
     name: ClassVar[str] = "solve-kinematics"
     stage: ClassVar[str] = "programs"
     check_linear: bool = True  # follow every linear move's line through the arm's joints
+    elbow: str = "any"  # "up" or "down": keep the elbow so (seed 004's arm exchange under constraint)
 
     def run(self, programs: Programs, context: PassContext) -> Programs:
-        for program in programs.programs:
+        # Arms that follow another arm's flange are solved after the arms they follow.
+        followers = {p.name for p in programs.programs if any(w.moved_by for w in p.wobjs)}
+        carried: dict[tuple[str, int], Pose] = {}
+        for program in sorted(programs.programs, key=lambda p: p.name in followers):
             robot = context.cell.robot(program.robot)
             if robot.urdf is None:
                 programs.warnings.append(f"robot '{robot.id}' has no kinematic model (model or urdf): its targets carry no joints")
                 continue
-            _Solver(program, robot, context, self.check_linear).solve()
+            if self.elbow not in ("any", "up", "down"):
+                raise DemoError("--pass-option", f"{self.name}.elbow: '{self.elbow}' is not one of any, up, down")
+            solver = _Solver(program, robot, context, self.check_linear, carried, self.elbow)
+            solver.solve()
+            carried.update(solver.flanges_in_world())
         return programs
 
 
@@ -50,7 +58,7 @@ def flange_in_base(program: Program, target_name: str, tool_name: str) -> Pose:
 
 
 class _Solver:
-    def __init__(self, program: Program, robot, context: PassContext, check_linear: bool):
+    def __init__(self, program: Program, robot, context: PassContext, check_linear: bool, carried: dict | None = None, elbow: str = "any"):
         from demo2prog.robots import load_robot
         from demo2prog.robots import ik
 
@@ -64,6 +72,8 @@ class _Solver:
         self.lower, self.upper = self._limits(limits.joints_min, limits.joints_max)
         self.configuration = None
         self.solved: dict[str, np.ndarray] = {}
+        self.elbow = elbow
+        self.carried = carried or {}  # (robot, synchronised block, sync id) -> the flange of that arm in the world there
 
     def _limits(self, low, high):
         dof = self.model.dof
@@ -78,17 +88,18 @@ class _Solver:
         self.replaced: dict[int, JointMove] = {}
         q = np.array(self.program.home, dtype=float)
         flange = self.model.flange_pose(q)
+        block = None
         for instruction in self.program.all_instructions():
+            if isinstance(instruction, (SyncMoveOn, SyncMoveOff)):
+                block = instruction.name if isinstance(instruction, SyncMoveOn) else None
             if isinstance(instruction, AbsJointMove):
                 q, flange = np.array(instruction.joints, dtype=float), self.model.flange_pose(instruction.joints)
                 continue
             if not isinstance(instruction, CARTESIAN_MOTIONS):
                 continue
-            if self.program.wobj(self.program.target(instruction.target).wobj).moved_by:
-                continue  # a slave's target in the master's flange: solved with the master (dual-arm)
             names = [instruction.via, instruction.target] if isinstance(instruction, CircularMove) else [instruction.target]
             for name in names:
-                goal = flange_in_base(self.program, name, instruction.tool)
+                goal = self._goal(name, instruction, block)
                 if isinstance(instruction, LINEAR) and self.check_linear:
                     # a linear move arrives where following the line leads the joints
                     q = self._linear(instruction, name, flange, goal, q)
@@ -97,6 +108,37 @@ class _Solver:
                 flange = self.model.flange_pose(q)
         for routine in [self.program, *self.program.routines]:
             routine.instructions = [self.replaced.get(id(i), i) for i in routine.instructions]
+
+    def _goal(self, name: str, instruction, block: str | None) -> Pose:
+        """The flange pose in the base frame the target asks for. A target in a work object
+        the other arm's flange carries (master-slave) is where that flange is at the motion
+        of the same synchronised block and id, solved before this arm."""
+        wobj = self.program.wobj(self.program.target(name).wobj)
+        if not wobj.moved_by:
+            return flange_in_base(self.program, name, instruction.tool)
+        key = (wobj.moved_by, block, getattr(instruction, "sync_id", None))
+        if key not in self.carried:
+            raise DemoError(
+                self.context.demo,
+                f"target {name} of robot '{self.robot.id}' follows the flange of '{wobj.moved_by}', which makes no synchronised motion {key[2]} in block {block}",
+                Location(detail=instruction.source.describe()),
+            )
+        target = self.program.target(name)
+        tcp = self.program.tool(instruction.tool).tcp
+        return self.robot.base.inverse().compose(self.carried[key]).compose(wobj.pose).compose(target.pose).compose(tcp.inverse())
+
+    def flanges_in_world(self) -> dict[tuple[str, str, int], Pose]:
+        """Where this arm's flange is at the end of each of its synchronised motions."""
+        out = {}
+        block = None
+        for instruction in self.program.all_instructions():
+            if isinstance(instruction, (SyncMoveOn, SyncMoveOff)):
+                block = instruction.name if isinstance(instruction, SyncMoveOn) else None
+            elif block is not None and isinstance(instruction, CARTESIAN_MOTIONS) and getattr(instruction, "sync_id", None) is not None:
+                joints = self.program.target(instruction.target).joints
+                if joints is not None:
+                    out[(self.robot.id, block, instruction.sync_id)] = self.robot.base.compose(self.model.flange_pose(np.array(joints)))
+        return out
 
     def _goals(self) -> list[tuple[str, Pose, tuple | None]]:
         """Every Cartesian target the arm goes to, in order, with the taught joints if any."""
@@ -117,12 +159,14 @@ class _Solver:
         if taught is not None:
             return self.ik.configuration(self.model, np.array(taught))
         if not goals:
-            return None
+            return None if self.elbow == "any" else self.ik.Configuration(elbow=self.elbow)
         home = np.array(self.program.home, dtype=float)
         flanges = [goal for _, goal, _ in goals]
         best = None
         for index in range(8):
             wanted = self.ik.Configuration.from_index(index)
+            if self.elbow != "any" and wanted.elbow != self.elbow:
+                continue
             solution = self.ik.solve_path(self.model, flanges, home, configuration=wanted, lower=self.lower, upper=self.upper)
             joints = solution.array()
             reached = ~np.isnan(joints).any(axis=1)
@@ -144,6 +188,8 @@ class _Solver:
             if solution.unreachable:
                 reason = solution.unreachable[0]
                 raise DemoError(self.context.demo, f"target {name} of robot '{self.robot.id}' cannot be reached ({reason})", Location(detail=instruction.source.describe()))
+            if solution.configuration_changes and self.elbow not in ("any", solution.configurations[0].elbow):
+                raise DemoError(self.context.demo, f"target {name} of robot '{self.robot.id}' cannot be reached with the elbow {self.elbow} (solve-kinematics.elbow)", Location(detail=instruction.source.describe()))
             if solution.configuration_changes:
                 self.program_warning(f"{instruction.source.describe()}: robot '{self.robot.id}' changes its arm configuration at {name} ({self.configuration} -> {solution.configurations[0]})")
             q = solution.joints[0]

@@ -151,7 +151,7 @@ class _ProgramTimer:
         blended linear moves, each with the speed its own stretch allows."""
         replaced = {}
         for m in motions:
-            if type(m.instruction) is LinearMove and len(m.joints) > 4:
+            if type(m.instruction) is LinearMove and m.instruction.sync_id is None and len(m.joints) > 4:  # a synchronised move stays one, paired
                 pieces = self._pieces(m)
                 if len(pieces) > 1:
                     replaced[id(m.instruction)] = self._split(m, pieces)
@@ -221,7 +221,10 @@ class _ProgramTimer:
         if isinstance(instruction, JointMove):
             return joint_line(q, goal)
         start = self.model.flange_pose(q)
-        end = flange_in_base(self.program, instruction.target, instruction.tool)
+        if self.program.wobj(self.program.target(instruction.target).wobj).moved_by:
+            end = self.model.flange_pose(goal)  # follows the other arm's flange: where solve-kinematics put it
+        else:
+            end = flange_in_base(self.program, instruction.target, instruction.tool)
         if isinstance(instruction, CircularMove):
             via = flange_in_base(self.program, instruction.via, instruction.tool)
             return self._arc(instruction, start, via, end, q, goal)

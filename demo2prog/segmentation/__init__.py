@@ -16,7 +16,7 @@ read from the features and the object tracks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -50,6 +50,7 @@ class SegmentationOptions:
     grasp_distance: float = 0.03  # m from the grasp point to a picked object's box
     moved_distance: float = 0.005  # m an object must move to count as carried
     rest_window: float = 0.5  # s of tracked poses averaged for the pose a part was picked at
+    bimanual_overlap: float = 0.5  # share of the shorter grasp two hands hold one object together to carry it together
 
 
 def segment(
@@ -86,8 +87,51 @@ def segment(
             hand_actions = merge_motions(hand_actions, intervals, hand, features, options)
         result.actions += hand_actions
         result.primitives += primitives
+    result.actions = join_bimanual(result.actions, options)
     _number(result)
     return result
+
+
+def join_bimanual(actions: list[CompositeAction], options: SegmentationOptions) -> list[CompositeAction]:
+    """One action of both hands where the left and the right hand held the same object at
+    the same time (carried it together): the pair becomes an action with hand "both", from
+    the first grasp to the last release."""
+    left = [a for a in actions if a.hand == "left" and a.pick_object is not None]
+    right = [a for a in actions if a.hand == "right" and a.pick_object is not None]
+    joined: list[CompositeAction] = []
+    used: set[int] = set()
+    for a in left:
+        partner = next(
+            (
+                b
+                for b in right
+                if id(b) not in used
+                and b.pick_object == a.pick_object
+                and _overlap(a.start_ns, a.end_ns, b.start_ns, b.end_ns) >= options.bimanual_overlap
+            ),
+            None,
+        )
+        if partner is None:
+            continue
+        used |= {id(a), id(partner)}
+        joined.append(_both_hands(a, partner))
+    return sorted([a for a in actions if id(a) not in used] + joined, key=lambda a: (a.start_ns, a.hand))
+
+
+def _both_hands(left: CompositeAction, right: CompositeAction) -> CompositeAction:
+    """The object's poses come from its own track, so either hand's reading is the same;
+    the place object is the one both hands agree on, else the left hand's."""
+    last = left if left.end_ns >= right.end_ns else right
+    return replace(
+        left,
+        hand="both",
+        start_ns=min(left.start_ns, right.start_ns),
+        end_ns=max(left.end_ns, right.end_ns),
+        place_object=left.place_object if left.place_object is not None else right.place_object,
+        acts_on=sorted(set(left.acts_on) | set(right.acts_on)),
+        place_pose=last.place_pose,
+        motion=left.motion or right.motion,
+    )
 
 
 def merge_motions(actions: list[CompositeAction], intervals, hand: HandFeatures, features: Features, options: SegmentationOptions) -> list[CompositeAction]:
@@ -412,5 +456,5 @@ def _number(segments: Segments) -> None:
         action.primitives = [
             p.id
             for p in segments.primitives
-            if p.hand == action.hand and action.start_ns <= p.start_ns and p.end_ns <= action.end_ns
+            if action.hand in (p.hand, "both") and action.start_ns <= p.start_ns and p.end_ns <= action.end_ns
         ]

@@ -1,0 +1,167 @@
+"""Dual-arm cells: hands to arms, synchronisation, master-slave motion, transforms (seed 004)."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from demo2prog.cell import load_cell
+from demo2prog.diagnostics import DemoError
+from demo2prog.ir.geometry import Pose
+from demo2prog.ir.program import LinearMove, SyncMoveOff, SyncMoveOn
+from demo2prog.passes.dual_arm import mirrored
+from demo2prog.pipeline import CompileOptions, compile_demo
+from demo2prog.robots import load_robot
+
+EXAMPLE = ROOT / "examples" / "lid_box"
+DEMO, CELL = str(EXAMPLE / "demo.mcap"), str(EXAMPLE / "cell.yaml")
+
+
+def _compile(**options):
+    return compile_demo(DEMO, CELL, CompileOptions(**options))
+
+
+@pytest.fixture(scope="module")
+def result():
+    return _compile()
+
+
+def _program(result, robot: str):
+    return next(p for p in result.programs.programs if p.robot == robot)
+
+
+def test_both_hands_on_one_object_become_one_two_arm_task(result):
+    both = [a for a in result.actions.actions if a.action.hand == "both"]
+    assert [(a.owl_class, a.action.pick_object) for a in both] == [("PlaceLid", "lid1")]
+    carry = next(t for t in result.tasks.tasks if t.partner)
+    assert (carry.robot, carry.partner, carry.motion_pattern) == ("rob_l", "rob_r", "BimanualCarry")
+
+
+def test_each_hand_s_actions_go_to_its_arm(result):
+    cell = load_cell(CELL)
+    for task in result.tasks.tasks:
+        if task.hand in ("left", "right"):
+            assert task.robot == cell.dual_arm.arm_for(task.hand), task
+
+
+def _synchronised(program, block: str) -> list[LinearMove]:
+    inside, out = False, []
+    for i in program.all_instructions():
+        if isinstance(i, SyncMoveOn) and i.name == block:
+            inside = True
+        elif isinstance(i, SyncMoveOff) and i.name == block:
+            inside = False
+        elif inside and getattr(i, "sync_id", None) is not None:
+            out.append(i)
+    return out
+
+
+def test_synchronised_moves_pair_up(result):
+    master, slave = _program(result, "rob_l"), _program(result, "rob_r")
+    block = next(i.name for i in master.instructions if isinstance(i, SyncMoveOn))
+    ids = [m.sync_id for m in _synchronised(master, block)]
+    assert ids == [m.sync_id for m in _synchronised(slave, block)]
+    assert ids == sorted(set(ids)) and len(ids) >= 4
+
+
+def _tcp_world(program, model, target_name: str, tool: str) -> Pose:
+    target = program.target(target_name)
+    flange = model.flange_pose(np.array(target.joints))
+    return program.base.compose(flange).compose(program.tool(tool).tcp)
+
+
+def test_slave_holds_its_offset_to_the_master_flange(result):
+    """At every synchronised motion of the carry, the slave's TCP (from its solved joints)
+    is where the master's flange (from its joints) carries the slave's target."""
+    master, slave = _program(result, "rob_l"), _program(result, "rob_r")
+    model = load_robot(str(load_cell(CELL).robot("rob_l").urdf))
+    carried = next(w for w in slave.wobjs if w.moved_by)
+    assert carried.moved_by == "rob_l"
+    block = next(i.name for i in master.instructions if isinstance(i, SyncMoveOn))
+    pairs = list(zip(_synchronised(master, block), _synchronised(slave, block)))
+    followed = [(m, s) for m, s in pairs if slave.target(s.target).wobj == carried.name]
+    assert len(followed) == 3  # lift, above the box, onto the box
+    for m, s in followed:
+        master_flange = master.base.compose(model.flange_pose(np.array(master.target(m.target).joints)))
+        expected = master_flange.compose(carried.pose).compose(slave.target(s.target).pose)
+        actual = _tcp_world(slave, model, s.target, s.tool)
+        assert np.linalg.norm(np.subtract(actual.position, expected.position)) < 1e-4
+        assert abs(abs(float(np.dot(actual.orientation, expected.orientation))) - 1) < 1e-6
+
+
+def test_rapid_multimove(result):
+    left, right = result.artifacts["rapid/lid_box_rob_l.mod"], result.artifacts["rapid/lid_box_rob_r.mod"]
+    for text in (left, right):
+        assert 'PERS tasknames tasks{2} := [["T_ROB_L"], ["T_ROB_R"]];' in text
+        assert re.search(r"SyncMoveOn t05_carry_on, tasks;", text) and "SyncMoveOff t05_carry_off;" in text
+    ids = [re.findall(r"\\ID:=(\d+)", t) for t in (left, right)]
+    assert ids[0] == ids[1] and ids[0]
+    assert re.search(r'wobjdata wobj_lid1_on_rob_l := \[FALSE, FALSE, "ROB_L",', right)
+    assert "crcl/" not in " ".join(result.artifacts)  # CRCL cannot synchronise two arms
+
+
+def test_crcl_asked_for_a_dual_arm_cell_is_a_diagnostic():
+    with pytest.raises(DemoError, match="CRCL has no synchronised multi-arm motion"):
+        _compile(targets=("crcl",))
+
+
+def test_cycle_time_against_bound_and_demonstration(result):
+    duration = (result.recording.end_ns - result.recording.start_ns) / 1e9
+    assert result.programs.cycle_time <= duration
+    assert result.programs.cycle_time <= 1.1 * result.programs.optimal_cycle_time
+
+
+def test_master_slave_exchange_makes_the_right_arm_lead():
+    exchanged = _compile()
+    swapped = _compile(passes=["master-slave-exchange", "merge-moves", "simplify-paths", "check-cell-limits", "solve-kinematics", "time-motions"])
+    carry = next(t for t in swapped.tasks.tasks if t.partner)
+    assert (carry.robot, carry.partner) == ("rob_r", "rob_l")
+    carried = next(w for p in swapped.programs.programs for w in p.wobjs if w.moved_by)
+    assert carried.moved_by == "rob_r"
+    model = load_robot(str(load_cell(CELL).robot("rob_l").urdf))
+    # Either way, each arm puts its side of the lid at the same place on the box.
+    for robot in ("rob_l", "rob_r"):
+        before, after = _program(exchanged, robot), _program(swapped, robot)
+        tool = before.tools[0].name
+        a, b = _tcp_world(before, model, "t05_place", tool), _tcp_world(after, model, "t05_place", tool)
+        assert np.linalg.norm(np.subtract(a.position, b.position)) < 1e-3
+
+
+def test_arm_exchange_checks_the_other_arm_reaches():
+    with pytest.raises(DemoError, match="arm-exchange: robot 'rob_l' does not reach the pick of task t01"):
+        _compile(passes=["arm-exchange"])
+
+
+def test_mirror_moves_a_task_to_the_other_arm_at_mirrored_poses(result):
+    mirrored_result = _compile(passes=["mirror-tasks", "merge-moves", "solve-kinematics"], pass_options={"mirror-tasks": {"tasks": "t02"}})
+    original = next(t for t in result.tasks.tasks if t.id == "t02")
+    task = next(t for t in mirrored_result.tasks.tasks if t.id == "t02")
+    assert (original.robot, task.robot, task.hand) == ("rob_l", "rob_r", "right")
+    # the plane between the two bases is y = 0 here
+    assert np.allclose(task.place_pose.position, np.multiply(original.place_pose.position, (1, -1, 1)), atol=1e-9)
+
+
+def test_mirrored_pose_is_a_proper_reflection():
+    q = np.array([0.1, 0.2, 0.3, 0.9])
+    pose = Pose((0.3, 0.2, 0.1), tuple(q / np.linalg.norm(q)))
+    normal, point = np.array([0.0, 1.0, 0.0]), np.zeros(3)
+    twice = mirrored(mirrored(pose, normal, point), normal, point)
+    assert np.allclose(twice.position, pose.position)
+    assert abs(abs(float(np.dot(twice.orientation, pose.orientation))) - 1) < 1e-9
+    assert np.allclose(mirrored(pose, normal, point).position, (0.3, -0.2, 0.1))
+
+
+def test_elbow_constraint_is_kept_or_reported():
+    with pytest.raises(DemoError, match="elbow down"):
+        _compile(pass_options={"solve-kinematics": {"elbow": "down"}})
+    upright = _compile(pass_options={"solve-kinematics": {"elbow": "up"}})
+    from demo2prog.robots import ik
+
+    model = load_robot(str(load_cell(CELL).robot("rob_l").urdf))
+    for program in upright.programs.programs:
+        for target in program.targets:
+            if not any(w.name == target.wobj and w.moved_by for w in program.wobjs):
+                assert ik.configuration(model, np.array(target.joints)).elbow == "up", target.name
