@@ -298,8 +298,24 @@ def _summary(result, output: str) -> dict:
             for a in result.actions.actions
         ],
         "tasks": [{"id": t.id, "type": t.task_type, "robot": t.robot, "device": t.device} for t in result.tasks.tasks],
+        "cycle_time": _cycle_summary(result.programs),
         "warnings": result.warnings,
         "notes": result.notes,
+    }
+
+
+def _cycle_summary(programs) -> dict | None:
+    """The time-motions estimate (docs/timing.md): the cell's cycle time, its time-optimal
+    bound and per program where the time goes; None when the timing pass did not run."""
+    if programs.cycle_time is None:
+        return None
+    return {
+        "cell_s": programs.cycle_time,
+        "bound_s": programs.optimal_cycle_time,
+        "programs": {
+            p.name: {"cycle_s": p.cycle_time, "motion_s": p.timing.motion, "bound_motion_s": p.timing.optimal_motion, "dwell_s": p.timing.dwell, "waiting_s": p.timing.waiting}
+            for p in programs.programs
+        },
     }
 
 

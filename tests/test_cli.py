@@ -160,3 +160,8 @@ def test_json_summary(tmp_path):
     summary = json.loads(done.stdout)
     assert [a["class"] for a in summary["actions"]].count("InsertTerminalBlock") == 8
     assert summary["artifacts"] == ["pddl/domain.pddl", "pddl/problem.pddl"]
+    cycle = summary["cycle_time"]  # the time-motions estimate, as in the RAPID and URScript headers
+    assert cycle["cell_s"] >= cycle["bound_s"] > 0
+    assert cycle["cell_s"] == max(p["cycle_s"] for p in cycle["programs"].values())
+    for p in cycle["programs"].values():
+        assert abs(p["cycle_s"] - (p["motion_s"] + p["dwell_s"] + p["waiting_s"])) < 0.01
