@@ -93,6 +93,15 @@ def test_cell_accelerations_override_the_model():
         joint_dynamics("ur5e", 6, (1.0, 2.0, 3.0), None)
 
 
+def test_cell_accelerations_for_another_arm_are_a_diagnostic(tmp_path):
+    cell = tmp_path / "cell.yaml"
+    text = CELL.read_text().replace("      max_tcp_speed: 1.0            # m/s", "      max_tcp_speed: 1.0            # m/s\n      joint_acceleration_deg: [100, 100]")
+    cell.write_text(text)
+    with pytest.raises(DemoError) as error:
+        compile_demo(str(DEMO), str(cell), CompileOptions(targets=("pddl",)))
+    assert re.fullmatch(r"\S*cell\.yaml:\d+: robot 'ur5e': joint_acceleration_deg and joint_jerk_deg take one value or one per joint \(2 values for a robot with 6 joints\)", str(error.value))
+
+
 def test_slower_arm_means_a_longer_cycle(tmp_path):
     cell = tmp_path / "cell.yaml"
     text = CELL.read_text().replace("      max_tcp_speed: 1.0            # m/s", "      max_tcp_speed: 1.0            # m/s\n      joint_acceleration_deg: 60")

@@ -120,7 +120,14 @@ class _ProgramTimer:
         self.program, self.robot, self.context = program, robot, context
         self.grid_points = grid_points
         self.model = load_robot(str(robot.urdf))
-        acceleration, jerk = joint_dynamics(robot.model, self.model.dof, robot.limits.joint_acceleration, robot.limits.joint_jerk)
+        try:
+            acceleration, jerk = joint_dynamics(robot.model, self.model.dof, robot.limits.joint_acceleration, robot.limits.joint_jerk)
+        except ValueError as error:  # a cell's per-joint values for another arm
+            raise DemoError(
+                context.cell.path,
+                f"robot '{robot.id}': joint_acceleration_deg and joint_jerk_deg take one value or one per joint ({error})",
+                Location(line=robot.limits.line),
+            ) from None
         self.limits = timing.JointLimits(self.model.velocity, acceleration, jerk)
 
     def time(self) -> tuple[list[float], list[float]]:
