@@ -165,3 +165,27 @@ def test_elbow_constraint_is_kept_or_reported():
         for target in program.targets:
             if not any(w.name == target.wobj and w.moved_by for w in program.wobjs):
                 assert ik.configuration(model, np.array(target.joints)).elbow == "up", target.name
+
+
+def test_a_task_using_what_the_other_arm_moved_waits_for_it(result):
+    """The left arm's second toy goes onto the block the right arm put into the box: both
+    programs meet at one synchronisation point before that task, in the same order."""
+    import copy
+
+    from demo2prog.ir.program import SyncPoint
+    from demo2prog.lowering.motions import expand
+    from demo2prog.passes import PassContext, Pipeline
+
+    tasks = copy.deepcopy(result.tasks)
+    stacked = next(t for t in tasks.tasks if t.id == "t04")
+    for parameter in stacked.parameters:
+        if parameter.name == "destination":
+            parameter.value = "block_right"
+    cell = load_cell(CELL)
+    objects = {o.id: o for o in result.recording.objects}
+    specs = {o.id: cell.spec_for(o.id, [o.owl_class]) for o in result.recording.objects}  # the cell's classes are the objects' own
+    programs = expand(tasks, cell, objects, specs, DEMO)
+    programs = Pipeline.build(["solve-kinematics", "time-motions"]).run_programs(programs, PassContext(cell=cell, demo=DEMO, objects=objects, specs=specs))
+    meetings = {p.robot: [(i.name, i.source.task) for i in p.instructions if isinstance(i, SyncPoint)] for p in programs.programs}
+    assert meetings["rob_l"] == meetings["rob_r"] == [("sync1", "t04")]
+    assert programs.cycle_time > result.programs.cycle_time - 1e-9  # waiting can only cost time
