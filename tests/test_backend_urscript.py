@@ -280,7 +280,8 @@ def test_every_instruction_line_has_its_source(script, ur_program):
 def test_tool_is_set_before_the_first_cartesian_move_only(script):
     steps = [code(line) for line in body(script)]
     tcp = [k for k, line in enumerate(steps) if line.startswith("set_tcp(")]
-    assert [steps[k] for k in tcp] == ["set_tcp(p[0, 0, 0.174, 0, 0, 0])"]
+    assert [steps[k] for k in tcp] == ["set_tcp(tool_gripper)"]
+    assert "  tool_gripper = p[0, 0, 0.174, 0, 0, 0]  # gripper" in script
     first_cartesian = next(k for k, line in enumerate(steps) if "pose_trans(" in line)
     assert tcp[0] < first_cartesian
 
@@ -358,8 +359,9 @@ def test_tool_change_sets_the_tcp_and_stops_first():
     program.tools.append(ToolFrame("tool_probe", "probe", probe_tcp, 0.2, (0.0, 0.0, 0.05)))
     text = next(iter(BACKEND.emit(context_for(program)).values()))
     steps = [code(line) for line in body(text)]
-    assert [s for s in steps if s.startswith("set_tcp(")] == ["set_tcp(p[0, 0, 0.174, 0, 0, 0])", "set_tcp(p[0, 0.05, 0.1, 3.141593, 0, 0])"]
-    assert steps.index("set_tcp(p[0, 0.05, 0.1, 3.141593, 0, 0])") == 3
+    assert [s for s in steps if s.startswith("set_tcp(")] == ["set_tcp(tool_gripper)", "set_tcp(tool_probe)"]
+    assert "  tool_probe = p[0, 0.05, 0.1, 3.141593, 0, 0]  # probe" in text
+    assert steps.index("set_tcp(tool_probe)") == 3
     assert [r for _, _, r in motions(text, program)] == [0.0, 0.0, 0.02, 0.0]  # no blend across the tool change
 
 

@@ -136,6 +136,8 @@ class RapidBackend:
             header=quote_comment(context.header),
             module=module,
             robot=quote_comment(program.robot),
+            base=f"[{_position_mm(program.base)}, {_orient(program.base)}]",
+            signals=[{"name": quote_comment(s.name), "kind": s.kind, "index": s.index, "controller_name": quote_comment(s.controller_name)} for s in program.signals],
             tools=tools,
             wobjs=wobjs,
             targets=targets,

@@ -149,7 +149,7 @@ class URScriptBackend:
     def script(self, context: EmitContext, program: Program, name: str) -> str:
         names = Mangler(MAX_IDENTIFIER, RESERVED | {name})
         tools = [
-            {"name": names(t.name), "tcp": pose_literal(t.tcp), "comment": quote_comment(t.device)}
+            {"name": names(t.name), "tcp": pose_literal(t.tcp), "comment": quote_comment(t.device), "mass": number(t.mass, 3), "cog": _vector(t.cog)}
             for t in program.tools
         ]
         wobjs = [
@@ -166,6 +166,8 @@ class URScriptBackend:
             "urscript/program.script.j2",
             header=quote_comment(context.header),
             robot=quote_comment(program.robot),
+            base=pose_literal(program.base),
+            signals=[{"name": quote_comment(s.name), "kind": s.kind, "index": s.index} for s in program.signals],
             name=name,
             joint_accel=number(JOINT_ACCEL, 3),
             linear_accel=number(LINEAR_ACCEL, 3),
@@ -231,7 +233,7 @@ class _Writer:
         if tool == self.tool:
             return []
         self.tool = tool
-        return [f"set_tcp({pose_literal(self.program.tool(tool).tcp)})"]
+        return [f"set_tcp({self.names(tool)})"]
 
     def _move(self, i: JointMove | LinearMove, radius: float) -> str:
         where = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"

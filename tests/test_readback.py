@@ -1,0 +1,87 @@
+"""Readback: emitted RAPID and URScript parse into program IR; errors name file:line:col."""
+
+from __future__ import annotations
+
+import pytest
+
+from demo2prog.diagnostics import DemoError
+from demo2prog.ir.program import GripperClose, JointMove, LinearMove, SyncMoveOn, SyncPoint
+from demo2prog.readback import read_artifacts, read_rapid, read_rapid_modules, read_urscript, source_ref
+
+
+def test_read_artifacts_of_a_compile(compiled, tmp_path):
+    from demo2prog.pipeline import write_tree
+
+    write_tree(compiled.artifacts, tmp_path / "out")
+    programs = read_artifacts(tmp_path / "out")
+    assert programs.cell == "control-cabinet" and programs.source == "demo.mcap"
+    assert [p.controller for p in programs.programs] == ["abb", "ur"]
+    irb, ur = programs.programs
+    assert irb.robot == "irb120" and ur.robot == "ur5e"
+    assert irb.base.position == pytest.approx((1.0, 0.0, 0.0))
+    assert any(isinstance(i, GripperClose) and i.device == "gripper" for i in ur.instructions)
+    move = next(i for i in ur.instructions if isinstance(i, LinearMove))
+    assert move.source.segment.startswith("a") and move.source.end_s > move.source.start_s
+    assert ur.target(move.target).joints is not None
+
+
+def test_source_ref_from_comment():
+    ref = source_ref("a03 21.6-23.93s t03")
+    assert (ref.segment, ref.task, ref.start_s, ref.end_s) == ("a03", "t03", 21.6, 23.93)
+    assert source_ref("not a map").segment == ""
+
+
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("MODULE m\n  PROC main()\n    MoveL p1, v100, z10, tool0\n  ENDPROC\nENDMODULE\n", "x.mod:4:3"),
+        ("MODULE m\n  PROC main()\n    MoveL p1, v100, z10, tool0;\n  ENDPROC\nENDMODULE\n", "x.mod:3:5"),
+    ],
+)
+def test_rapid_errors_name_the_location(text, where):
+    with pytest.raises(DemoError) as e:
+        read_rapid(text, "x.mod")
+    assert str(e.value).startswith(where + ":"), str(e.value)
+
+
+def test_urscript_errors_name_the_location():
+    with pytest.raises(DemoError) as e:
+        read_urscript("def m():\n  movel(p[0, 0, 0, 0, 0, 0], a=1\nend\n", "x.script")
+    assert str(e.value).startswith("x.script:2:"), str(e.value)
+    with pytest.raises(DemoError) as e:
+        read_urscript("def m():\n  movel(nowhere, a=1, v=1)  # a01 1-2s t01\nend\nm()\n", "x.script")
+    assert str(e.value).startswith("x.script:2:3:"), str(e.value)
+
+
+MULTIMOVE = """MODULE T_ROB_L
+  PERS tasks all_tasks{2} := [["T_ROB_L"], ["T_ROB_R"]];
+  VAR syncident sync1;
+  VAR syncident sync2;
+  VAR syncident sync3;
+  TASK PERS tooldata grip_l := [TRUE, [[0, 0, 150], [1, 0, 0, 0]], [1, [0, 0, 50], [1, 0, 0, 0], 0, 0, 0]];
+  TASK PERS wobjdata wobj_box := [FALSE, FALSE, "ROB_R", [[0, 0, 0], [1, 0, 0, 0]], [[0, 0, 100], [1, 0, 0, 0]]];  ! box
+  CONST robtarget p10 := [[0, 0, 50], [0, 1, 0, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box
+  PROC main()
+    WaitSyncTask sync1, all_tasks;  ! a01 1-2s t01
+    SyncMoveOn sync2, all_tasks;  ! a01 1-2s t01
+    MoveL p10 \\ID:=10, v100, z10, grip_l \\WObj:=wobj_box;  ! a01 1-2s t01
+    SyncMoveOff sync3;  ! a01 1-2s t01
+  ENDPROC
+ENDMODULE
+MODULE T_ROB_R
+  PROC main()
+    WaitSyncTask \\InPos, sync1, all_tasks;
+  ENDPROC
+ENDMODULE
+"""
+
+
+def test_multimove_modules_parse():
+    left, right = read_rapid_modules(MULTIMOVE, "multi.mod")
+    assert left.wobj("wobj_box").moved_by == "ROB_R"
+    assert left.wobj("wobj_box").pose.position == pytest.approx((0, 0, 0.1))
+    sync, on, move, _off = left.instructions
+    assert isinstance(sync, SyncPoint) and sync.arms == ("T_ROB_L", "T_ROB_R")
+    assert isinstance(on, SyncMoveOn) and move.sync_id == 10 and move.tcp_speed == pytest.approx(0.1)
+    assert isinstance(right.instructions[0], SyncPoint)
+    assert not any(isinstance(i, JointMove) for i in left.instructions)
