@@ -185,6 +185,7 @@ def _compile_options(params: dict, **extra):
         segmentation=SegmentationOptions(velocity_threshold=params["velocity_threshold"]),
         passes=_pass_names(params["passes"], params["enable_pass"], params["disable_pass"]),
         pass_options=_pass_options(params["pass_option"]),
+        unsupported=params["unsupported"],
         **extra,
     )
 
@@ -234,6 +235,13 @@ def compile_options(function):
         click.option("--enable-pass", multiple=True, metavar="PASS", help="Add an opt-in pass (e.g. reorder-tasks) to the default pipeline."),
         click.option("--disable-pass", multiple=True, metavar="PASS", help="Leave a pass out."),
         click.option("--pass-option", multiple=True, metavar="PASS.OPTION=VALUE", help="Set an option of a pass, e.g. simplify-paths.tolerance=0.004."),
+        click.option(
+            "--unsupported",
+            type=click.Choice(["error", "warn"]),
+            default="error",
+            show_default=True,
+            help="An instruction a target cannot write (docs/backends.md, capabilities): fail, or warn and leave a comment in its place.",
+        ),
     ]
     for option in reversed(options):
         function = option(function)

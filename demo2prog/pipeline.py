@@ -41,6 +41,7 @@ class CompileOptions:
     targets: tuple[str, ...] | None = None  # None: every target the cell's robots can take
     emit_ir: bool = False
     crcl_xml: bool = False
+    unsupported: str = "error"  # an instruction a backend cannot write: "error" or "warn" (backends/base.py)
     reasoner: str = "hermit"
     topics: TopicMap = field(default_factory=TopicMap)
     ontologies: tuple[str, ...] = ()
@@ -136,11 +137,11 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
     tasks = timer.run("task passes", lambda: passes.run_tasks(tasks, context))
     programs = timer.run("lowering", lambda: expand(tasks, cell, objects, specs, demo))
     programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
-    emit = backends.EmitContext(demo=demo, cell=cell, programs=programs, tasks=tasks, options={"crcl_xml": str(options.crcl_xml)})
+    emit = backends.EmitContext(demo=demo, cell=cell, programs=programs, tasks=tasks, options={"crcl_xml": str(options.crcl_xml), "unsupported": options.unsupported})
     artifacts: dict[str, str] = {}
     for target in targets:
         artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(emit)))
-    warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings + context.warnings
+    warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings + context.warnings + emit.warnings
     result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
     if options.emit_kb:
         from demo2prog.kb_export import turtle

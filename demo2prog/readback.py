@@ -51,6 +51,7 @@ from demo2prog.ir.program import (
     AwaitTurn,
     CallRoutine,
     CircularMove,
+    FingerPosition,
     ForceControlledMove,
     GripperClose,
     GripperOpen,
@@ -263,7 +264,7 @@ class _RapidModule:
         options = {key.lower(): v for a in s["args"] for key, v in a["options"].items()}
         if name in ("confj", "confl"):
             return [], 1
-        if name in ("movej", "movel", "movec", "moveabsj", "searchl", "fcpress1ls"):
+        if name in ("movej", "movel", "movec", "moveabsj", "searchl"):
             return [self._move(name, s, values, options, source)], 1
         if name == "setdo":
             return self._set_do(statements, k)
@@ -324,9 +325,7 @@ class _RapidModule:
             return LinearMove(target, tool, v, z, source, sync_id=sync_id)
         if name == "movec":
             return CircularMove(via, target, tool, v, z, source, sync_id=sync_id)
-        if name == "searchl":
-            return GuardedSearch(target, tool, v, source, signal=self._signal(signal, s).name)
-        return ForceControlledMove(target, tool, v, float(options.get("fz", 0.0)), source)
+        return GuardedSearch(target, tool, v, source, signal=self._signal(signal, s).name)
 
     def _signal(self, controller_name: str | None, s: dict) -> Signal:
         signal = self.signals.get((controller_name or "").lower())
@@ -341,8 +340,7 @@ class _RapidModule:
         gripper = _gripper_idiom(statements, k, self.signals)
         if gripper is not None:
             return gripper
-        if signal.name == "turn_out":
-            self.turns["out"] += 1
+        if _is_hand_over(signal, value, self.turns):
             return [HandOver("", self.turns["out"], source)], 1
         return [SetOutput(signal.name, value, source)], 1
 
@@ -360,6 +358,15 @@ class _RapidModule:
         if self.active_tool and self.active_tool.lower() in by_name:
             return by_name[self.active_tool.lower()]
         return self.tools[0] if self.tools else None
+
+
+def _is_hand_over(signal: Signal, value: bool, turns: dict[str, int]) -> bool:
+    """turn_out set to what the next hand-over sets it to (the n-th sets n odd) is that
+    hand-over (counted in `turns`); otherwise (clearing it at the start) an output."""
+    if signal.name != "turn_out" or value != ((turns["out"] + 1) % 2 == 1):
+        return False
+    turns["out"] += 1
+    return True
 
 
 def _translate(statement, statements: list[dict]) -> list[Instruction]:
@@ -540,7 +547,7 @@ class _URScript:
         if name == "set_tcp":
             self.active_tool = _first_name(s)
             return [], 1
-        if name in ("movej", "movel", "movec", "movep"):
+        if name in ("movej", "movel", "movec", "movep"):  # movep: a LinearMove in a blended run
             return [self._move(s, call, source)], 1
         if name == "set_standard_digital_out":
             return self._digital_out(statements, k)
@@ -548,13 +555,15 @@ class _URScript:
             return [WaitTime(float(call["args"][0]), source)], 1
         if name == "set_payload":
             return [self._payload(call, source)], 1
-        if name in ("rq_open_and_wait", "rq_close_and_wait"):
-            return self._robotiq(statements, k)
+        if name in ("rq_open_and_wait", "rq_close_and_wait", "rq_move_and_wait"):
+            return [self._robotiq(call, source)], 1
+        if name == "rq_activate_and_wait":
+            return [], 1
         if name in self.routine_names and not call["args"]:
             return [CallRoutine(name, source)], 1
-        if name == "force_mode_move":
+        if name == "d2p_press_to":
             return [self._force_move(s, call, source)], 1
-        if name == "search_until_contact":
+        if name == "d2p_search_until_contact":
             return [self._search(s, call, source)], 1
         raise _Located(f"'{name}' is not an instruction demo2prog writes", s["line"], s["col"])
 
@@ -614,21 +623,21 @@ class _URScript:
         gripper = _gripper_idiom(converted, 0, {s.name.lower(): s for s in self.outputs.values()})
         if gripper is not None:
             return gripper
-        if signal.name == "turn_out":
-            self.turns["out"] += 1
+        if _is_hand_over(signal, bool(value), self.turns):
             return [HandOver("", self.turns["out"], source)], 1
         return [SetOutput(signal.name, bool(value), source)], 1
 
-    def _robotiq(self, statements: list[dict], k: int) -> tuple[list[Instruction], int]:
-        s = statements[k]
-        device = _string_arg(s["call"], 1, "gripper")
-        source = source_ref(s["comment"])
-        wait, used = 0.0, 1
-        if k + 1 < len(statements) and statements[k + 1]["kind"] == "call" and statements[k + 1]["call"]["call"] == "sleep" and statements[k + 1]["comment"] == s["comment"]:
-            wait, used = float(statements[k + 1]["call"]["args"][0]), 2
-        if s["call"]["call"] == "rq_open_and_wait":
-            return [GripperOpen(device, 0.0, wait, source)], used
-        return [GripperClose(device, 0.0, 0.0, wait, source)], used
+    def _robotiq(self, call: dict, source: SourceRef) -> Instruction:
+        """rq_open_and_wait(width), rq_close_and_wait(width, force), rq_move_and_wait(width, force):
+        the gripper is the active tool's device."""
+        tool = next((t for t in self.tools if t.name == self.active_tool), self.tools[0] if self.tools else None)
+        device = tool.device if tool else ""
+        args = [float(a) for a in call["args"]]
+        if call["call"] == "rq_open_and_wait":
+            return GripperOpen(device, args[0], 0.0, source)
+        if call["call"] == "rq_close_and_wait":
+            return GripperClose(device, args[0], args[1], 0.0, source)
+        return FingerPosition(device, args[0], args[1], 0.0, source)
 
     def _await(self, s: dict) -> AwaitTurn:
         condition = s["condition"]

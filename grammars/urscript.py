@@ -19,6 +19,7 @@ the source map there); whole-line comments are statements of their own.
     {"kind": "while", "condition": expr, "body": [statement]}
     {"kind": "if", "branches": [[expr, [statement]]], "else": [statement] | None}
     {"kind": "return", "value": expr | None}
+    {"kind": "halt"}
     {"kind": "comment", "text": str}
     expr: float | bool | str (a string literal) | {"name": str} | {"pose": [expr]} | [expr]
           | call | {"op": str, "args": [expr]}
@@ -35,7 +36,7 @@ pp.ParserElement.enable_packrat()
 _DEFAULT_WHITESPACE = pp.ParserElement.DEFAULT_WHITE_CHARS
 pp.ParserElement.set_default_whitespace_chars(" \t")  # line ends are significant: restored below
 
-KEYWORDS = frozenset("def end if elif else while return global local and or not True False".split())
+KEYWORDS = frozenset("def end if elif else while return global local and or not True False halt".split())
 
 NAME = pp.Regex(r"[A-Za-z_][A-Za-z0-9_]*").add_condition(lambda t: t[0] not in KEYWORDS).set_name("name")
 NUMBER = pp.Regex(r"-?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?").set_parse_action(lambda t: float(t[0])).set_name("number")
@@ -122,9 +123,10 @@ ASSIGN = _located(
     "assign",
 )
 CALL_STATEMENT = _located(CALL("call") - EOL, "call")
+HALT = _located(_kw("halt") + EOL, "halt")
 COMMENT_LINE = _located(COMMENT("text") + pp.Suppress(pp.LineEnd()), "comment")
 BLANK = pp.Suppress(pp.LineEnd())
-STATEMENT <<= BLANK | COMMENT_LINE | DEF | WHILE | IF | RETURN | ASSIGN | CALL_STATEMENT
+STATEMENT <<= BLANK | COMMENT_LINE | DEF | WHILE | IF | RETURN | HALT | ASSIGN | CALL_STATEMENT
 FILE = pp.ZeroOrMore(STATEMENT) + pp.Optional(pp.Group(CALL)("last")) + pp.StringEnd()
 
 pp.ParserElement.set_default_whitespace_chars(_DEFAULT_WHITESPACE)
@@ -164,6 +166,8 @@ def _statement(tokens: pp.ParseResults) -> dict:
             "branches": [[_plain(b["condition"][0]), _statements(b["body"])] for b in tokens["branches"]],
             "else": _statements(tokens["else"]) if "else" in tokens else None,
         }
+    elif kind == "halt":
+        pass
     elif kind == "return":
         out |= {"value": _plain(tokens["value"][0]) if "value" in tokens else None}
     else:

@@ -17,7 +17,6 @@ from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from demo2prog.ir.program import (
     AwaitTurn,
-    GripperClose,
     HandOver,
     AbsJointMove,
     JointMove,
@@ -27,6 +26,7 @@ from demo2prog.ir.program import (
     SetOutput,
     Signal,
     SourceRef,
+    SuctionOn,
     Target,
     ToolFrame,
     WaitTime,
@@ -40,7 +40,7 @@ SOURCE_COMMENT = re.compile(r"  # \S+ \d+(\.\d+)?-\d+(\.\d+)?s \S+$")
 DECLARATION = re.compile(r"^\s*([A-Za-z]\w*) = p\[([^\]]*)\]")
 JOINTS_DECLARATION = re.compile(r"^\s*([A-Za-z]\w*) = \[([^\]]*)\]$")
 # group 3, 4: work object and target of a pose move; group 5: a joint-target variable; group 6: r
-MOVE = re.compile(r"^\s*(movej|movel)\((pose_trans\((\w+), (\w+)\)|\[[^\]]*\]|(\w+_q)), a=[\d.]+, v=[\d.]+(?:, r=([\d.]+))?\)")
+MOVE = re.compile(r"^\s*(movej|movel|movep)\((pose_trans\((\w+), (\w+)\)|\[[^\]]*\]|(\w+_q)), a=[\d.]+, v=[\d.]+(?:, r=([\d.]+))?\)")
 POSITION_TOLERANCE = 2e-6  # poses are printed with 6 decimals: wobj and target rounding add up
 
 
@@ -102,6 +102,8 @@ def body(text: str) -> list[str]:
     """Instruction lines: the program body without declarations, comments and blank lines."""
     lines = text.splitlines()
     start = next(k for k, line in enumerate(lines) if line.startswith("def "))
+    if "  # Helper functions the program calls" in lines:  # up to the blank line after them
+        start = lines.index("", lines.index("  # Helper functions the program calls"))
     end = len(lines) - 1 - lines[::-1].index("end")
     return [line for line in lines[start + 1 : end] if code(line) and not DECLARATION.match(line) and not JOINTS_DECLARATION.match(code(line))]
 
@@ -288,11 +290,12 @@ def test_tool_is_set_before_the_first_cartesian_move_only(script):
 
 def test_gripper_payload_and_interlock(script, ur_program, synth_compiled):
     steps = [code(line) for line in body(script)]
-    close = steps.index("set_standard_digital_out(0, True)")
-    assert steps[close - 1] == "set_standard_digital_out(1, False)"
-    assert steps[close + 1] == f"sleep({number(load_cell(str(CELL)).end_effector('gripper').actuation_time, 3)})"
+    # The Robotiq 2F-85 closes through the Robotiq functions, on the block's width with the cell's force
+    gripper = load_cell(str(CELL)).end_effector("gripper")
+    close = steps.index(f"rq_close_and_wait(0.0062, {number(gripper.force, 3)})")
+    assert "def rq_close_and_wait(width, force):" in script and "rq_max_width = 0.085" in script
     # set_payload is the total on the flange: the gripper (0.925 kg, cog z 0.087) plus the block (0.012 kg at the TCP)
-    assert steps[close + 2] == f"set_payload(0.937, [0, 0, {round((0.925 * 0.087 + 0.012 * 0.174) / 0.937, 6):g}])"
+    assert steps[close + 1] == f"set_payload(0.937, [0, 0, {round((0.925 * 0.087 + 0.012 * 0.174) / 0.937, 6):g}])"
     assert "set_payload(0.925, [0, 0, 0.087])" in steps
     awaits = [i for i in ur_program.instructions if isinstance(i, AwaitTurn)]
     loops = [k for k, line in enumerate(steps) if line.startswith("while get_standard_digital_in(4) != ")]
@@ -367,9 +370,8 @@ def test_tool_change_sets_the_tcp_and_stops_first():
 
 def test_a_missing_or_wrong_signal_is_an_error():
     targets = [Target("t0", "wobj_a", Pose((0.0, 0.0, 0.1)))]
-    program = small_program("signals", targets, [GripperClose("gripper", 0.01, 40.0, 0.3, source())])
-    program.signals = [s for s in program.signals if s.name != "gripper_open"]
-    with pytest.raises(DemoError, match="needs a signal 'gripper_open'"):
+    program = small_program("signals", targets, [SuctionOn("cup", 0.2, source())])
+    with pytest.raises(DemoError, match="needs a signal 'cup_vacuum'"):
         BACKEND.emit(context_for(program))
     program = small_program("signals", targets, [SetOutput("turn_in", True, source())])
     with pytest.raises(DemoError, match="standard digital output"):

@@ -41,13 +41,15 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from demo2prog.backends.base import EmitContext, number
+from demo2prog.backends.base import Capabilities, EmitContext, number
 from demo2prog.backends.mangle import Mangler, quote_comment
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
     AwaitTurn,
+    FingerPosition,
     GripperClose,
     GripperOpen,
+    GuardedSearch,
     HandOver,
     Instruction,
     AbsJointMove,
@@ -57,6 +59,8 @@ from demo2prog.ir.program import (
     Program,
     SetOutput,
     SetPayload,
+    SuctionOff,
+    SuctionOn,
     WaitTime,
 )
 
@@ -98,6 +102,10 @@ class CRCLBackend:
     name = "crcl"
     controllers = ()
 
+    @property
+    def capabilities(self) -> Capabilities:
+        return CAPABILITIES
+
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}
         file_names = Mangler(MAX_FILE_NAME, frozenset(), case_sensitive=False)
@@ -115,7 +123,13 @@ def program_json(context: EmitContext, program: Program) -> dict:
     """The CRCLProgram of one robot program, as JSON data (see the module docstring)."""
     translate = _Translator(context, program)
     middle = [{"xsi:type": "SetLengthUnitsType", "UnitName": "meter"}, {"xsi:type": "SetAngleUnitsType", "UnitName": "radian"}]
-    for instruction in program.instructions:
+    if any(isinstance(i, GuardedSearch) and i.force for i in program.all_instructions()):
+        middle.append({"xsi:type": "SetForceUnitsType", "UnitName": "newton"})
+    for instruction in program.all_instructions():  # CRCL has no routines: calls are inlined
+        why = CAPABILITIES.why_not(instruction)
+        if why is not None:
+            middle.append({"xsi:type": "MessageType", "Name": _source_map(instruction), "Message": _text(context.unsupported("CRCL", instruction, why))})
+            continue
         middle += translate(instruction)
     return {
         "CRCLProgram": {
@@ -153,10 +167,11 @@ def arc_points(start: np.ndarray, via: np.ndarray, end: np.ndarray, steps: int) 
 
 
 def _numbered(command: dict, command_id: int) -> dict:
-    """Insert CommandID where CRCLCommandType has it: after xsi:type and Name."""
+    """Insert CommandID where CRCLCommandType has it: after xsi:type and Name, before Guard."""
     head = {k: command[k] for k in ("xsi:type", "Name") if k in command}
-    rest = {k: v for k, v in command.items() if k not in head}
-    return {**head, "CommandID": command_id, **rest}
+    guard = {k: command[k] for k in ("Guard",) if k in command}
+    rest = {k: v for k, v in command.items() if k not in head and k not in guard}
+    return {**head, "CommandID": command_id, **guard, **rest}
 
 
 class _Translator:
@@ -192,6 +207,16 @@ class _Translator:
             ]
         if isinstance(i, CircularMove):
             return self._speed(i.tcp_speed) + [self._arc(i)]
+        if isinstance(i, GuardedSearch):
+            self.position = self.base_poses[i.target].p
+            return self._speed(i.tcp_speed) + [
+                {"xsi:type": "MoveToType", "Guard": self._guards(i), "MoveStraight": True, "EndPosition": pose_type(self.base_poses[i.target])}
+            ]
+        if isinstance(i, FingerPosition):
+            return [{"xsi:type": "SetEndEffectorType", "Setting": self._fraction(i.device, i.width)}]
+        if isinstance(i, (SuctionOn, SuctionOff)):
+            # a vacuum gripper: 1 = suction fully on, 0 = off
+            return [{"xsi:type": "SetEndEffectorType", "Setting": 1 if isinstance(i, SuctionOn) else 0}]
         if isinstance(i, GripperOpen):
             return [{"xsi:type": "SetEndEffectorType", "Setting": 1}]
         if isinstance(i, GripperClose):
@@ -200,7 +225,7 @@ class _Translator:
             return [{"xsi:type": "DwellType", "DwellTime": _num(i.seconds, 3)}]
         if isinstance(i, (SetPayload, SetOutput, HandOver, AwaitTurn)):
             return [{"xsi:type": "MessageType", "Message": _text(self._describe(i))}]
-        raise NotImplementedError(f"CRCL backend: no translation for {type(i).__name__}")
+        raise AssertionError(f"CRCL capability table lists {i.OP} as written but the translator has no case for it")
 
     def _actuate_joints(self, i: AbsJointMove) -> dict:
         joints = [
@@ -220,10 +245,23 @@ class _Translator:
         return [{"xsi:type": "SetTransSpeedType", "TransSpeed": {"xsi:type": "TransSpeedAbsoluteType", "Setting": _num(speed, 3)}}]
 
     def _closed_fraction(self, i: GripperClose) -> int | float:
-        gripper = next((e for e in self.context.cell.end_effectors if e.id == i.device), None)
+        return self._fraction(i.device, i.width)
+
+    def _fraction(self, device: str, width: float) -> int | float:
+        gripper = next((e for e in self.context.cell.end_effectors if e.id == device), None)
         if gripper is None or gripper.max_width <= 0:
             return 0
-        return _num(min(max(i.width / gripper.max_width, 0.0), 1.0), 4)
+        return _num(min(max(width / gripper.max_width, 0.0), 1.0), 4)
+
+    def _guards(self, i: GuardedSearch) -> list[dict]:
+        """The search ends on contact: the force along the tool z axis over its limit, or the
+        input signal going high; ending without either is an error (RequireTrigger)."""
+        guards = []
+        if i.force:
+            guards.append({"SensorID": "force_torque", "SubField": "Fz", "LimitType": "OVER_MAX", "LimitValue": _num(i.force, 3), "RequireTrigger": True})
+        if i.signal:
+            guards.append({"SensorID": _text(i.signal), "LimitType": "OVER_MAX", "LimitValue": 0.5, "RequireTrigger": True})
+        return guards
 
     def _describe(self, i: SetPayload | SetOutput | HandOver | AwaitTurn) -> str:
         if isinstance(i, SetPayload):
@@ -297,6 +335,36 @@ def _scalar(value: JSONValue) -> str:
     if isinstance(value, str):
         return escape(value)
     raise ValueError(f"no XML text for {type(value).__name__} {value!r}")
+
+
+CAPABILITIES = Capabilities(
+    written={
+        "AbsJointMove": "ActuateJoints (one ActuateJoint per joint, JointSpeed)",
+        "JointMove": "SetTransSpeed when the speed changes, MoveTo MoveStraight false",
+        "LinearMove": "SetTransSpeed, MoveTo MoveStraight true",
+        "CircularMove": "MoveThroughTo: straight steps through points of the arc",
+        "GuardedSearch": "MoveTo with Guards (force Fz over the limit, the input high; RequireTrigger)",
+        "GripperOpen": "SetEndEffector 1",
+        "GripperClose": "SetEndEffector: expected width / the gripper's maximum",
+        "FingerPosition": "SetEndEffector: width / the gripper's maximum",
+        "SuctionOn": "SetEndEffector 1",
+        "SuctionOff": "SetEndEffector 0",
+        "SetPayload": "Message (CRCL has no payloads)",
+        "SetOutput": "Message (CRCL has no digital I/O)",
+        "WaitTime": "Dwell",
+        "HandOver": "Message",
+        "AwaitTurn": "Message",
+        "CallRoutine": "the routine's commands, inlined",
+    },
+    unsupported={
+        "ForceControlledMove": "CRCL has no force-controlled motion",
+        "Locate": "CRCL has no vision command",
+        "SyncPoint": "a CRCL program drives one robot",
+        "SyncMoveOn": "a CRCL program drives one robot",
+        "SyncMoveOff": "a CRCL program drives one robot",
+        "NativeCode": "controller code has no CRCL form",
+    },
+)
 
 
 BACKEND = CRCLBackend()

@@ -19,6 +19,7 @@ PROBLEM_TEMPLATE = "pddl/problem.pddl.tpl"
 class PddlBackend:
     name = "pddl"
     controllers = ()
+    capabilities = None  # task level: written from the planning model, not from program instructions
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         model = context.tasks.planning

@@ -9,21 +9,27 @@ from __future__ import annotations
 
 import numpy as np
 
-from demo2prog.backends.base import EmitContext, number, programs_for, render
+from demo2prog.backends.base import Capabilities, EmitContext, number, programs_for, render
 from demo2prog.backends.mangle import Mangler, quote_comment
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
+    AbsJointMove,
     AwaitTurn,
+    CallRoutine,
+    CircularMove,
     GripperClose,
     GripperOpen,
+    GuardedSearch,
     HandOver,
-    AbsJointMove,
-    CircularMove,
+    Instruction,
     JointMove,
     LinearMove,
+    NativeCode,
     Program,
     SetOutput,
     SetPayload,
+    SuctionOff,
+    SuctionOn,
     WaitTime,
 )
 
@@ -84,20 +90,39 @@ def _joint_target(joints: tuple[float, ...]) -> str:
     return f"[[{', '.join(robax)}], [{', '.join([NINE_E9] * 6)}]]"
 
 
+def module_name(program: Program) -> str:
+    return Mangler(MAX_IDENTIFIER, RESERVED, case_sensitive=False)(program.name)
+
+
+def program_names(program: Program) -> Mangler:
+    """The identifiers of one module: tools, work objects, targets in this order, then
+    whatever the instructions name (payloads, joint targets, routines)."""
+    names = Mangler(MAX_IDENTIFIER, RESERVED | {module_name(program)}, case_sensitive=False)
+    for name in [t.name for t in program.tools] + [w.name for w in program.wobjs]:
+        names(name)
+    for t in program.targets:
+        names(t.name)
+        names(t.wobj)
+    return names
+
+
 class RapidBackend:
     name = "rapid"
     controllers = ("abb",)
 
+    @property
+    def capabilities(self) -> Capabilities:
+        return CAPABILITIES
+
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}
         for program in programs_for(context, self.controllers):
-            module_names = Mangler(MAX_IDENTIFIER, RESERVED, case_sensitive=False)
-            module = module_names(program.name)
+            module = module_name(program)
             out[f"rapid/{module}.mod"] = self.module(context, program, module)
         return out
 
     def module(self, context: EmitContext, program: Program, module: str) -> str:
-        names = Mangler(MAX_IDENTIFIER, RESERVED | {module}, case_sensitive=False)
+        names = program_names(program)
         tools = [
             {
                 "name": names(t.name),
@@ -120,17 +145,9 @@ class RapidBackend:
             for t in program.targets
         ]
         configured = bool(program.targets) and all(t.config is not None for t in program.targets)
-        wobj_of = {t.name: names(t.wobj) for t in program.targets}
-        signals = {s.name: s for s in program.signals}
-        transfer = context.cell.robot(program.robot).speeds.transfer
-        speeds: dict[str, str] = {}
-        zones: dict[str, str] = {}
-        loads: dict[str, str] = {}
-        instructions = []
-        for instruction in program.instructions:
-            comment = f"{instruction.source.segment} {number(instruction.source.start_s, 2)}-{number(instruction.source.end_s, 2)}s {instruction.source.task}"
-            line = self._instruction(instruction, program, transfer, names, wobj_of, signals, speeds, zones, loads)
-            instructions.append({"lines": line, "comment": quote_comment(comment)})
+        writer = _Writer(context, program, names)
+        main = writer.routine(program.instructions)
+        routines = [{"name": names(r.name), "instructions": writer.routine(r.instructions)} for r in program.routines]
         return render(
             "rapid/module.mod.j2",
             header=quote_comment(context.header),
@@ -142,57 +159,165 @@ class RapidBackend:
             wobjs=wobjs,
             targets=targets,
             home=_joint_target(program.home),
-            speeds=sorted(speeds.items()),
-            zones=sorted(zones.items()),
-            loads=sorted(loads.items()),
-            instructions=instructions,
+            joint_targets=sorted(writer.joint_targets.items()),
+            speeds=sorted(writer.speeds.items()),
+            zones=sorted(writer.zones.items()),
+            loads=sorted(writer.loads.items()),
+            search_hit=writer.search_hit,
+            instructions=main,
+            routines=routines,
             configured=configured,
             cycle_time=_cycle_time(program),
         )
 
-    def _instruction(self, i, program, transfer, names, wobj_of, signals, speeds, zones, loads) -> list[str]:
-        def speed(value: float) -> str:
-            name = _speed_name(value)
-            speeds[name] = _speeddata(value)
-            return name
 
-        def zone(value: float) -> str:
-            name = _zone_name(value)
-            if name != "fine":
-                zones[name] = _zonedata(value)
-            return name
+def _source_map(i: Instruction) -> str:
+    s = i.source
+    return quote_comment(f"{s.segment} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {s.task}")
 
-        def do(signal: str, value: bool) -> str:
-            return f"SetDO {signals[signal].controller_name}, {int(value)};"
 
+class _Writer:
+    """RAPID lines per IR instruction; collects the data declarations they use."""
+
+    def __init__(self, context: EmitContext, program: Program, names: Mangler):
+        self.context = context
+        self.program = program
+        self.names = names
+        self.wobj_of = {t.name: names(t.wobj) for t in program.targets}
+        self.signals = {s.name: s for s in program.signals}
+        self.transfer = context.cell.robot(program.robot).speeds.transfer
+        self.speeds: dict[str, str] = {}
+        self.zones: dict[str, str] = {}
+        self.loads: dict[str, str] = {}
+        self.joint_targets: dict[str, str] = {}
+        self.search_hit: str | None = None
+        self.home = _joint_target(program.home)
+
+    def routine(self, instructions: list[Instruction]) -> list[dict]:
+        out = []
+        for i in instructions:
+            why = CAPABILITIES.why_not(i) or self._why_not(i)
+            if why is not None:
+                out.append({"lines": [], "note": quote_comment(self.context.unsupported("RAPID", i, why)), "comment": _source_map(i)})
+            else:
+                out.append({"lines": self.lines(i), "note": None, "comment": _source_map(i)})
+        return out
+
+    def _why_not(self, i: Instruction) -> str | None:
+        """Conditions the capability table cannot say: a signal the cell lacks, a search by force."""
+        if isinstance(i, GuardedSearch) and i.signal is None:
+            return "a search by force alone needs RobotWare's Force Control option; give the search an input signal"
+        needed = {
+            GripperOpen: ("{}_open", "{}_close"),
+            GripperClose: ("{}_open", "{}_close"),
+            SuctionOn: ("{}_vacuum",),
+            SuctionOff: ("{}_vacuum",),
+        }.get(type(i), ())
+        missing = [n.format(i.device) for n in needed if n.format(i.device) not in self.signals]
+        if isinstance(i, GuardedSearch) and i.signal not in self.signals:
+            missing.append(i.signal)
+        if missing:
+            return f"the robot's cell has no signal {', '.join(quote_comment(m) for m in missing)}"
+        return None
+
+    def _speed(self, value: float) -> str:
+        name = _speed_name(value)
+        self.speeds[name] = _speeddata(value)
+        return name
+
+    def _zone(self, value: float) -> str:
+        name = _zone_name(value)
+        if name != "fine":
+            self.zones[name] = _zonedata(value)
+        return name
+
+    def _do(self, signal: str, value: bool) -> str:
+        return f"SetDO {self.signals[signal].controller_name}, {int(value)};"
+
+    def _joint_target(self, joints: tuple[float, ...]) -> str:
+        value = _joint_target(joints)
+        if value == self.home:
+            return "home"
+        known = {v: k for k, v in self.joint_targets.items()}
+        if value not in known:
+            known[value] = self.names(f"jt_{len(self.joint_targets) + 1}")
+            self.joint_targets[known[value]] = value
+        return known[value]
+
+    def lines(self, i: Instruction) -> list[str]:
+        names, wobj_of = self.names, self.wobj_of
+        sync = f" \\ID:={i.sync_id}" if getattr(i, "sync_id", None) is not None else ""
         if isinstance(i, AbsJointMove):
-            return [f"MoveAbsJ home, {speed(transfer)}, fine, tool0;"]
+            return [f"MoveAbsJ {self._joint_target(i.joints)}{sync}, {self._speed(self.transfer)}, fine, tool0;"]
         if isinstance(i, (JointMove, LinearMove)):
             verb = "MoveJ" if isinstance(i, JointMove) else "MoveL"
-            return [f"{verb} {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+            return [f"{verb} {names(i.target)}{sync}, {self._speed(i.tcp_speed)}, {self._zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, CircularMove):
-            return [f"MoveC {names(i.via)}, {names(i.target)}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+            return [f"MoveC {names(i.via)}, {names(i.target)}{sync}, {self._speed(i.tcp_speed)}, {self._zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+        if isinstance(i, GuardedSearch):
+            self.search_hit = names("search_hit")
+            signal = self.signals[i.signal].controller_name
+            return [f"SearchL \\Stop, {signal}, {self.search_hit}, {names(i.target)}, {self._speed(i.tcp_speed)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GripperClose):
-            return [do(f"{i.device}_open", False), do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]
+            return [self._do(f"{i.device}_open", False), self._do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]
         if isinstance(i, GripperOpen):
-            return [do(f"{i.device}_close", False), do(f"{i.device}_open", True), f"WaitTime {number(i.settle, 3)};"]
+            return [self._do(f"{i.device}_close", False), self._do(f"{i.device}_open", True), f"WaitTime {number(i.settle, 3)};"]
+        if isinstance(i, (SuctionOn, SuctionOff)):
+            return [self._do(f"{i.device}_vacuum", isinstance(i, SuctionOn)), f"WaitTime {number(i.settle, 3)};"]
         if isinstance(i, SetPayload):
-            if i.mass <= 0:
-                return ["GripLoad load0;"]
-            tool = program.tool(i.tool)
-            cog_tool = tool.tcp.inverse().compose(Pose(tuple(i.cog))).p  # payload cog in the tool frame
-            name = names(f"load_{number(i.mass * 1000, 1)}g")
-            loads[name] = f"[{number(i.mass, 4)}, [{', '.join(number(v * 1000.0, 1) for v in cog_tool)}], [1, 0, 0, 0], 0, 0, 0]"
-            return [f"GripLoad {name};"]
+            return [self._payload(i)]
         if isinstance(i, SetOutput):
-            return [do(i.signal, i.value)]
+            return [self._do(i.signal, i.value)]
         if isinstance(i, WaitTime):
             return [f"WaitTime {number(i.seconds, 3)};"]
         if isinstance(i, HandOver):
-            return [do("turn_out", i.count % 2 == 1)]
+            return [self._do("turn_out", i.count % 2 == 1)]
         if isinstance(i, AwaitTurn):
-            return [f"WaitDI {signals['turn_in'].controller_name}, {i.count % 2};"]
-        raise NotImplementedError(f"RAPID backend: no translation for {type(i).__name__}")
+            return [f"WaitDI {self.signals['turn_in'].controller_name}, {i.count % 2};"]
+        if isinstance(i, NativeCode):
+            return [line.rstrip() for line in i.code.strip().splitlines() if line.strip()]
+        if isinstance(i, CallRoutine):
+            return [f"{names(i.routine)};"]
+        raise AssertionError(f"RAPID capability table lists {i.OP} as written but the writer has no case for it")
+
+    def _payload(self, i: SetPayload) -> str:
+        if i.mass <= 0:
+            return "GripLoad load0;"
+        tool = self.program.tool(i.tool)
+        cog_tool = tool.tcp.inverse().compose(Pose(tuple(i.cog))).p  # payload cog in the tool frame
+        name = self.names(f"load_{number(i.mass * 1000, 1)}g")
+        self.loads[name] = f"[{number(i.mass, 4)}, [{', '.join(number(v * 1000.0, 1) for v in cog_tool)}], [1, 0, 0, 0], 0, 0, 0]"
+        return f"GripLoad {name};"
+
+
+CAPABILITIES = Capabilities(
+    written={
+        "AbsJointMove": "MoveAbsJ to a CONST jointtarget (home, jt_<n>)",
+        "JointMove": "MoveJ robtarget, speeddata, zonedata, tooldata \\WObj",
+        "LinearMove": "MoveL",
+        "CircularMove": "MoveC via, target",
+        "GuardedSearch": "SearchL \\Stop on the search's input signal (a search by force alone: unsupported)",
+        "GripperOpen": "SetDO <gripper>_close 0, SetDO <gripper>_open 1, WaitTime settle",
+        "GripperClose": "SetDO <gripper>_open 0, SetDO <gripper>_close 1, WaitTime settle",
+        "SuctionOn": "SetDO <gripper>_vacuum 1, WaitTime settle",
+        "SuctionOff": "SetDO <gripper>_vacuum 0, WaitTime settle",
+        "SetPayload": "GripLoad loaddata (centre of gravity in the tool frame)",
+        "SetOutput": "SetDO",
+        "WaitTime": "WaitTime",
+        "HandOver": "SetDO turn_out",
+        "AwaitTurn": "WaitDI turn_in",
+        "NativeCode": "the cell's RAPID lines as they are",
+        "CallRoutine": "a PROC per routine, called by name",
+    },
+    unsupported={
+        "ForceControlledMove": "pressing needs RobotWare's Force Control option (FCPress1LStart/FCPressL/FCPressEnd), which demo2prog does not write",
+        "FingerPosition": "an I/O gripper opens or closes; it has no finger position",
+        "Locate": "vision (Integrated Vision) is not written for ABB controllers",
+        "SyncPoint": "MultiMove (WaitSyncTask) is not written by this backend yet",
+        "SyncMoveOn": "MultiMove (SyncMoveOn) is not written by this backend yet",
+        "SyncMoveOff": "MultiMove (SyncMoveOff) is not written by this backend yet",
+    },
+)
 
 
 BACKEND = RapidBackend()

@@ -27,24 +27,31 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from demo2prog.backends.base import EmitContext, number, programs_for, render
+from demo2prog.backends.base import Capabilities, EmitContext, number, programs_for, render
 from demo2prog.backends.mangle import Mangler, quote_comment
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
+    AbsJointMove,
     AwaitTurn,
+    CallRoutine,
+    CircularMove,
+    FingerPosition,
+    ForceControlledMove,
     GripperClose,
     GripperOpen,
+    GuardedSearch,
     HandOver,
     Instruction,
-    AbsJointMove,
-    CircularMove,
     JointMove,
     LinearMove,
+    NativeCode,
     Program,
-    Signal,
     SetOutput,
     SetPayload,
+    Signal,
+    SuctionOff,
+    SuctionOn,
     WaitTime,
 )
 
@@ -94,10 +101,12 @@ def _floor_micrometre(value: float) -> float:
     return math.floor(value * 1e6 + 1e-6) / 1e6
 
 
-def blend_radii(program: Program) -> dict[int, float]:
-    """Blend radius (m) per index of a JointMove/LinearMove in program.instructions."""
+def blend_radii(program: Program, instructions: list[Instruction] | None = None) -> dict[int, float]:
+    """Blend radius (m) per index of a JointMove/LinearMove in `instructions` (default: the
+    main routine's): at most the IR's zone and half the distance to the previous and to the
+    next target, so neighbouring blends cannot overlap."""
     positions = _base_positions(program)
-    instructions = program.instructions
+    instructions = program.instructions if instructions is None else instructions
     radii: dict[int, float] = {}
     previous: int | None = None  # index of the last motion before the current one
     for k, i in enumerate(instructions):
@@ -121,6 +130,30 @@ def _blend_radius(k: int, previous: int | None, instructions: list[Instruction],
     return _floor_micrometre(min(move.zone, float(limit)))
 
 
+def process_moves(instructions: list[Instruction], radii: dict[int, float]) -> set[int]:
+    """Indices of the LinearMoves written as movep: runs of at least three consecutive
+    linear moves with one tool and one speed, blended at every point inside the run (a
+    taught or simplified path the tool follows at constant speed)."""
+    out: set[int] = set()
+    run: list[int] = []
+
+    def close() -> None:
+        if len(run) >= 3 and all(radii.get(k, 0.0) > 0 for k in run[:-1]):
+            out.update(run)
+        run.clear()
+
+    for k, i in enumerate(instructions):
+        previous = instructions[run[-1]] if run else None
+        if isinstance(i, LinearMove) and (previous is None or (i.tool == previous.tool and i.tcp_speed == previous.tcp_speed and radii.get(run[-1], 0.0) > 0)):
+            run.append(k)
+            continue
+        close()
+        if isinstance(i, LinearMove):
+            run.append(k)
+    close()
+    return out
+
+
 def _base_positions(program: Program) -> dict[str, np.ndarray]:
     """TCP position of every target in the robot base frame."""
     wobjs = {w.name: w.pose for w in program.wobjs}
@@ -134,22 +167,42 @@ def _cycle_time(program: Program) -> str | None:
     return f"{number(program.cycle_time, 1)} s (moving {number(t.motion, 1)} s, time-optimal bound {number(t.optimal_motion, 1)} s; dwell {number(t.dwell, 1)} s; waiting {number(t.waiting, 1)} s)"
 
 
+def script_name(program: Program) -> str:
+    return Mangler(MAX_IDENTIFIER, RESERVED)(program.name)
+
+
+def program_names(program: Program) -> Mangler:
+    """The identifiers of one script: tools, work objects, then per target its pose, its
+    work object and its joints (`<target>_q`), in this order."""
+    names = Mangler(MAX_IDENTIFIER, RESERVED | {script_name(program)})
+    for name in [t.name for t in program.tools] + [w.name for w in program.wobjs]:
+        names(name)
+    for t in program.targets:
+        names(t.name)
+        names(t.wobj)
+        names(f"{t.name}_q")
+    return names
+
+
 class URScriptBackend:
     name = "urscript"
     controllers = ("ur",)
 
+    @property
+    def capabilities(self) -> Capabilities:
+        return CAPABILITIES
+
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}
-        program_names = Mangler(MAX_IDENTIFIER, RESERVED)
         for program in programs_for(context, self.controllers):
-            name = program_names(program.name)
+            name = script_name(program)
             out[f"urscript/{name}.script"] = self.script(context, program, name)
         return out
 
     def script(self, context: EmitContext, program: Program, name: str) -> str:
-        names = Mangler(MAX_IDENTIFIER, RESERVED | {name})
+        names = program_names(program)
         tools = [
-            {"name": names(t.name), "tcp": pose_literal(t.tcp), "comment": quote_comment(t.device), "mass": number(t.mass, 3), "cog": _vector(t.cog)}
+            {"name": names(t.name), "tcp": pose_literal(t.tcp), "comment": quote_comment(t.device), "mass": number(t.mass, 6), "cog": _vector(t.cog)}
             for t in program.tools
         ]
         wobjs = [
@@ -161,7 +214,8 @@ class URScriptBackend:
             for t in program.targets
         ]
         writer = _Writer(context, program, names)
-        instructions = [{"lines": writer.lines(k, i), "comment": quote_comment(_source_map(i))} for k, i in enumerate(program.instructions)]
+        routines = [{"name": names(r.name), "instructions": writer.routine(r.instructions)} for r in program.routines]
+        instructions = writer.routine(program.instructions)
         return render(
             "urscript/program.script.j2",
             header=quote_comment(context.header),
@@ -174,6 +228,8 @@ class URScriptBackend:
             tools=tools,
             wobjs=wobjs,
             targets=targets,
+            helpers=writer.helpers(),
+            routines=routines,
             instructions=instructions,
             cycle_time=_cycle_time(program),
         )
@@ -190,32 +246,76 @@ def _source_map(i: Instruction) -> str:
 
 
 class _Writer:
-    """URScript lines per IR instruction; remembers the active tool."""
+    """URScript lines per IR instruction; remembers the active tool and the helper
+    functions (Robotiq gripper, guarded search, force-controlled move) the lines use."""
 
     def __init__(self, context: EmitContext, program: Program, names: Mangler):
         self.context = context
         self.program = program
         self.names = names
-        self.radii = blend_radii(program)
         self.signals = {s.name: s for s in program.signals}
         self.wobj_of = {t.name: names(t.wobj) for t in program.targets}
         self.joints_of = {t.name: names(f"{t.name}_q") for t in program.targets if t.joints}
         self.tool: str | None = None
+        self.robotiq = {e.id: e for e in context.cell.end_effectors if is_robotiq(e)}
+        self.used: set[str] = set()  # helper groups: "robotiq", "search", "press"
+
+    def routine(self, instructions: list[Instruction]) -> list[dict]:
+        self.radii = blend_radii(self.program, instructions)
+        self.process = process_moves(instructions, self.radii)
+        self.tool = None  # a routine sets its own tool: it may be called from anywhere
+        out = []
+        for k, i in enumerate(instructions):
+            why = CAPABILITIES.why_not(i) or self._why_not(i)
+            if why is not None:
+                out.append({"lines": [], "note": quote_comment(self.context.unsupported("URScript", i, why)), "comment": quote_comment(_source_map(i))})
+            else:
+                out.append({"lines": self.lines(k, i), "note": None, "comment": quote_comment(_source_map(i))})
+        return out
+
+    def _why_not(self, i: Instruction) -> str | None:
+        if isinstance(i, FingerPosition) and i.device not in self.robotiq:
+            return "an I/O gripper opens or closes; it has no finger position (a Robotiq gripper has)"
+        if isinstance(i, NativeCode) and i.controller != "ur":
+            return f"the code is for '{quote_comment(i.controller)}' controllers"
+        return None
+
+    def helpers(self) -> list[str]:
+        """The helper functions the program's lines call, defined in the script."""
+        lines: list[str] = []
+        if "robotiq" in self.used:
+            lines += robotiq_functions(next(iter(self.robotiq.values())))
+        if "search" in self.used:
+            lines += SEARCH_FUNCTION
+        if "press" in self.used:
+            lines += PRESS_FUNCTION
+        return lines
 
     def lines(self, k: int, i: Instruction) -> list[str]:
         if isinstance(i, AbsJointMove):
             return [f"movej({_vector(i.joints)}, a={number(_accel(i, JOINT_ACCEL), 3)}, v={number(i.joint_speed, 3)})"]
         if isinstance(i, (JointMove, LinearMove)):
-            return self._tool(i.tool) + [self._move(i, self.radii[k])]
+            return self._tool(i.tool) + [self._move(i, self.radii[k], k in self.process)]
         if isinstance(i, CircularMove):
             via = f"pose_trans({self.wobj_of[i.via]}, {self.names(i.via)})"
             to = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"
             # mode=0: the tool keeps the orientation of the target (the knob spins in the fingers)
             return self._tool(i.tool) + [f"movec({via}, {to}, a={number(_accel(i, LINEAR_ACCEL), 3)}, v={number(i.tcp_speed, 3)}, r=0, mode=0)"]
+        if isinstance(i, GuardedSearch):
+            self.used.add("search")
+            signal = self._signal(i.signal, "input").index if i.signal else -1
+            return self._tool(i.tool) + [f"d2p_search_until_contact({self._pose(i.target)}, {number(i.tcp_speed, 4)}, {number(i.force or 0.0, 3)}, {signal})"]
+        if isinstance(i, ForceControlledMove):
+            self.used.add("press")
+            return self._tool(i.tool) + [f"d2p_press_to({self._pose(i.target)}, {number(i.tcp_speed, 4)}, {number(i.force, 3)})"]
+        if isinstance(i, (GripperOpen, GripperClose, FingerPosition)) and i.device in self.robotiq:
+            return self._robotiq(i)
         if isinstance(i, GripperClose):
             return [self._out(f"{i.device}_open", False), self._out(f"{i.device}_close", True), f"sleep({number(i.settle, 3)})"]
         if isinstance(i, GripperOpen):
             return [self._out(f"{i.device}_close", False), self._out(f"{i.device}_open", True), f"sleep({number(i.settle, 3)})"]
+        if isinstance(i, (SuctionOn, SuctionOff)):
+            return [self._out(f"{i.device}_vacuum", isinstance(i, SuctionOn)), f"sleep({number(i.settle, 3)})"]
         if isinstance(i, SetPayload):
             return [self._payload(i)]
         if isinstance(i, SetOutput):
@@ -227,7 +327,23 @@ class _Writer:
         if isinstance(i, AwaitTurn):
             index = self._signal("turn_in", "input").index
             return [f"while get_standard_digital_in({index}) != {i.count % 2 == 1}:", "  sync()", "end"]
-        raise NotImplementedError(f"URScript backend: no translation for {type(i).__name__}")
+        if isinstance(i, NativeCode):
+            return [line.rstrip() for line in i.code.strip().splitlines() if line.strip()]
+        if isinstance(i, CallRoutine):
+            self.tool = None  # the routine may change the tool
+            return [f"{self.names(i.routine)}()"]
+        raise AssertionError(f"URScript capability table lists {i.OP} as written but the writer has no case for it")
+
+    def _pose(self, target: str) -> str:
+        return f"pose_trans({self.wobj_of[target]}, {self.names(target)})"
+
+    def _robotiq(self, i: GripperOpen | GripperClose | FingerPosition) -> list[str]:
+        self.used.add("robotiq")
+        if isinstance(i, GripperOpen):
+            return [f"rq_open_and_wait({number(i.width, 4)})"]
+        if isinstance(i, GripperClose):
+            return [f"rq_close_and_wait({number(i.width, 4)}, {number(i.force, 3)})"]
+        return [f"rq_move_and_wait({number(i.width, 4)}, {number(i.force, 3)})"]
 
     def _tool(self, tool: str) -> list[str]:
         if tool == self.tool:
@@ -235,13 +351,14 @@ class _Writer:
         self.tool = tool
         return [f"set_tcp({self.names(tool)})"]
 
-    def _move(self, i: JointMove | LinearMove, radius: float) -> str:
+    def _move(self, i: JointMove | LinearMove, radius: float, process: bool = False) -> str:
         where = f"pose_trans({self.wobj_of[i.target]}, {self.names(i.target)})"
         if isinstance(i, JointMove):
             # to the joints demo2prog solved (one arm configuration for the program), else to the pose
             where = self.joints_of.get(i.target, where)
             return f"movej({where}, a={number(_accel(i, JOINT_ACCEL), 3)}, v={number(i.joint_speed, 3)}, r={number(radius, 6)})"
-        return f"movel({where}, a={number(_accel(i, LINEAR_ACCEL), 3)}, v={number(i.tcp_speed, 3)}, r={number(radius, 6)})"
+        verb = "movep" if process else "movel"
+        return f"{verb}({where}, a={number(_accel(i, LINEAR_ACCEL), 3)}, v={number(i.tcp_speed, 3)}, r={number(radius, 6)})"
 
     def _payload(self, i: SetPayload) -> str:
         tool = self.program.tool(i.tool)
@@ -249,7 +366,7 @@ class _Writer:
         if mass <= 0:
             return "set_payload(0.0)"
         cog = (tool.mass * np.array(tool.cog, dtype=float) + i.mass * np.array(i.cog, dtype=float)) / mass
-        return f"set_payload({number(mass, 3)}, {_vector(cog)})"
+        return f"set_payload({number(mass, 6)}, {_vector(cog)})"
 
     def _out(self, signal: str, value: bool) -> str:
         return f"set_standard_digital_out({self._signal(signal, 'output').index}, {value})"
@@ -266,6 +383,145 @@ class _Writer:
                 f"signal '{quote_comment(name)}' of robot '{robot}' must be a standard digital {kind} 0-7, not {signal.kind} {signal.index}",
             )
         return signal
+
+
+def is_robotiq(end_effector) -> bool:
+    """A Robotiq gripper: driven through the Robotiq functions, not digital I/O."""
+    return end_effector.model.lower().startswith("robotiq") and end_effector.max_width > 0
+
+
+ROBOTIQ_FORCE = {"2f-85": (20.0, 235.0), "2f-140": (10.0, 125.0)}  # N at force byte 0 and 255
+
+
+def robotiq_functions(gripper) -> list[str]:
+    """The Robotiq gripper functions, talking to the gripper's URCap socket server (port
+    63352, "SET <var> <value>" / "GET <var>"), with widths in m and forces in N."""
+    model = gripper.model.lower().replace("robotiq", "").strip()
+    low, high = ROBOTIQ_FORCE.get(model, (20.0, 235.0))
+    return [
+        f"# {quote_comment(gripper.model)} gripper '{quote_comment(gripper.id)}' through the Robotiq URCap's socket server",
+        f"rq_max_width = {number(gripper.max_width, 4)}  # m, fingers fully open (position 0; 255 closed)",
+        f"rq_min_force = {number(low, 1)}  # N at force 0",
+        f"rq_max_force = {number(high, 1)}  # N at force 255",
+        "def rq_set(name, value):",
+        '  socket_send_line(str_cat(str_cat(str_cat("SET ", name), " "), value), "rq_socket")',
+        '  ack = socket_read_byte_list(3, "rq_socket")',
+        "end",
+        "def rq_get(name):",
+        '  socket_send_line(str_cat("GET ", name), "rq_socket")',
+        '  reply = socket_read_string("rq_socket")',
+        "  return to_num(str_sub(reply, 4))",
+        "end",
+        "def rq_byte(value):",
+        "  if value < 0:",
+        "    return 0",
+        "  elif value > 255:",
+        "    return 255",
+        "  end",
+        "  return floor(value + 0.5)",
+        "end",
+        "def rq_activate_and_wait():",
+        '  socket_open("127.0.0.1", 63352, "rq_socket")',
+        '  if rq_get("STA") != 3:',
+        '    rq_set("ACT", 1)',
+        '    while rq_get("STA") != 3:',
+        "      sync()",
+        "    end",
+        "  end",
+        '  rq_set("GTO", 1)',
+        "end",
+        "def rq_move_and_wait(width, force):",
+        "  position = rq_byte((1 - width / rq_max_width) * 255)",
+        '  rq_set("SPE", 255)',
+        '  rq_set("FOR", rq_byte((force - rq_min_force) / (rq_max_force - rq_min_force) * 255))',
+        '  rq_set("POS", position)',
+        '  while rq_get("PRE") != position:',
+        "    sync()",
+        "  end",
+        '  while rq_get("OBJ") == 0:',
+        "    sync()",
+        "  end",
+        "end",
+        "def rq_open_and_wait(width):",
+        "  rq_move_and_wait(width, rq_min_force)",
+        "end",
+        "def rq_close_and_wait(width, force):",
+        "  rq_move_and_wait(0, force)",
+        '  if rq_get("OBJ") != 2:',
+        '    popup("no part between the fingers", "demo2prog", False, True, blocking=True)',
+        "  end",
+        "end",
+        "rq_activate_and_wait()",
+    ]
+
+
+SEARCH_FUNCTION = [
+    "# Straight towards `to` until contact: the TCP force exceeds force_limit (N, when > 0) or",
+    "# the digital input `signal` goes high (when >= 0); reaching `to` first is an error.",
+    "def d2p_search_until_contact(to, speed, force_limit, signal):",
+    "  start = get_actual_tcp_pose()",
+    "  distance = point_dist(start, to)",
+    "  direction = [(to[0] - start[0]) / distance, (to[1] - start[1]) / distance, (to[2] - start[2]) / distance]",
+    "  zero_ftsensor()",
+    "  contact = False",
+    "  while not contact:",
+    "    speedl([direction[0] * speed, direction[1] * speed, direction[2] * speed, 0, 0, 0], 0.5, 0.02)",
+    "    if force_limit > 0:",
+    "      contact = force() > force_limit",
+    "    end",
+    "    if signal >= 0:",
+    "      contact = contact or get_standard_digital_in(signal)",
+    "    end",
+    "    if not contact and point_dist(get_actual_tcp_pose(), start) > distance:",
+    "      stopl(1.0)",
+    '      popup("guarded search: no contact before the target", "demo2prog", False, True, blocking=True)',
+    "      halt",
+    "    end",
+    "  end",
+    "  stopl(2.0)",
+    "end",
+]
+
+PRESS_FUNCTION = [
+    "# Straight to `to`, pressing with `force` N along the tool z axis (force_mode: z compliant,",
+    "# at most 0.1 m/s along it; the other axes follow the path within 0.1 m and 0.35 rad).",
+    "def d2p_press_to(to, speed, force):",
+    "  zero_ftsensor()",
+    "  force_mode(get_actual_tcp_pose(), [0, 0, 1, 0, 0, 0], [0, 0, force, 0, 0, 0], 2, [0.1, 0.1, 0.1, 0.35, 0.35, 0.35])",
+    "  movel(to, a=0.5, v=speed)",
+    "  end_force_mode()",
+    "end",
+]
+
+
+CAPABILITIES = Capabilities(
+    written={
+        "AbsJointMove": "movej to joint positions",
+        "JointMove": "movej to the target's joints (<target>_q) or pose, a, v, r",
+        "LinearMove": "movel (movep inside a blended run of linear moves at one speed), a, v, r",
+        "CircularMove": "movec via, target, r=0",
+        "GuardedSearch": "d2p_search_until_contact (speedl until force() or the input), defined in the script",
+        "ForceControlledMove": "d2p_press_to (force_mode along the tool z axis, movel), defined in the script",
+        "GripperOpen": "Robotiq: rq_open_and_wait(width); otherwise the gripper's open/close digital outputs and sleep",
+        "GripperClose": "Robotiq: rq_close_and_wait(width, force); otherwise the digital outputs and sleep",
+        "FingerPosition": "Robotiq: rq_move_and_wait(width, force) (an I/O gripper: unsupported)",
+        "SuctionOn": "set_standard_digital_out(<gripper>_vacuum, True), sleep",
+        "SuctionOff": "set_standard_digital_out(<gripper>_vacuum, False), sleep",
+        "SetPayload": "set_payload(tool + part mass, combined centre of gravity)",
+        "SetOutput": "set_standard_digital_out",
+        "WaitTime": "sleep",
+        "HandOver": "set_standard_digital_out(turn_out)",
+        "AwaitTurn": "while get_standard_digital_in(turn_in) != value: sync() end",
+        "NativeCode": "the cell's URScript lines as they are",
+        "CallRoutine": "a def per routine inside the program, called by name",
+    },
+    unsupported={
+        "Locate": "vision is not written for UR controllers",
+        "SyncPoint": "a UR controller runs one arm: synchronising arms needs one controller for both (RAPID MultiMove)",
+        "SyncMoveOn": "a UR controller runs one arm: synchronised dual-arm motion cannot be one URScript program",
+        "SyncMoveOff": "a UR controller runs one arm: synchronised dual-arm motion cannot be one URScript program",
+    },
+)
 
 
 BACKEND = URScriptBackend()

@@ -1,0 +1,74 @@
+"""Round trips: every emitted RAPID, URScript and PDDL artifact of every bundled example,
+parsed back (grammars/, demo2prog.readback) and compared with the IR it was generated from."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from demo2prog import grammars
+from demo2prog.backends import rapid, urscript
+from demo2prog.cell import load_cell
+from demo2prog.ir.codec import loads
+from demo2prog.ir.program import Programs
+from demo2prog.ir.tasks import Tasks
+from demo2prog.readback import read_rapid, read_urscript
+from demo2prog.roundtrip import differences, expected, pddl_differences
+from tests.conftest import GOLDEN_EXAMPLES
+
+ROOT = Path(__file__).resolve().parents[1]
+READERS = {"rapid": (read_rapid, rapid.module_name, "mod"), "urscript": (read_urscript, urscript.script_name, "script")}
+
+
+def _golden_programs(name: str) -> Programs:
+    return loads(Programs, (ROOT / "golden" / name / "ir" / "program.json").read_text(encoding="utf-8"))
+
+
+def _cases():
+    for name in GOLDEN_EXAMPLES:
+        for program in _golden_programs(name).programs:
+            target = {"abb": "rapid", "ur": "urscript"}[program.controller]
+            yield pytest.param(name, program.name, target, id=f"{name}-{program.robot}-{target}")
+
+
+@pytest.mark.parametrize("name, program_name, target", list(_cases()))
+def test_golden_artifact_reads_back_as_its_ir(name, program_name, target):
+    program = next(p for p in _golden_programs(name).programs if p.name == program_name)
+    cell = load_cell(str(ROOT / "examples" / name / "cell.yaml"))
+    read, file_name, extension = READERS[target]
+    relative = f"{target}/{file_name(program)}.{extension}"
+    text = (ROOT / "golden" / name / relative).read_text(encoding="utf-8")
+    back = read(text, relative)
+    assert differences(expected(program, target, cell), back) == []
+    assert back.instructions, "an empty program proves nothing"
+
+
+@pytest.mark.parametrize("name", GOLDEN_EXAMPLES)
+def test_golden_pddl_reads_back_as_its_planning_model(name):
+    tasks = loads(Tasks, (ROOT / "golden" / name / "ir" / "tasks.json").read_text(encoding="utf-8"))
+    grammar = grammars.load("pddl")
+    domain = grammar.parse_domain((ROOT / "golden" / name / "pddl" / "domain.pddl").read_text(encoding="utf-8"))
+    problem = grammar.parse_problem((ROOT / "golden" / name / "pddl" / "problem.pddl").read_text(encoding="utf-8"))
+    assert pddl_differences(tasks.planning, domain, problem) == []
+
+
+def test_fresh_compile_reads_back_at_full_precision(compiled):
+    """The session's compile (IR not rounded through JSON) round-trips too."""
+    from demo2prog.cell import load_cell as load
+
+    cell = load(str(ROOT / "examples" / "control_cabinet" / "cell.yaml"))
+    for program in compiled.programs.programs:
+        target = {"abb": "rapid", "ur": "urscript"}[program.controller]
+        read, file_name, extension = READERS[target]
+        relative = f"{target}/{file_name(program)}.{extension}"
+        assert differences(expected(program, target, cell), read(compiled.artifacts[relative], relative)) == []
+
+
+def test_a_changed_value_is_a_difference(compiled):
+    """The comparison is not vacuous: one zone changed in the text is found."""
+    cell = load_cell(str(ROOT / "examples" / "control_cabinet" / "cell.yaml"))
+    program = next(p for p in compiled.programs.programs if p.controller == "abb")
+    text = compiled.artifacts[f"rapid/{rapid.module_name(program)}.mod"].replace(", z_10, ", ", z_5, ", 1)
+    found = differences(expected(program, "rapid", cell), read_rapid(text, "x.mod"))
+    assert len(found) == 1 and found[0].endswith(".zone: 0.01 != 0.005"), found
