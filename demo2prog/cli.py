@@ -429,5 +429,49 @@ def calibrate(recording, board_file, output, max_rms, topic):
     )
 
 
+# ---------------------------------------------------------------- backends, readback
+
+
+@main.command("backends")
+@click.option("--json", "as_json", is_flag=True, help="Print the capability tables as JSON.")
+def backends_command(as_json: bool) -> None:
+    """What each target writes for every program instruction, and what it cannot write."""
+    from demo2prog import backends
+
+    tables = {}
+    for name in backends.available():
+        capabilities = backends.load(name).capabilities
+        tables[name] = None if capabilities is None else {"written": capabilities.written, "unsupported": capabilities.unsupported}
+    if as_json:
+        click.echo(json.dumps(tables, indent=2))
+        return
+    for name, table in tables.items():
+        click.echo(f"{name}:")
+        if table is None:
+            click.echo("  task level: written from the planning model, not from program instructions")
+            continue
+        for op, how in table["written"].items():
+            click.echo(f"  {op:<20} {how}")
+        for op, why in table["unsupported"].items():
+            click.echo(f"  {op:<20} UNSUPPORTED: {why}")
+
+
+@main.command("readback")
+@click.argument("out_dir", type=click.Path(exists=True, file_okay=False))
+def readback_command(out_dir: str) -> None:
+    """Parse the RAPID and URScript programs under OUT_DIR (as compile wrote them) back into
+    program IR and print a listing of it; a syntax error is file:line:col, exit 2."""
+
+    def work():
+        from pathlib import Path
+
+        from demo2prog.ir.listing import listing
+        from demo2prog.readback import read_artifacts
+
+        return listing(read_artifacts(Path(out_dir)))
+
+    click.echo(_guarded(work))
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -25,7 +25,8 @@ What comes back is what the text says, in the IR's units (m, rad, s, quaternions
   outputs, waits, turn hand-overs (HandOver/AwaitTurn: `partner` is not in the text and
   comes back empty), guarded searches, force-controlled moves, calls of the program's own
   routines, and MultiMove synchronisation (WaitSyncTask -> SyncPoint, SyncMoveOn/Off,
-  `\\ID:=n` -> sync_id);
+  `\\ID:=n` -> sync_id); any other procedure call (RAPID) or call statement (URScript) is
+  the cell's native code: a NativeCode per line;
 - every instruction's SourceRef from its source-map comment ("a03 21.6-23.93s t03");
   an instruction without one gets SourceRef("", "", 0, 0).
 
@@ -60,6 +61,7 @@ from demo2prog.ir.program import (
     Instruction,
     JointMove,
     LinearMove,
+    NativeCode,
     Program,
     Programs,
     Routine,
@@ -131,7 +133,7 @@ def read_rapid_modules(text: str, origin: str) -> list[Program]:
     """One Program per module of a RAPID file, those with PROC main first."""
     modules = _parse("rapid", text, origin)
     try:
-        programs = [_RapidModule(m).program() for m in modules]
+        programs = [_RapidModule(m, text.splitlines()).program() for m in modules]
     except _Located as e:
         raise _error(origin, e) from None
     return sorted(programs, key=lambda p: not p.instructions and not p.routines)
@@ -153,6 +155,7 @@ def _ident(value) -> str | None:
 @dataclass
 class _RapidModule:
     module: dict
+    lines: list[str]  # the file's text, for native code
     data: dict[str, dict] = field(default_factory=dict)  # lower-case name -> declaration
 
     def __post_init__(self) -> None:
@@ -183,7 +186,7 @@ class _RapidModule:
         main = routines.get("main")
         instructions = self._statements(main["statements"]) if main else []
         others = [Routine(r["name"], self._statements(r["statements"])) for name, r in routines.items() if name != "main"]
-        targets = [self._target(d) for d in m["data"] if d["type"].lower() == "robtarget"]
+        targets = [self._target(d) for d in m["data"] if d["type"].lower() == "robtarget" and d["value"] is not None]
         home = self.data.get("home")
         return Program(
             name=m["name"],
@@ -288,7 +291,7 @@ class _RapidModule:
             return [cls(idents[0] or "", tasks, source)], 1
         if name in self.routine_names and not values:
             return [CallRoutine(s["name"], source)], 1
-        raise _Located(f"'{s['name']}' is not an instruction demo2prog writes", s["line"], s["col"])
+        return [NativeCode("abb", _code(self.lines[s["line"] - 1], "!"), source)], 1  # the cell's own RAPID
 
     def _tasks(self, name: str | None) -> tuple[str, ...]:
         d = self.data.get((name or "").lower())
@@ -307,11 +310,8 @@ class _RapidModule:
             via, target, speed, zone, tool = idents[:5]
         elif name == "searchl":
             # SearchL \Stop, signal, searchpoint, target, speed, tool \WObj
-            signal, _point, target, speed, tool = idents[:5]
+            signal, _point, target, speed, tool = [n for n, v in zip(idents, values) if v is not None][:5]
             zone = "fine"
-        elif name == "fcpress1ls":
-            # FCPress1LStart / demo2prog's FCPress1LS: target, speed \Fz:=force, zone, tool
-            target, speed, zone, tool = idents[:4]
         else:
             target, speed, zone, tool = idents[:4]
         for point in ([via] if name == "movec" else []) + [target]:
@@ -437,7 +437,7 @@ def read_urscript(text: str, origin: str) -> Program:
     """The program of a URScript file: its outermost def (the one the file calls)."""
     statements = _parse("urscript", text, origin)
     try:
-        return _URScript(statements).program()
+        return _URScript(statements, text.splitlines()).program()
     except _Located as e:
         raise _error(origin, e) from None
 
@@ -460,6 +460,7 @@ def _numbers(value, what: str, line: int, col: int) -> list[float]:
 @dataclass
 class _URScript:
     statements: list[dict]
+    lines: list[str]  # the file's text, for native code
 
     def program(self) -> Program:
         robot, base, signals = "", Pose(), []
@@ -565,7 +566,7 @@ class _URScript:
             return [self._force_move(s, call, source)], 1
         if name == "d2p_search_until_contact":
             return [self._search(s, call, source)], 1
-        raise _Located(f"'{name}' is not an instruction demo2prog writes", s["line"], s["col"])
+        return [NativeCode("ur", _code(self.lines[s["line"] - 1], "#"), source)], 1  # the cell's own URScript
 
     def _where(self, expr, s: dict) -> tuple[str | None, tuple[float, ...] | None]:
         """A move's destination: (target name, None) or (None, joint values)."""
@@ -672,6 +673,12 @@ class _URScript:
         signal = call["args"][3] if len(call["args"]) > 3 else -1.0
         name = self._signal(self.inputs, signal, s).name if isinstance(signal, float) and signal >= 0 else None
         return GuardedSearch(target, self.active_tool or "", float(call["args"][1]), source, signal=name, force=force if force > 0 else None)
+
+
+def _code(line: str, comment: str) -> str:
+    """A line without its source-map comment (the last comment marker on it)."""
+    code, marker, rest = line.rpartition(f"  {comment} ")
+    return (code if marker and SOURCE_MAP.match(rest) else line).strip()
 
 
 def _is_part(definition: dict) -> bool:

@@ -33,6 +33,7 @@ from demo2prog.ir.program import (
     Instruction,
     JointMove,
     LinearMove,
+    NativeCode,
     Program,
     Routine,
     SetPayload,
@@ -115,6 +116,9 @@ class _Expected:
         for k, i in enumerate(instructions):
             if self.capabilities.why_not(i) or (isinstance(i, FingerPosition) and i.device not in self.robotiq):
                 continue  # not written: a diagnostic, or a comment under --unsupported warn
+            if isinstance(i, NativeCode):  # reads back line by line
+                out += [NativeCode(i.controller, line.strip(), _source(i.source)) for line in i.code.strip().splitlines() if line.strip()]
+                continue
             out.append(self._instruction(i, radii.get(k, 0.0)))
         return out
 

@@ -81,7 +81,9 @@ DECLARATION = pp.Group(
 # ---------------------------------------------------------------- statements
 
 OPTION = pp.Group(BACKSLASH + IDENT("name") + pp.Optional(ASSIGN + VALUE("value")))
-ARGUMENT = pp.Group(pp.Optional(pp.Group(VALUE)("value")) + pp.Group(pp.ZeroOrMore(OPTION))("options"))
+ARGUMENT = pp.Group(
+    (pp.Group(VALUE)("value") + pp.Group(pp.ZeroOrMore(OPTION))("options")) | pp.Group(pp.OneOrMore(OPTION))("options")
+)  # a value with optional arguments (`p10 \\ID:=10`), or optional arguments alone (`\\On`)
 STATEMENT = pp.Group(
     _located(
         ~pp.CaselessKeyword("ENDPROC")

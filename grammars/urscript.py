@@ -4,7 +4,7 @@ The subset: `def name(params):` ... `end` (nested for sub-programs and the gripp
 helper functions), assignments `[global|local] name = expr`, calls `f(args, key=value)`,
 `while cond:` ... `end`, `if cond:` ... `elif` ... `else:` ... `end`, `return [expr]`, and
 comments. Statements end at the end of their line. Expressions are numbers, True/False,
-strings, poses `p[...]`, lists `[...]`, names, calls and the operators `not - * / % + -
+strings, poses `p[...]`, lists `[...]`, names, calls, subscripts `a[i]` and the operators `not - * / % + -
 == != < <= > >= and or`.
 
 A comment at the end of a statement's line is kept with the statement (demo2prog writes
@@ -22,7 +22,7 @@ the source map there); whole-line comments are statements of their own.
     {"kind": "halt"}
     {"kind": "comment", "text": str}
     expr: float | bool | str (a string literal) | {"name": str} | {"pose": [expr]} | [expr]
-          | call | {"op": str, "args": [expr]}
+          | call | {"op": str, "args": [expr]} | {"index": [expr, expr]} (a[i])
     call: {"call": str, "args": [expr], "kwargs": {str: expr}}
 
 A syntax error raises `pyparsing.ParseException` (its `lineno` and `col` say where).
@@ -65,7 +65,17 @@ ITEMS = pp.Group(pp.Suppress("[") + pp.Optional(pp.DelimitedList(EXPR)) + pp.Sup
 POSE = (pp.Suppress(pp.Keyword("p")) + ITEMS).set_parse_action(lambda t: {"pose": _plain(t[0])})
 LIST = ITEMS.copy().set_parse_action(lambda t: [_plain(t[0])])
 VARIABLE = NAME.copy().set_parse_action(lambda t: {"name": t[0]})
-OPERAND = NUMBER | BOOL | STRING | POSE | LIST | CALL | VARIABLE
+SUBSCRIPT = pp.Group(pp.Suppress("[") + EXPR + pp.Suppress("]"))
+INDEXED = (pp.Group(CALL | VARIABLE) + pp.OneOrMore(SUBSCRIPT)).set_parse_action(
+    lambda t: _index(_plain(t[0][0]), [_plain(k[0]) for k in t[1:]])
+)
+OPERAND = NUMBER | BOOL | STRING | POSE | LIST | INDEXED | CALL | VARIABLE
+
+
+def _index(base, indices: list):
+    for index in indices:
+        base = {"index": [base, index]}
+    return base
 
 
 def _operator(tokens: pp.ParseResults) -> dict:

@@ -15,7 +15,7 @@ from demo2prog.ir.program import Programs
 from demo2prog.ir.tasks import Tasks
 from demo2prog.readback import read_rapid, read_urscript
 from demo2prog.roundtrip import differences, expected, pddl_differences
-from tests.conftest import GOLDEN_EXAMPLES
+from conftest import GOLDEN_EXAMPLES
 
 ROOT = Path(__file__).resolve().parents[1]
 READERS = {"rapid": (read_rapid, rapid.module_name, "mod"), "urscript": (read_urscript, urscript.script_name, "script")}
