@@ -72,3 +72,22 @@ def test_a_changed_value_is_a_difference(compiled):
     text = compiled.artifacts[f"rapid/{rapid.module_name(program)}.mod"].replace(", z_10, ", ", z_5, ", 1)
     found = differences(expected(program, "rapid", cell), read_rapid(text, "x.mod"))
     assert len(found) == 1 and found[0].endswith(".zone: 0.01 != 0.005"), found
+
+
+def test_split_programs_read_back_with_their_routines(tmp_path):
+    """A long program split into parts (split-programs) is PROCs / defs that read back."""
+    from demo2prog.pipeline import CompileOptions, compile_demo, write_tree
+    from demo2prog.readback import read_artifacts
+
+    example = ROOT / "examples" / "control_cabinet"
+    options = CompileOptions(targets=("rapid", "urscript"), pass_options={"split-programs": {"max_instructions": "30"}})
+    result = compile_demo(str(example / "demo.mcap"), str(example / "cell.yaml"), options)
+    cell = load_cell(str(example / "cell.yaml"))
+    write_tree(result.artifacts, tmp_path / "out")
+    back = {p.controller: p for p in read_artifacts(tmp_path / "out").programs}
+    for program in result.programs.programs:
+        assert len(program.routines) >= 2
+        target = {"abb": "rapid", "ur": "urscript"}[program.controller]
+        assert differences(expected(program, target, cell), back[program.controller]) == []
+    assert "  PROC part_2()" in result.artifacts["rapid/control_cabinet_irb120.mod"]
+    assert "  def part_2():" in result.artifacts["urscript/control_cabinet_ur5e.script"]

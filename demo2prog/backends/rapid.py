@@ -39,7 +39,9 @@ RESERVED = frozenset(
     INOUT LOCAL MOD MODULE NOSTEPIN NOT NOVIEW OR PERS PROC RAISE READONLY RECORD RETRY RETURN
     STEP SYSMODULE TEST THEN TO TRAP TRUE TRYNEXT UNDO VAR VIEWONLY WHILE WITH XOR
     main num bool string pos orient pose confdata extjoint robtarget jointtarget speeddata
-    zonedata tooldata wobjdata loaddata signaldo signaldi tool0 wobj0 load0 fine""".split()
+    zonedata tooldata wobjdata loaddata signaldo signaldi tool0 wobj0 load0 fine
+    tasks syncident MoveJ MoveL MoveC MoveAbsJ SearchL SetDO WaitDI WaitTime GripLoad ConfJ ConfL
+    WaitSyncTask SyncMoveOn SyncMoveOff search_hit home""".split()
 )
 MAX_IDENTIFIER = 32
 NINE_E9 = "9E+09"
@@ -255,7 +257,7 @@ class _Writer:
         if isinstance(i, CircularMove):
             return [f"MoveC {names(i.via)}, {names(i.target)}{sync}, {self._speed(i.tcp_speed)}, {self._zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GuardedSearch):
-            self.search_hit = names("search_hit")
+            self.search_hit = "search_hit"  # reserved: no cell name can take it
             signal = self.signals[i.signal].controller_name
             return [f"SearchL \\Stop, {signal}, {self.search_hit}, {names(i.target)}, {self._speed(i.tcp_speed)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GripperClose):

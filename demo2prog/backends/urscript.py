@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -64,7 +65,12 @@ RESERVED = frozenset(
     set_digital_out get_digital_in set_tool_digital_out get_tool_digital_in
     set_configurable_digital_out get_configurable_digital_in get_actual_tcp_pose
     get_actual_joint_positions get_inverse_kin get_forward_kin popup textmsg
-    socket_open socket_send_string socket_close""".split()
+    socket_open socket_send_string socket_close socket_send_line socket_read_string
+    socket_read_byte_list str_cat str_sub to_num floor force force_mode end_force_mode
+    zero_ftsensor point_dist stopl speedl get_actual_tcp_pose
+    rq_set rq_get rq_byte rq_activate_and_wait rq_move_and_wait rq_open_and_wait
+    rq_close_and_wait rq_max_width rq_min_force rq_max_force
+    d2p_search_until_contact d2p_press_to""".split()
 )
 MAX_IDENTIFIER = 63
 JOINT_ACCEL = 1.4  # rad/s^2, every movej
@@ -270,6 +276,7 @@ class _Writer:
             if why is not None:
                 out.append({"lines": [], "note": quote_comment(self.context.unsupported("URScript", i, why)), "comment": quote_comment(_source_map(i))})
             else:
+                self.current = i
                 out.append({"lines": self.lines(k, i), "note": None, "comment": quote_comment(_source_map(i))})
         return out
 
@@ -374,13 +381,14 @@ class _Writer:
     def _signal(self, name: str, kind: str) -> Signal:
         signal = self.signals.get(name)
         robot = quote_comment(self.program.robot)
+        at = f" (for {quote_comment(_source_map(self.current))} of {quote_comment(Path(self.context.demo).name)})"
         if signal is None:
             known = ", ".join(sorted(self.signals)) or "none"
-            raise DemoError(self.context.cell.path, f"URScript for robot '{robot}' needs a signal '{quote_comment(name)}'; the program has: {quote_comment(known)}")
+            raise DemoError(self.context.cell.path, f"URScript for robot '{robot}' needs a signal '{quote_comment(name)}'{at}; the program has: {quote_comment(known)}")
         if signal.kind != kind or signal.index not in STANDARD_IO:
             raise DemoError(
                 self.context.cell.path,
-                f"signal '{quote_comment(name)}' of robot '{robot}' must be a standard digital {kind} 0-7, not {signal.kind} {signal.index}",
+                f"signal '{quote_comment(name)}' of robot '{robot}' must be a standard digital {kind} 0-7, not {signal.kind} {signal.index}{at}",
             )
         return signal
 
