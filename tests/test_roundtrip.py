@@ -91,3 +91,39 @@ def test_split_programs_read_back_with_their_routines(tmp_path):
         assert differences(expected(program, target, cell), back[program.controller]) == []
     assert "  PROC part_2()" in result.artifacts["rapid/control_cabinet_irb120.mod"]
     assert "  def part_2():" in result.artifacts["urscript/control_cabinet_ur5e.script"]
+
+
+UNREACHABLE_GOAL = pytest.mark.xfail(
+    strict=True,
+    reason="an object picked from a support perception does not know (spoon1, holder1) has a goal but no initial isOn "
+    "(lowering/tasks.py world_states): the goal is unreachable",
+)
+
+
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=UNREACHABLE_GOAL) if n in ("kitchen", "control_cabinet_rgbd") else n for n in GOLDEN_EXAMPLES]
+)
+def test_golden_pddl_solves(name, tmp_path):
+    """Standard tools take every example's PDDL: unified-planning parses, Fast Downward solves
+    (in at most one step per task: the planner does not repeat what the demonstration did twice)."""
+    from unified_planning.io import PDDLReader
+    from unified_planning.shortcuts import OneshotPlanner, get_environment
+
+    get_environment().credits_stream = None
+    folder = ROOT / "golden" / name / "pddl"
+    problem = PDDLReader().parse_problem(str(folder / "domain.pddl"), str(folder / "problem.pddl"))
+    with OneshotPlanner(name="fast-downward") as planner:
+        result = planner.solve(problem)
+    assert result.plan is not None, result.status
+    tasks = loads(Tasks, (ROOT / "golden" / name / "ir" / "tasks.json").read_text(encoding="utf-8"))
+    assert 1 <= len(result.plan.actions) <= len(tasks.tasks)
+
+
+@pytest.mark.parametrize("name", GOLDEN_EXAMPLES)
+def test_golden_pddl_parses_with_unified_planning(name):
+    from unified_planning.io import PDDLReader
+
+    folder = ROOT / "golden" / name / "pddl"
+    problem = PDDLReader().parse_problem(str(folder / "domain.pddl"), str(folder / "problem.pddl"))
+    tasks = loads(Tasks, (ROOT / "golden" / name / "ir" / "tasks.json").read_text(encoding="utf-8"))
+    assert len(problem.actions) == len(tasks.planning.actions) and problem.goals
