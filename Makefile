@@ -41,3 +41,4 @@ benchmarks:
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/perception.py
 	$(BIN)/python benchmarks/kb.py
+	$(BIN)/python benchmarks/readback.py
