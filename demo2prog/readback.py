@@ -712,7 +712,7 @@ def _calls(statements: list[dict], name: str) -> list[dict]:
 def _literal_ur(text: str) -> list[float]:
     from demo2prog.grammars import load
 
-    return load("urscript").EXPR.parse_string(text, parse_all=True)[0]
+    return load("urscript").parse_expression(text)
 
 
 # ---------------------------------------------------------------------------- artifacts

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import pyparsing as pp
 
-pp.ParserElement.enable_packrat()
 
 KEYWORDS = ("MODULE", "ENDMODULE", "PROC", "ENDPROC", "PERS", "CONST", "VAR", "TASK", "LOCAL", "TRUE", "FALSE")
 

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import pyparsing as pp
 
-pp.ParserElement.enable_packrat()
 _DEFAULT_WHITESPACE = pp.ParserElement.DEFAULT_WHITE_CHARS
 pp.ParserElement.set_default_whitespace_chars(" \t")  # line ends are significant: restored below
 
@@ -63,7 +62,14 @@ CALL = pp.Group(NAME("call") + pp.Suppress("(") + ARGS + pp.Suppress(")")).set_p
 )
 ITEMS = pp.Group(pp.Suppress("[") + pp.Optional(pp.DelimitedList(EXPR)) + pp.Suppress("]"))
 POSE = (pp.Suppress(pp.Keyword("p")) + ITEMS).set_parse_action(lambda t: {"pose": _plain(t[0])})
-LIST = ITEMS.copy().set_parse_action(lambda t: [_plain(t[0])])
+class _Box:
+    """A list value as one token (pyparsing would splice a list into its neighbours)."""
+
+    def __init__(self, value: list):
+        self.value = value
+
+
+LIST = ITEMS.copy().set_parse_action(lambda t: _Box(_plain(t[0])))
 VARIABLE = NAME.copy().set_parse_action(lambda t: {"name": t[0]})
 SUBSCRIPT = pp.Group(pp.Suppress("[") + EXPR + pp.Suppress("]"))
 INDEXED = (pp.Group(CALL | VARIABLE) + pp.OneOrMore(SUBSCRIPT)).set_parse_action(
@@ -78,30 +84,35 @@ def _index(base, indices: list):
     return base
 
 
-def _operator(tokens: pp.ParseResults) -> dict:
-    group = tokens[0]
-    if len(group) == 2:  # unary
-        operand = _plain(group[1])
-        if group[0] == "-" and isinstance(operand, float):
-            return -operand  # a negative number
-        return {"op": group[0], "args": [operand]}
-    out = _plain(group[0])
-    for k in range(1, len(group), 2):
-        out = {"op": group[k], "args": [out, _plain(group[k + 1])]}
+def _unary(tokens: pp.ParseResults):
+    operator, operand = tokens[0], _plain(tokens[1])
+    if operator == "-" and isinstance(operand, float):
+        return -operand  # a negative number
+    return {"op": operator, "args": [operand]}
+
+
+def _left(tokens: pp.ParseResults):
+    """a op b op c -> ((a op b) op c)."""
+    out = _plain(tokens[0])
+    for k in range(1, len(tokens), 2):
+        out = {"op": tokens[k], "args": [out, _plain(tokens[k + 1])]}
     return out
 
 
-EXPR <<= pp.infix_notation(
-    OPERAND,
-    [
-        (pp.one_of("- not"), 1, pp.OpAssoc.RIGHT, _operator),
-        (pp.one_of("* / %"), 2, pp.OpAssoc.LEFT, _operator),
-        (pp.one_of("+ -"), 2, pp.OpAssoc.LEFT, _operator),
-        (pp.one_of("== != <= >= < >"), 2, pp.OpAssoc.LEFT, _operator),
-        (pp.Keyword("and"), 2, pp.OpAssoc.LEFT, _operator),
-        (pp.Keyword("or"), 2, pp.OpAssoc.LEFT, _operator),
-    ],
+def _binary(operand: pp.ParserElement, operators: pp.ParserElement) -> pp.ParserElement:
+    return (operand + pp.ZeroOrMore(operators + operand)).set_parse_action(lambda t: _left(list(t)) if len(t) > 1 else None)
+
+
+# Precedence, loosest last: unary - and not; * / %; + -; comparisons; and; or.
+UNARY = pp.Forward()
+UNARY <<= ((pp.one_of("-") | pp.Keyword("not")) + UNARY).set_parse_action(_unary) | OPERAND | (
+    pp.Suppress("(") + EXPR + pp.Suppress(")")
 )
+PRODUCT = _binary(UNARY, pp.one_of("* / %"))
+SUM = _binary(PRODUCT, pp.one_of("+ -"))
+COMPARISON = _binary(SUM, pp.one_of("== != <= >= < >"))
+CONJUNCTION = _binary(COMPARISON, pp.Keyword("and"))
+EXPR <<= _binary(CONJUNCTION, pp.Keyword("or"))
 
 
 def _located(element: pp.ParserElement, kind: str) -> pp.ParserElement:
@@ -143,6 +154,8 @@ pp.ParserElement.set_default_whitespace_chars(_DEFAULT_WHITESPACE)
 
 
 def _plain(value):
+    if isinstance(value, _Box):
+        return _plain(value.value)
     if isinstance(value, pp.ParseResults):
         return [_plain(v) for v in value]
     if isinstance(value, list):
@@ -198,3 +211,8 @@ def parse(text: str) -> list[dict]:
     if "last" in result:
         statements.append({"kind": "call", "call": _plain(result["last"][0]), "comment": None, "line": text.count("\n"), "col": 1})
     return statements
+
+
+def parse_expression(text: str):
+    """One expression, e.g. the base pose in a header comment."""
+    return _plain(EXPR.parse_string(text, parse_all=True)[0])
