@@ -241,3 +241,29 @@ def test_cli_readback_names_file_line_col(tmp_path):
     done = _cli("readback", str(tmp_path))
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.strip() == "demo2prog: error: rapid/x.mod:3:14: syntax error: Expected ';'"
+
+
+def test_rapid_missing_signal_is_a_diagnostic_naming_the_segment():
+    program = everything("abb")
+    program.instructions = [SetOutput("conveyor", True, at(3))]
+    program.routines = []
+    with pytest.raises(DemoError) as e:
+        load("rapid").emit(context_for(program, "error"))
+    assert str(e.value).startswith(f"{CELL}: RAPID for robot 'irb120' needs a digital output 'conveyor' (for a03 3-3.75s t01 of hand.mcap)")
+
+
+@pytest.mark.parametrize("name", ["control_cabinet", "kitchen", "switch_panel", "duplo_tower", "control_cabinet_rgbd"])
+def test_golden_crcl_xml_is_its_json_and_valid(name):
+    import json
+
+    from demo2prog.backends.crcl import json_to_xml
+
+    schema = xmlschema.XMLSchema(str(SCHEMA))
+    files = sorted((ROOT / "golden" / name / "crcl").glob("*.json"))
+    assert files
+    for path in files:
+        xml = path.with_suffix(".xml").read_text(encoding="utf-8")
+        schema.validate(xml)
+        body = [line for line in xml.splitlines() if not line.startswith("<!--")]
+        converted = [line for line in json_to_xml(json.loads(path.read_text(encoding="utf-8"))).splitlines()]
+        assert body == converted

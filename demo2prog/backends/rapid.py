@@ -7,10 +7,13 @@ letter, at most 32 characters, case-insensitive, no reserved words.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from demo2prog.backends.base import Capabilities, EmitContext, number, programs_for, render
 from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
     AbsJointMove,
@@ -28,6 +31,7 @@ from demo2prog.ir.program import (
     Program,
     SetOutput,
     SetPayload,
+    Signal,
     SuctionOff,
     SuctionOn,
     WaitTime,
@@ -202,6 +206,7 @@ class _Writer:
             if why is not None:
                 out.append({"lines": [], "note": quote_comment(self.context.unsupported("RAPID", i, why)), "comment": _source_map(i)})
             else:
+                self.current = i
                 out.append({"lines": self.lines(i), "note": None, "comment": _source_map(i)})
         return out
 
@@ -234,7 +239,18 @@ class _Writer:
         return name
 
     def _do(self, signal: str, value: bool) -> str:
-        return f"SetDO {self.signals[signal].controller_name}, {int(value)};"
+        return f"SetDO {self._signal(signal, 'output').controller_name}, {int(value)};"
+
+    def _signal(self, name: str, kind: str) -> Signal:
+        signal = self.signals.get(name)
+        if signal is None or signal.kind != kind:
+            known = ", ".join(sorted(f"{s.name} ({s.kind})" for s in self.signals.values())) or "none"
+            raise DemoError(
+                self.context.cell.path,
+                f"RAPID for robot '{quote_comment(self.program.robot)}' needs a digital {kind} '{quote_comment(name)}' "
+                f"(for {_source_map(self.current)} of {quote_comment(Path(self.context.demo).name)}); the program has: {quote_comment(known)}",
+            )
+        return signal
 
     def _joint_target(self, joints: tuple[float, ...]) -> str:
         value = _joint_target(joints)
@@ -258,7 +274,7 @@ class _Writer:
             return [f"MoveC {names(i.via)}, {names(i.target)}{sync}, {self._speed(i.tcp_speed)}, {self._zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GuardedSearch):
             self.search_hit = "search_hit"  # reserved: no cell name can take it
-            signal = self.signals[i.signal].controller_name
+            signal = self._signal(i.signal, "input").controller_name
             return [f"SearchL \\Stop, {signal}, {self.search_hit}, {names(i.target)}, {self._speed(i.tcp_speed)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GripperClose):
             return [self._do(f"{i.device}_open", False), self._do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]
@@ -275,7 +291,7 @@ class _Writer:
         if isinstance(i, HandOver):
             return [self._do("turn_out", i.count % 2 == 1)]
         if isinstance(i, AwaitTurn):
-            return [f"WaitDI {self.signals['turn_in'].controller_name}, {i.count % 2};"]
+            return [f"WaitDI {self._signal('turn_in', 'input').controller_name}, {i.count % 2};"]
         if isinstance(i, NativeCode):
             return [line.rstrip() for line in i.code.strip().splitlines() if line.strip()]
         if isinstance(i, CallRoutine):
