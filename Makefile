@@ -43,3 +43,4 @@ benchmarks:
 	$(BIN)/python benchmarks/perception.py
 	$(BIN)/python benchmarks/kb.py
 	$(BIN)/python benchmarks/cycle_time.py
+	$(BIN)/python benchmarks/readback.py

@@ -185,6 +185,7 @@ def _compile_options(params: dict, **extra):
         segmentation=SegmentationOptions(velocity_threshold=params["velocity_threshold"]),
         passes=_pass_names(params["passes"], params["enable_pass"], params["disable_pass"]),
         pass_options=_pass_options(params["pass_option"]),
+        unsupported=params["unsupported"],
         **extra,
     )
 
@@ -234,6 +235,13 @@ def compile_options(function):
         click.option("--enable-pass", multiple=True, metavar="PASS", help="Add an opt-in pass (e.g. reorder-tasks) to the default pipeline."),
         click.option("--disable-pass", multiple=True, metavar="PASS", help="Leave a pass out."),
         click.option("--pass-option", multiple=True, metavar="PASS.OPTION=VALUE", help="Set an option of a pass, e.g. simplify-paths.tolerance=0.004."),
+        click.option(
+            "--unsupported",
+            type=click.Choice(["error", "warn"]),
+            default="error",
+            show_default=True,
+            help="An instruction a target cannot write (docs/backends.md, capabilities): fail, or warn and leave a comment in its place.",
+        ),
     ]
     for option in reversed(options):
         function = option(function)
@@ -435,6 +443,50 @@ def calibrate(recording, board_file, output, max_rms, topic):
         f"  camera '{c.frame_id}' at ({x:.4f}, {y:.4f}, {z:.4f}) m in '{c.world_frame}', from {result.reference_views} reference views "
         f"({result.reference_span_s[0]:.2f}-{result.reference_span_s[1]:.2f} s, {result.reference_rms_px:.3f} px)"
     )
+
+
+# ---------------------------------------------------------------- backends, readback
+
+
+@main.command("backends")
+@click.option("--json", "as_json", is_flag=True, help="Print the capability tables as JSON.")
+def backends_command(as_json: bool) -> None:
+    """What each target writes for every program instruction, and what it cannot write."""
+    from demo2prog import backends
+
+    tables = {}
+    for name in backends.available():
+        capabilities = backends.load(name).capabilities
+        tables[name] = None if capabilities is None else {"written": capabilities.written, "unsupported": capabilities.unsupported}
+    if as_json:
+        click.echo(json.dumps(tables, indent=2))
+        return
+    for name, table in tables.items():
+        click.echo(f"{name}:")
+        if table is None:
+            click.echo("  task level: written from the planning model, not from program instructions")
+            continue
+        for op, how in table["written"].items():
+            click.echo(f"  {op:<20} {how}")
+        for op, why in table["unsupported"].items():
+            click.echo(f"  {op:<20} UNSUPPORTED: {why}")
+
+
+@main.command("readback")
+@click.argument("out_dir", type=click.Path(exists=True, file_okay=False))
+def readback_command(out_dir: str) -> None:
+    """Parse the RAPID and URScript programs under OUT_DIR (as compile wrote them) back into
+    program IR and print a listing of it; a syntax error is file:line:col, exit 2."""
+
+    def work():
+        from pathlib import Path
+
+        from demo2prog.ir.listing import listing
+        from demo2prog.readback import read_artifacts
+
+        return listing(read_artifacts(Path(out_dir)))
+
+    click.echo(_guarded(work))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -104,7 +104,7 @@ def test_rapid_multimove(result):
 
 
 def test_crcl_asked_for_a_dual_arm_cell_is_a_diagnostic():
-    with pytest.raises(DemoError, match="CRCL has no synchronised multi-arm motion"):
+    with pytest.raises(DemoError, match="CRCL cannot write SyncMoveOn: a CRCL program drives one robot"):
         _compile(targets=("crcl",))
 
 

@@ -20,6 +20,7 @@ class PddlBackend:
     name = "pddl"
     controllers = ()
     synchronises_arms = True  # can it write the synchronised programs of a dual-arm cell
+    capabilities = None  # task level: written from the planning model, not from program instructions
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         model = context.tasks.planning

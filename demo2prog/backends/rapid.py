@@ -7,23 +7,33 @@ letter, at most 32 characters, case-insensitive, no reserved words.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from demo2prog.backends.base import EmitContext, number, programs_for, render
+from demo2prog.backends.base import Capabilities, EmitContext, number, programs_for, render
 from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
+    AbsJointMove,
     AwaitTurn,
+    CallRoutine,
+    CircularMove,
     GripperClose,
     GripperOpen,
+    GuardedSearch,
     HandOver,
-    AbsJointMove,
-    CircularMove,
+    Instruction,
     JointMove,
     LinearMove,
+    NativeCode,
     Program,
     SetOutput,
     SetPayload,
+    Signal,
+    SuctionOff,
+    SuctionOn,
     SyncMoveOff,
     SyncMoveOn,
     SyncPoint,
@@ -36,7 +46,9 @@ RESERVED = frozenset(
     INOUT LOCAL MOD MODULE NOSTEPIN NOT NOVIEW OR PERS PROC RAISE READONLY RECORD RETRY RETURN
     STEP SYSMODULE TEST THEN TO TRAP TRUE TRYNEXT UNDO VAR VIEWONLY WHILE WITH XOR
     main num bool string pos orient pose confdata extjoint robtarget jointtarget speeddata
-    zonedata tooldata wobjdata loaddata signaldo signaldi tool0 wobj0 load0 fine""".split()
+    zonedata tooldata wobjdata loaddata signaldo signaldi tool0 wobj0 load0 fine
+    tasks syncident MoveJ MoveL MoveC MoveAbsJ SearchL SetDO WaitDI WaitTime GripLoad ConfJ ConfL
+    WaitSyncTask SyncMoveOn SyncMoveOff search_hit home""".split()
 )
 MAX_IDENTIFIER = 32
 NINE_E9 = "9E+09"
@@ -81,6 +93,12 @@ def _confdata(config: tuple[int, int, int, int] | None) -> str:
     return "[" + ", ".join(str(int(v)) for v in (config or (0, 0, 0, 0))) + "]"
 
 
+def _joint_target(joints: tuple[float, ...]) -> str:
+    degrees = [number(np.degrees(v), 4) for v in joints]
+    robax = (degrees + [NINE_E9] * 6)[:6]
+    return f"[[{', '.join(robax)}], [{', '.join([NINE_E9] * 6)}]]"
+
+
 def motion_task(robot_id: str) -> str:
     """The RAPID motion task of a robot of a MultiMove controller, e.g. T_ROB_L."""
     return f"T_{robot_id.upper()}"
@@ -97,16 +115,12 @@ def _multimove(program: Program, names: Mangler) -> dict | None:
     if not syncs:
         return None
     arms = sorted({a for i in syncs for a in i.arms})
-    idents = []
-    for i in syncs:
-        ident = names(_sync_ident(i))
-        if ident not in idents:
-            idents.append(ident)
+    idents = list(dict.fromkeys(names(sync_ident(i)) for i in syncs))
     tasks = ", ".join(f'["{motion_task(a)}"]' for a in arms)
-    return {"task_list": f"tasks{{{len(arms)}}} := [{tasks}]", "idents": idents}
+    return {"task_list": f"tasks{{{len(arms)}}} := [{tasks}]", "idents": idents, "task": motion_task(program.robot)}
 
 
-def _sync_ident(i) -> str:
+def sync_ident(i: SyncPoint | SyncMoveOn | SyncMoveOff) -> str:
     if isinstance(i, SyncMoveOn):
         return f"{i.name}_on"
     if isinstance(i, SyncMoveOff):
@@ -114,10 +128,20 @@ def _sync_ident(i) -> str:
     return i.name
 
 
-def _joint_target(joints: tuple[float, ...]) -> str:
-    degrees = [number(np.degrees(v), 4) for v in joints]
-    robax = (degrees + [NINE_E9] * 6)[:6]
-    return f"[[{', '.join(robax)}], [{', '.join([NINE_E9] * 6)}]]"
+def module_name(program: Program) -> str:
+    return Mangler(MAX_IDENTIFIER, RESERVED, case_sensitive=False)(program.name)
+
+
+def program_names(program: Program) -> Mangler:
+    """The identifiers of one module: tools, work objects, targets in this order, then
+    whatever the instructions name (payloads, joint targets, routines)."""
+    names = Mangler(MAX_IDENTIFIER, RESERVED | {module_name(program)}, case_sensitive=False)
+    for name in [t.name for t in program.tools] + [w.name for w in program.wobjs]:
+        names(name)
+    for t in program.targets:
+        names(t.name)
+        names(t.wobj)
+    return names
 
 
 class RapidBackend:
@@ -125,16 +149,20 @@ class RapidBackend:
     controllers = ("abb",)
     synchronises_arms = True  # can it write the synchronised programs of a dual-arm cell
 
+    @property
+    def capabilities(self) -> Capabilities:
+        return CAPABILITIES
+
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}
         for program in programs_for(context, self.controllers):
-            module_names = Mangler(MAX_IDENTIFIER, RESERVED, case_sensitive=False)
-            module = module_names(program.name)
+            module = module_name(program)
             out[f"rapid/{module}.mod"] = self.module(context, program, module)
         return out
 
     def module(self, context: EmitContext, program: Program, module: str) -> str:
-        names = Mangler(MAX_IDENTIFIER, RESERVED | {module}, case_sensitive=False)
+        names = program_names(program)
+        multimove = _multimove(program, names)
         tools = [
             {
                 "name": names(t.name),
@@ -148,8 +176,8 @@ class RapidBackend:
             {
                 "name": names(w.name),
                 "uframe": f"[{_position_mm(w.pose)}, {_orient(w.pose)}]",
-                # held by the other arm: coordinated with its mechanical unit, the user frame in its flange
-                "frame": f'FALSE, FALSE, "{mechanical_unit(w.moved_by)}"' if w.moved_by else 'FALSE, TRUE, ""',  # robhold, ufprog, ufmec
+                # robhold, ufprog, ufmec: a frame the other arm carries moves with that mechanical unit
+                "frame": f'FALSE, FALSE, "{mechanical_unit(w.moved_by)}"' if w.moved_by else 'FALSE, TRUE, ""',
                 "carried": bool(w.moved_by),
                 "comment": quote_comment(w.object_id if not w.moved_by else f"{w.object_id}, carried by {w.moved_by}"),
             }
@@ -164,86 +192,198 @@ class RapidBackend:
             for t in program.targets
         ]
         configured = bool(program.targets) and all(t.config is not None for t in program.targets)
-        wobj_of = {t.name: names(t.wobj) for t in program.targets}
-        signals = {s.name: s for s in program.signals}
-        transfer = context.cell.robot(program.robot).speeds.transfer
-        speeds: dict[str, str] = {}
-        zones: dict[str, str] = {}
-        loads: dict[str, str] = {}
-        instructions = []
-        for instruction in program.instructions:
-            comment = f"{instruction.source.segment} {number(instruction.source.start_s, 2)}-{number(instruction.source.end_s, 2)}s {instruction.source.task}"
-            line = self._instruction(instruction, program, transfer, names, wobj_of, signals, speeds, zones, loads)
-            instructions.append({"lines": line, "comment": quote_comment(comment)})
+        writer = _Writer(context, program, names)
+        main = writer.routine(program.instructions)
+        routines = [{"name": names(r.name), "instructions": writer.routine(r.instructions)} for r in program.routines]
         return render(
             "rapid/module.mod.j2",
             header=quote_comment(context.header),
             module=module,
             robot=quote_comment(program.robot),
+            base=f"[{_position_mm(program.base)}, {_orient(program.base)}]",
+            signals=[{"name": quote_comment(s.name), "kind": s.kind, "index": s.index, "controller_name": quote_comment(s.controller_name)} for s in program.signals],
             tools=tools,
             wobjs=wobjs,
             targets=targets,
             home=_joint_target(program.home),
-            speeds=sorted(speeds.items()),
-            zones=sorted(zones.items()),
-            loads=sorted(loads.items()),
-            instructions=instructions,
+            joint_targets=sorted(writer.joint_targets.items()),
+            speeds=sorted(writer.speeds.items()),
+            zones=sorted(writer.zones.items()),
+            loads=sorted(writer.loads.items()),
+            search_hit=writer.search_hit,
+            instructions=main,
+            routines=routines,
             configured=configured,
             cycle_time=_cycle_time(program),
-            multimove=_multimove(program, names),
-            task=motion_task(program.robot) if _multimove(program, names) else None,
+            multimove=multimove,
         )
 
-    def _instruction(self, i, program, transfer, names, wobj_of, signals, speeds, zones, loads) -> list[str]:
-        def speed(value: float) -> str:
-            name = _speed_name(value)
-            speeds[name] = _speeddata(value)
-            return name
 
-        def zone(value: float) -> str:
-            name = _zone_name(value)
-            if name != "fine":
-                zones[name] = _zonedata(value)
-            return name
+def _source_map(i: Instruction) -> str:
+    s = i.source
+    return quote_comment(f"{s.segment} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {s.task}")
 
-        def do(signal: str, value: bool) -> str:
-            return f"SetDO {signals[signal].controller_name}, {int(value)};"
 
+class _Writer:
+    """RAPID lines per IR instruction; collects the data declarations they use."""
+
+    def __init__(self, context: EmitContext, program: Program, names: Mangler):
+        self.context = context
+        self.program = program
+        self.names = names
+        self.wobj_of = {t.name: names(t.wobj) for t in program.targets}
+        self.signals = {s.name: s for s in program.signals}
+        self.transfer = context.cell.robot(program.robot).speeds.transfer
+        self.speeds: dict[str, str] = {}
+        self.zones: dict[str, str] = {}
+        self.loads: dict[str, str] = {}
+        self.joint_targets: dict[str, str] = {}
+        self.search_hit: str | None = None
+        self.home = _joint_target(program.home)
+
+    def routine(self, instructions: list[Instruction]) -> list[dict]:
+        out = []
+        for i in instructions:
+            why = CAPABILITIES.why_not(i) or self._why_not(i)
+            if why is not None:
+                out.append({"lines": [], "note": quote_comment(self.context.unsupported("RAPID", i, why)), "comment": _source_map(i)})
+            else:
+                self.current = i
+                out.append({"lines": self.lines(i), "note": None, "comment": _source_map(i)})
+        return out
+
+    def _why_not(self, i: Instruction) -> str | None:
+        """Conditions the capability table cannot say: a signal the cell lacks, a search by force."""
+        if isinstance(i, GuardedSearch) and i.signal is None:
+            return "a search by force alone needs RobotWare's Force Control option; give the search an input signal"
+        needed = {
+            GripperOpen: ("{}_open", "{}_close"),
+            GripperClose: ("{}_open", "{}_close"),
+            SuctionOn: ("{}_vacuum",),
+            SuctionOff: ("{}_vacuum",),
+        }.get(type(i), ())
+        missing = [n.format(i.device) for n in needed if n.format(i.device) not in self.signals]
+        if isinstance(i, GuardedSearch) and i.signal not in self.signals:
+            missing.append(i.signal)
+        if missing:
+            return f"the robot's cell has no signal {', '.join(quote_comment(m) for m in missing)}"
+        return None
+
+    def _speed(self, value: float) -> str:
+        name = _speed_name(value)
+        self.speeds[name] = _speeddata(value)
+        return name
+
+    def _zone(self, value: float) -> str:
+        name = _zone_name(value)
+        if name != "fine":
+            self.zones[name] = _zonedata(value)
+        return name
+
+    def _do(self, signal: str, value: bool) -> str:
+        return f"SetDO {self._signal(signal, 'output').controller_name}, {int(value)};"
+
+    def _signal(self, name: str, kind: str) -> Signal:
+        signal = self.signals.get(name)
+        if signal is None or signal.kind != kind:
+            known = ", ".join(sorted(f"{s.name} ({s.kind})" for s in self.signals.values())) or "none"
+            raise DemoError(
+                self.context.cell.path,
+                f"RAPID for robot '{quote_comment(self.program.robot)}' needs a digital {kind} '{quote_comment(name)}' "
+                f"(for {_source_map(self.current)} of {quote_comment(Path(self.context.demo).name)}); the program has: {quote_comment(known)}",
+            )
+        return signal
+
+    def _joint_target(self, joints: tuple[float, ...]) -> str:
+        value = _joint_target(joints)
+        if value == self.home:
+            return "home"
+        known = {v: k for k, v in self.joint_targets.items()}
+        if value not in known:
+            known[value] = self.names(f"jt_{len(self.joint_targets) + 1}")
+            self.joint_targets[known[value]] = value
+        return known[value]
+
+    def lines(self, i: Instruction) -> list[str]:
+        names, wobj_of = self.names, self.wobj_of
+        sync = f" \\ID:={i.sync_id}" if getattr(i, "sync_id", None) is not None else ""
         if isinstance(i, AbsJointMove):
-            return [f"MoveAbsJ home, {speed(transfer)}, fine, tool0;"]
-        ident = f" \\ID:={i.sync_id}" if getattr(i, "sync_id", None) is not None else ""
+            return [f"MoveAbsJ {self._joint_target(i.joints)}{sync}, {self._speed(self.transfer)}, fine, tool0;"]
         if isinstance(i, (JointMove, LinearMove)):
             verb = "MoveJ" if isinstance(i, JointMove) else "MoveL"
-            return [f"{verb} {names(i.target)}{ident}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+            return [f"{verb} {names(i.target)}{sync}, {self._speed(i.tcp_speed)}, {self._zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, CircularMove):
-            return [f"MoveC {names(i.via)}, {names(i.target)}{ident}, {speed(i.tcp_speed)}, {zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
-        if isinstance(i, SyncPoint):
-            return [f"WaitSyncTask {names(_sync_ident(i))}, tasks;"]
-        if isinstance(i, SyncMoveOn):
-            return [f"SyncMoveOn {names(_sync_ident(i))}, tasks;"]
-        if isinstance(i, SyncMoveOff):
-            return [f"SyncMoveOff {names(_sync_ident(i))};"]
+            return [f"MoveC {names(i.via)}, {names(i.target)}{sync}, {self._speed(i.tcp_speed)}, {self._zone(i.zone)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
+        if isinstance(i, GuardedSearch):
+            self.search_hit = "search_hit"  # reserved: no cell name can take it
+            signal = self._signal(i.signal, "input").controller_name
+            return [f"SearchL \\Stop, {signal}, {self.search_hit}, {names(i.target)}, {self._speed(i.tcp_speed)}, {names(i.tool)} \\WObj:={wobj_of[i.target]};"]
         if isinstance(i, GripperClose):
-            return [do(f"{i.device}_open", False), do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]
+            return [self._do(f"{i.device}_open", False), self._do(f"{i.device}_close", True), f"WaitTime {number(i.settle, 3)};"]
         if isinstance(i, GripperOpen):
-            return [do(f"{i.device}_close", False), do(f"{i.device}_open", True), f"WaitTime {number(i.settle, 3)};"]
+            return [self._do(f"{i.device}_close", False), self._do(f"{i.device}_open", True), f"WaitTime {number(i.settle, 3)};"]
+        if isinstance(i, (SuctionOn, SuctionOff)):
+            return [self._do(f"{i.device}_vacuum", isinstance(i, SuctionOn)), f"WaitTime {number(i.settle, 3)};"]
         if isinstance(i, SetPayload):
-            if i.mass <= 0:
-                return ["GripLoad load0;"]
-            tool = program.tool(i.tool)
-            cog_tool = tool.tcp.inverse().compose(Pose(tuple(i.cog))).p  # payload cog in the tool frame
-            name = names(f"load_{number(i.mass * 1000, 1)}g")
-            loads[name] = f"[{number(i.mass, 4)}, [{', '.join(number(v * 1000.0, 1) for v in cog_tool)}], [1, 0, 0, 0], 0, 0, 0]"
-            return [f"GripLoad {name};"]
+            return [self._payload(i)]
         if isinstance(i, SetOutput):
-            return [do(i.signal, i.value)]
+            return [self._do(i.signal, i.value)]
         if isinstance(i, WaitTime):
             return [f"WaitTime {number(i.seconds, 3)};"]
         if isinstance(i, HandOver):
-            return [do("turn_out", i.count % 2 == 1)]
+            return [self._do("turn_out", i.count % 2 == 1)]
         if isinstance(i, AwaitTurn):
-            return [f"WaitDI {signals['turn_in'].controller_name}, {i.count % 2};"]
-        raise NotImplementedError(f"RAPID backend: no translation for {type(i).__name__}")
+            return [f"WaitDI {self._signal('turn_in', 'input').controller_name}, {i.count % 2};"]
+        if isinstance(i, NativeCode):
+            return [line.rstrip() for line in i.code.strip().splitlines() if line.strip()]
+        if isinstance(i, CallRoutine):
+            return [f"{names(i.routine)};"]
+        if isinstance(i, SyncPoint):
+            return [f"WaitSyncTask {names(sync_ident(i))}, tasks;"]
+        if isinstance(i, SyncMoveOn):
+            return [f"SyncMoveOn {names(sync_ident(i))}, tasks;"]
+        if isinstance(i, SyncMoveOff):
+            return [f"SyncMoveOff {names(sync_ident(i))};"]
+        raise AssertionError(f"RAPID capability table lists {i.OP} as written but the writer has no case for it")
+
+    def _payload(self, i: SetPayload) -> str:
+        if i.mass <= 0:
+            return "GripLoad load0;"
+        tool = self.program.tool(i.tool)
+        cog_tool = tool.tcp.inverse().compose(Pose(tuple(i.cog))).p  # payload cog in the tool frame
+        name = self.names(f"load_{number(i.mass * 1000, 1)}g")
+        self.loads[name] = f"[{number(i.mass, 4)}, [{', '.join(number(v * 1000.0, 1) for v in cog_tool)}], [1, 0, 0, 0], 0, 0, 0]"
+        return f"GripLoad {name};"
+
+
+CAPABILITIES = Capabilities(
+    written={
+        "AbsJointMove": "MoveAbsJ to a CONST jointtarget (home, jt_<n>)",
+        "JointMove": "MoveJ robtarget, speeddata, zonedata, tooldata \\WObj",
+        "LinearMove": "MoveL",
+        "CircularMove": "MoveC via, target",
+        "GuardedSearch": "SearchL \\Stop on the search's input signal (a search by force alone: unsupported)",
+        "GripperOpen": "SetDO <gripper>_close 0, SetDO <gripper>_open 1, WaitTime settle",
+        "GripperClose": "SetDO <gripper>_open 0, SetDO <gripper>_close 1, WaitTime settle",
+        "SuctionOn": "SetDO <gripper>_vacuum 1, WaitTime settle",
+        "SuctionOff": "SetDO <gripper>_vacuum 0, WaitTime settle",
+        "SetPayload": "GripLoad loaddata (centre of gravity in the tool frame)",
+        "SetOutput": "SetDO",
+        "WaitTime": "WaitTime",
+        "HandOver": "SetDO turn_out",
+        "AwaitTurn": "WaitDI turn_in",
+        "NativeCode": "the cell's RAPID lines as they are",
+        "CallRoutine": "a PROC per routine, called by name",
+        "SyncPoint": "MultiMove: WaitSyncTask syncident, tasks",
+        "SyncMoveOn": "MultiMove: SyncMoveOn syncident, tasks; the synchronised moves carry \\ID",
+        "SyncMoveOff": "MultiMove: SyncMoveOff syncident",
+    },
+    unsupported={
+        "ForceControlledMove": "pressing needs RobotWare's Force Control option (FCPress1LStart/FCPressL/FCPressEnd), which demo2prog does not write",
+        "FingerPosition": "an I/O gripper opens or closes; it has no finger position",
+        "Locate": "vision (Integrated Vision) is not written for ABB controllers",
+    },
+)
 
 
 BACKEND = RapidBackend()
