@@ -250,7 +250,8 @@ def compile_options(function):
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary.")
 @click.option("--time-stages", is_flag=True, help="Print the time each stage took to stderr.")
 @click.option("--print-after", multiple=True, metavar="PASS", help="Print the tasks or programs after this pass ('all': after each).")
-def compile_command(demo, output, emit_ir, crcl_xml, emit_kb, as_json, time_stages, print_after, **params):
+@click.option("--validate", "then_validate", is_flag=True, help="Then run the emitted RAPID/URScript in simulation (as `demo2prog validate`); exit 1 if it fails.")
+def compile_command(demo, output, emit_ir, crcl_xml, emit_kb, as_json, time_stages, print_after, then_validate, **params):
     """Compile the demonstration DEMO (an MCAP file) into robot programs under OUTPUT."""
 
     def work():
@@ -273,11 +274,86 @@ def compile_command(demo, output, emit_ir, crcl_xml, emit_kb, as_json, time_stag
     if time_stages:
         for stage, seconds in result.stage_seconds.items():
             click.echo(f"{stage:>18}: {seconds * 1000:8.1f} ms", err=True)
+    if then_validate:
+        report = _guarded(lambda: _validate_compiled(result, output, params["cell"]))
     if as_json:
-        click.echo(json.dumps(_summary(result, output), indent=2))
+        summary = _summary(result, output)
+        if then_validate:
+            summary["validation"] = report.to_json()
+        click.echo(json.dumps(summary, indent=2))
     else:
         for path in sorted(result.artifacts):
             click.echo(f"{output.rstrip('/')}/{path}")
+        if then_validate:
+            click.echo(report.text(), nl=False)
+    if then_validate:
+        _validation_exit(report)
+
+
+def _validate_compiled(result, output: str, cell_path: str):
+    """Validate what compile just wrote: the programs read back from OUTPUT."""
+    from pathlib import Path
+
+    from demo2prog.cell import load_cell
+    from demo2prog.validation import expectation
+    from demo2prog.validation.inputs import read_programs
+
+    cell = load_cell(cell_path)
+    out = Path(output)
+    return _run_validation(read_programs(out, cell), cell, expectation(result.recording, result.tasks, cell), out, out / "validation")
+
+
+def _run_validation(programs, cell, expected, out, report_dir):
+    from demo2prog.pipeline import write_tree
+    from demo2prog.validation import validate
+    from demo2prog.validation.locate import Locator
+
+    report = validate(programs, cell, expected, Locator(out))
+    write_tree(report.files(), report_dir)
+    return report
+
+
+def _validation_exit(report) -> None:
+    for where, failure in report.failures():
+        click.echo(f"demo2prog: validation: {where}: {failure.check}: {failure.message}", err=True)
+    if not report.ok:
+        failed = sum(1 for t in report.tasks() if not t.ok)
+        click.echo(f"demo2prog: validation failed: {len(report.failures())} failure(s) in {failed} task(s)", err=True)
+        sys.exit(1)
+
+
+# ---------------------------------------------------------------------- validate
+
+
+@main.command("validate")
+@click.argument("out")
+@click.option("--cell", "cell_path", required=True, help="Cell description (YAML) the programs were compiled for.")
+@click.option("--demo", help="The demonstration (MCAP) for the object poses; default: OUT/ir/ from compile --emit-ir.")
+@click.option("--report", "report_dir", help="Directory for report.json, report.txt, keyframes.png (default: OUT/validation).")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+def validate_command(out, cell_path, demo, report_dir, as_json):
+    """Run the RAPID and URScript programs under OUT (a compile's output) in a pybullet
+    model of the cell: reachability, joint and speed limits, collisions, grasps, the
+    final object poses against the demonstration, the cycle time. Exit 1 on any failure."""
+
+    def work():
+        from pathlib import Path
+
+        from demo2prog.cell import load_cell
+        from demo2prog.validation.inputs import read_expectation, read_programs
+
+        cell = load_cell(cell_path)
+        directory = Path(out)
+        programs = read_programs(directory, cell)
+        expected = read_expectation(directory, cell, demo)
+        return _run_validation(programs, cell, expected, directory, Path(report_dir) if report_dir else directory / "validation")
+
+    report = _guarded(work)
+    if as_json:
+        click.echo(json.dumps(report.to_json(), indent=1))
+    else:
+        click.echo(report.text(), nl=False)
+    _validation_exit(report)
 
 
 def _summary(result, output: str) -> dict:

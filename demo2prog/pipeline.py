@@ -321,7 +321,7 @@ def write_file(path: str | os.PathLike, text: str) -> None:
         raise
 
 
-def write_tree(files: dict[str, str], out: str | os.PathLike) -> None:
+def write_tree(files: dict[str, str | bytes], out: str | os.PathLike) -> None:
     """Write all files under `out` or none: build a sibling temporary directory, then swap it in."""
     target = Path(out)
     if target.exists() and not target.is_dir():
@@ -333,7 +333,10 @@ def write_tree(files: dict[str, str], out: str | os.PathLike) -> None:
         for relative, text in sorted(files.items()):
             path = staging / relative
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text, encoding="utf-8", newline="\n")
+            if isinstance(text, bytes):  # images
+                path.write_bytes(text)
+            else:
+                path.write_text(text, encoding="utf-8", newline="\n")
         if target.exists():
             retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
             os.replace(target, retired / "previous")

@@ -342,8 +342,7 @@ class _RapidModule:
         if gripper is not None:
             return gripper
         if signal.name == "turn_out":
-            self.turns["out"] += 1
-            return [HandOver("", self.turns["out"], source)], 1
+            return [_turn_out(self.turns, bool(value), source)], 1
         return [SetOutput(signal.name, value, source)], 1
 
     def _grip_load(self, name: str | None, s: dict, source: SourceRef) -> SetPayload:
@@ -360,6 +359,15 @@ class _RapidModule:
         if self.active_tool and self.active_tool.lower() in by_name:
             return by_name[self.active_tool.lower()]
         return self.tools[0] if self.tools else None
+
+
+def _turn_out(turns: dict[str, int], value: bool, source: SourceRef) -> Instruction:
+    """A write of turn_out: the next hand-over when it sets the parity of that hand-over
+    (1 at the first, 0 at the second, ...); otherwise a plain output (the clear at start)."""
+    if value == ((turns["out"] + 1) % 2 == 1):
+        turns["out"] += 1
+        return HandOver("", turns["out"], source)
+    return SetOutput("turn_out", value, source)
 
 
 def _translate(statement, statements: list[dict]) -> list[Instruction]:
@@ -615,8 +623,7 @@ class _URScript:
         if gripper is not None:
             return gripper
         if signal.name == "turn_out":
-            self.turns["out"] += 1
-            return [HandOver("", self.turns["out"], source)], 1
+            return [_turn_out(self.turns, bool(value), source)], 1
         return [SetOutput(signal.name, bool(value), source)], 1
 
     def _robotiq(self, statements: list[dict], k: int) -> tuple[list[Instruction], int]:

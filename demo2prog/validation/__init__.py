@@ -1,0 +1,156 @@
+"""Validation: execute the emitted programs in a pybullet model of the cell (docs/validation.md).
+
+`validate(programs, cell, expectation)` runs Program IR — read back from the RAPID and
+URScript files by `demo2prog.readback`, or straight from a compile — and reports per
+instruction and per task: reachability, joint and speed limits, collisions, grasps and
+releases, the final pose of every moved object against the demonstration, and the
+simulated cycle time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from demo2prog.cell import Cell, ObjectSpec
+from demo2prog.ir.geometry import Pose
+from demo2prog.ir.program import Programs
+from demo2prog.ir.recording import Recording
+from demo2prog.ir.tasks import Tasks
+from demo2prog.validation.report import Failure, ObjectResult, ValidationReport
+
+ANGLE_TOLERANCE_DEG = 5.0  # final orientation, up to the symmetries of the object's box
+PART_PARAMETERS = ("part", "object", "item")  # task parameters naming the object a task moves
+
+
+@dataclass
+class Expectation:
+    """What the demonstration says: where objects start, where moved ones end."""
+
+    initial: dict[str, Pose]  # world frame
+    final: dict[str, Pose]  # demonstrated final pose of each object a task moves
+    placed_by: dict[str, str]  # object -> the last task that moves it
+    classes: dict[str, list[str]]  # object -> its class and the ancestors, most specific first
+    duration_s: float | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+def expectation(recording: Recording, tasks: Tasks | None, cell: Cell) -> Expectation:
+    """Initial and final poses from the recording (fixtures the cell places: the cell's
+    pose; a part placed on such a fixture keeps its place relative to it)."""
+    initial: dict[str, Pose] = {}
+    last: dict[str, Pose] = {}
+    for track in recording.objects:
+        initial[track.id] = _pose(track.position[0], track.orientation[0])
+        last[track.id] = _pose(track.position[-1], track.orientation[-1])
+        fixture = cell.object(track.id)
+        if fixture is not None and fixture.pose is not None:
+            initial[track.id] = fixture.pose
+    classes = {t.id: [t.owl_class] for t in recording.objects}
+    final: dict[str, Pose] = {}
+    placed_by: dict[str, str] = {}
+    notes = []
+    if tasks is not None:
+        classes |= {t.name: list(t.ancestors) for t in tasks.objects}
+        for task in sorted(tasks.tasks, key=lambda t: t.start_ns):
+            part = next((task.parameter(n) for n in PART_PARAMETERS if task.parameter(n)), None)
+            if part is None or part not in last:
+                continue
+            placed_by[part] = task.id
+            final[part] = _production_pose(last[part], _destination(task), recording, cell)
+    else:
+        notes.append("no tasks (OUT/ir/tasks.json): final poses are checked for the objects the programs move")
+    duration = (recording.end_ns - recording.start_ns) / 1e9
+    return Expectation(initial, final, placed_by, classes, duration, notes)
+
+
+def _destination(task) -> str | None:
+    return next((task.parameter(n) for n in ("destination", "target", "place") if task.parameter(n)), None)
+
+
+def _production_pose(pose: Pose, destination: str | None, recording: Recording, cell: Cell) -> Pose:
+    fixture = cell.object(destination) if destination else None
+    track = recording.object(destination) if destination else None
+    if fixture is None or fixture.pose is None or track is None:
+        return pose
+    demonstrated = _pose(track.position[-1], track.orientation[-1])
+    return fixture.pose.compose(pose.relative_to(demonstrated))
+
+
+def _pose(position: np.ndarray, orientation: np.ndarray) -> Pose:
+    return Pose.from_arrays(np.asarray(position, dtype=float), np.asarray(orientation, dtype=float))
+
+
+def specs_for(cell: Cell, expected: Expectation) -> dict[str, ObjectSpec]:
+    return {object_id: cell.spec_for(object_id, classes) for object_id, classes in expected.classes.items()}
+
+
+def validate(programs: Programs, cell: Cell, expected: Expectation, locate=None, keyframes: bool = True) -> ValidationReport:
+    from demo2prog.validation.executor import Executor
+    from demo2prog.validation.scene import Scene
+
+    specs = specs_for(cell, expected)
+    objects, notes = {}, list(expected.notes)
+    for object_id, pose in sorted(expected.initial.items()):
+        spec = specs.get(object_id) or cell.spec_for(object_id, [])
+        if spec.size is None:
+            notes.append(f"object '{object_id}' has no size in the cell and is left out of the scene")
+            continue
+        objects[object_id] = (pose, tuple(spec.size), spec.mass or 0.0)
+    with Scene(cell, objects) as scene:
+        run = Executor(scene, cell, programs, specs, locate, keyframes).run()
+        finals = {o: scene.object_pose(o) for o in scene.objects}
+        results = _final_poses(expected, finals, run.moved, {o: s.size for o, s in specs.items()}, cell.place_tolerance)
+    program_times = run.program_times
+    return ValidationReport(
+        cell=cell.name,
+        source=programs.source,
+        programs=[p.name for p in programs.programs],
+        instructions=run.results,
+        objects=results,
+        cycle_time=max(program_times.values(), default=0.0),
+        program_times=program_times,
+        estimated_cycle_time=programs.cycle_time,
+        demonstration_s=expected.duration_s,
+        notes=notes + run.notes,
+        keyframes=run.keyframes,
+    )
+
+
+def _final_poses(expected: Expectation, finals: dict[str, Pose], moved: dict, sizes: dict, tolerance: float) -> list[ObjectResult]:
+    results = []
+    for object_id in sorted(set(expected.final) | set(moved)):
+        if object_id not in finals:
+            continue
+        simulated = finals[object_id]
+        target = expected.final.get(object_id)
+        if target is None:  # moved by a program, no task moves it: it should not have moved
+            target = expected.initial[object_id]
+        error = float(np.linalg.norm(simulated.p - target.p))
+        angle = _symmetric_angle(simulated, target, sizes.get(object_id))
+        result = ObjectResult(object_id, expected.placed_by.get(object_id), tuple(np.round(target.p, 6)), tuple(np.round(simulated.p, 6)), error, angle)
+        if object_id not in moved and error > tolerance:
+            result.failures.append(Failure("final-pose", f"'{object_id}' was never moved by the programs; it is {error * 1000:.1f} mm from its demonstrated final pose"))
+        elif error > tolerance:
+            result.failures.append(Failure("final-pose", f"'{object_id}' ends {error * 1000:.1f} mm from its demonstrated final pose (tolerance {tolerance * 1000:g} mm), at ({', '.join(f'{v:.3f}' for v in simulated.p)}) m"))
+        elif angle > ANGLE_TOLERANCE_DEG:
+            result.failures.append(Failure("final-pose", f"'{object_id}' ends turned {angle:.1f} deg from its demonstrated final orientation (tolerance {ANGLE_TOLERANCE_DEG:g} deg)"))
+        results.append(result)
+    return results
+
+
+def _symmetric_angle(a: Pose, b: Pose, size) -> float:
+    """The rotation angle between two poses of a box, up to its half-turn symmetries
+    (about each axis; about z also quarter turns when x and y are equally long)."""
+    relative = a.inverse().compose(b).matrix()[:3, :3]
+    flips = [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    if size is not None and abs(size[0] - size[1]) < 1e-6:
+        quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+        flips += [f @ quarter for f in flips]
+    best = math.pi
+    for flip in flips:
+        cosine = (np.trace(relative @ flip) - 1.0) / 2.0
+        best = min(best, math.acos(max(-1.0, min(1.0, cosine))))
+    return math.degrees(best)

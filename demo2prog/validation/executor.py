@@ -1,0 +1,600 @@
+"""Run Program IR in the pybullet cell, instruction by instruction, under the robots' limits.
+
+Joint moves are interpolated in joint space (at most 1 degree per joint between samples),
+linear and circular moves in Cartesian space (5 mm, 1 degree) through inverse
+kinematics. At every sample: joint limits, collisions of the arm, its tool and what it
+holds with everything else (and of the arm with itself). Each motion is then timed at
+the program's speed data: a trapezoidal profile along the sampled path, the speed the
+controller would use (UR: the leading joint at `v`; ABB: the TCP at `v_tcp`, slowed to
+the joint limits), checked against the joint velocity limits and the cell's
+max_tcp_speed. Closing a gripper on a part between its fingers grasps it (the part then
+moves rigidly with the flange, as a fixed constraint would hold it), provided the
+gripper can handle it; opening releases it and lets it settle under gravity.
+
+Several programs run side by side on one simulated clock: a program waiting for its
+turn (cell interlock) or at a synchronisation point blocks until the partner gets there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from demo2prog.cell import Cell, ObjectSpec
+from demo2prog.ir.geometry import Pose
+from demo2prog.ir.program import (
+    AbsJointMove, AwaitTurn, CircularMove, FingerPosition, ForceControlledMove, GripperClose, GripperOpen,
+    GuardedSearch, HandOver, JointMove, LinearMove, NativeCode, Program, Programs, SetOutput, SuctionOff,
+    SuctionOn, SyncMoveOff, SyncMoveOn, SyncPoint, Target,
+)  # fmt: skip
+from demo2prog.validation.report import Failure, InstructionResult
+from demo2prog.validation.scene import FINGER_DEPTH, FINGER_LENGTH, Scene, SceneRobot
+
+JOINT_STEP = math.radians(1.0)  # rad between samples of a joint move
+LINEAR_STEP = 0.005  # m between samples of a linear move
+ANGLE_STEP = math.radians(1.0)
+COLLISION_MARGIN = 0.001  # m: shapes are approximate; shallower contacts count as touching
+CONTACT_DISTANCE = 0.0005  # m a guarded search stops at
+POSE_TOLERANCE = 1e-3  # m between a target's joints and its pose
+DEFAULT_LINEAR_ACCELERATION = 1.2  # m/s², when the program gives none (UR's default)
+SPEED_SLACK = 1e-3  # relative: printed speed data are rounded
+SUCTION_REACH = 0.005  # m from the TCP a suction cup takes a part
+MAX_KEYFRAMES = 12
+Locator = Callable[[Program, int], "str | None"]
+
+
+@dataclass
+class _Held:
+    object_id: str
+    grip: Pose  # the object in the flange frame
+    result: InstructionResult  # of the grasp
+
+
+@dataclass
+class _Arm:
+    program: Program
+    robot: SceneRobot
+    model: object  # RobotModel
+    lower: np.ndarray
+    upper: np.ndarray
+    acceleration: np.ndarray  # rad/s², per joint
+    q: np.ndarray
+    instructions: list
+    tcp: Pose = field(default_factory=Pose)  # current tool frame (flange frame)
+    held: _Held | None = None
+    clock: float = 0.0
+    pc: int = 0
+    handovers: list[float] = field(default_factory=list)
+    fingers: float = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.pc >= len(self.instructions)
+
+    @property
+    def current(self):
+        return self.instructions[self.pc]
+
+
+@dataclass
+class Run:
+    results: list[InstructionResult]
+    program_times: dict[str, float]
+    moved: dict[str, InstructionResult]  # object -> the instruction that last released it
+    notes: list[str]
+    keyframes: list[tuple[str, np.ndarray]]
+
+
+class Executor:
+    def __init__(self, scene: Scene, cell: Cell, programs: Programs, specs: dict[str, ObjectSpec], locate: Locator | None = None, keyframes: bool = True):
+        self.scene, self.cell, self.programs, self.specs = scene, cell, programs, specs
+        self.locate = locate or (lambda program, index: None)
+        self.keyframes_wanted = keyframes
+        self.results: list[InstructionResult] = []
+        self.notes: list[str] = []
+        self.moved: dict[str, InstructionResult] = {}
+        self.frames: list[tuple[str, np.ndarray]] = []
+        self.arms = [self._arm(program) for program in programs.programs]
+
+    def _arm(self, program: Program) -> _Arm:
+        from demo2prog.robots import load_robot
+        from demo2prog.robots.dynamics import joint_dynamics
+        from demo2prog.robots.ik import joint_limits
+
+        robot = self.cell.robot(program.robot)
+        model = load_robot(str(robot.urdf))
+        lower, upper = joint_limits(model, robot.limits.joints_min, robot.limits.joints_max)
+        acceleration, _ = joint_dynamics(robot.model, model.dof, robot.limits.joint_acceleration, robot.limits.joint_jerk)
+        scene_robot = self.scene.robots[robot.id]
+        q = np.array(program.home, dtype=float)
+        self.scene.set_joints(scene_robot, q)
+        arm = _Arm(program, scene_robot, model, lower, upper, acceleration, q, program.all_instructions())
+        if program.tools:
+            self._use_tool(arm, program.tools[0].name)
+        if scene_robot.mounted is not None:
+            arm.fingers = self.cell.end_effector(scene_robot.mounted).max_width
+        return arm
+
+    # -- scheduling
+
+    def run(self) -> Run:
+        last_task: dict[str, str] = {}
+        while True:
+            runnable = [a for a in self.arms if not a.done and not self._blocked(a)]
+            if not runnable:
+                break
+            arm = min(runnable, key=lambda a: a.clock)
+            task = arm.current.source.task
+            if last_task.get(arm.program.name) not in (None, task):
+                self._keyframe(f"{arm.program.robot} after {last_task[arm.program.name]}")
+            last_task[arm.program.name] = task
+            self._step(arm)
+        for arm in self.arms:
+            if not arm.done:
+                result = self._result(arm, arm.current)
+                result.failures.append(Failure("interlock", f"waits forever: {self._waiting_for(arm)}"))
+                self.results.append(result)
+            if arm.held is not None:
+                arm.held.result.failures.append(
+                    Failure("release", f"'{arm.held.object_id}' is still held when the program ends: no release after this grasp")
+                )
+        self._keyframe("end")
+        times = {a.program.name: a.clock for a in self.arms}
+        return Run(self.results, times, self.moved, self.notes, self._chosen_frames())
+
+    def _partner(self, arm: _Arm, robot_id: str | None) -> _Arm | None:
+        others = [a for a in self.arms if a is not arm]
+        return next((a for a in others if a.program.robot == robot_id), others[0] if len(others) == 1 else None)
+
+    def _blocked(self, arm: _Arm) -> bool:
+        instruction = arm.current
+        if isinstance(instruction, AwaitTurn):
+            partner = self._partner(arm, instruction.partner)
+            return partner is None or len(partner.handovers) < instruction.count
+        if isinstance(instruction, (SyncPoint, SyncMoveOn, SyncMoveOff)):
+            return not all(self._at_sync(a, instruction.name) for a in self._sync_partners(arm, instruction))
+        return False
+
+    def _sync_partners(self, arm: _Arm, instruction) -> list[_Arm]:
+        return [a for a in self.arms if a is not arm and a.program.robot in instruction.arms]
+
+    @staticmethod
+    def _at_sync(arm: _Arm, name: str) -> bool:
+        return not arm.done and isinstance(arm.current, (SyncPoint, SyncMoveOn, SyncMoveOff)) and arm.current.name == name
+
+    def _waiting_for(self, arm: _Arm) -> str:
+        instruction = arm.current
+        if isinstance(instruction, AwaitTurn):
+            return f"turn {instruction.count} from '{instruction.partner}', which hands over {len((self._partner(arm, instruction.partner) or arm).handovers)} time(s)"
+        return f"{instruction.OP} '{getattr(instruction, 'name', '')}' that a partner never reaches"
+
+    # -- one instruction
+
+    def _result(self, arm: _Arm, instruction) -> InstructionResult:
+        return InstructionResult(
+            program=arm.program.name, index=arm.pc, op=instruction.OP, what=_describe(instruction), source=instruction.source,
+            location=self.locate(arm.program, arm.pc), start_s=arm.clock, duration_s=0.0,
+        )
+
+    def _step(self, arm: _Arm) -> None:
+        from demo2prog.passes.timing import dwell
+
+        instruction = arm.current
+        result = self._result(arm, instruction)
+        if isinstance(instruction, (AbsJointMove, JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove)):
+            self._motion(arm, instruction, result)
+        elif isinstance(instruction, (GripperClose, SuctionOn)) or (isinstance(instruction, FingerPosition) and arm.held is None):
+            self._close(arm, instruction.device, getattr(instruction, "width", None), isinstance(instruction, SuctionOn), result)
+        elif isinstance(instruction, (GripperOpen, SuctionOff, FingerPosition)):
+            self._open(arm, instruction.device, getattr(instruction, "width", None), result)
+        elif isinstance(instruction, SetOutput):
+            self._output(arm, instruction, result)
+        elif isinstance(instruction, HandOver):
+            arm.handovers.append(arm.clock)
+        elif isinstance(instruction, AwaitTurn):
+            partner = self._partner(arm, instruction.partner)
+            arm.clock = max(arm.clock, partner.handovers[instruction.count - 1])
+            result.start_s = arm.clock
+        elif isinstance(instruction, (SyncPoint, SyncMoveOn, SyncMoveOff)):
+            self._sync(arm, instruction)
+            result.start_s = arm.clock
+        elif isinstance(instruction, NativeCode):
+            self.notes.append(f"{result.where()}: native {instruction.controller} code is not simulated")
+        result.duration_s += dwell(instruction)
+        arm.clock = result.start_s + result.duration_s
+        self.results.append(result)
+        arm.pc += 1
+
+    def _sync(self, arm: _Arm, instruction) -> None:
+        partners = self._sync_partners(arm, instruction)
+        meet = max([arm.clock] + [a.clock for a in partners])
+        for partner in partners:  # they pass the same point at the same time
+            result = self._result(partner, partner.current)
+            partner.clock = result.start_s = meet
+            self.results.append(result)
+            partner.pc += 1
+        arm.clock = meet
+        if isinstance(instruction, SyncMoveOn) and not any("move together" in n for n in self.notes):
+            self.notes.append("synchronised moves run one arm after the other here (each at its own speed data)")
+
+    # -- motions
+
+    def _use_tool(self, arm: _Arm, tool_name: str) -> None:
+        try:
+            tool = arm.program.tool(tool_name)
+        except StopIteration:
+            return
+        arm.tcp = tool.tcp
+        self.scene.mount(arm.robot, tool.device)
+
+    def _motion(self, arm: _Arm, instruction, result: InstructionResult) -> None:
+        if hasattr(instruction, "tool"):
+            self._use_tool(arm, instruction.tool)
+        path, allowed = self._path(arm, instruction, result)
+        if path is None:
+            return
+        bad = np.flatnonzero(np.any((path < arm.lower - 1e-6) | (path > arm.upper + 1e-6), axis=0))
+        if len(bad):
+            j = int(bad[0])
+            extreme = float(path[:, j].max() if path[:, j].max() > arm.upper[j] else path[:, j].min())
+            result.failures.append(
+                Failure("joint-limits", f"axis {j + 1} reaches {math.degrees(extreme):.1f} deg, outside its limits [{math.degrees(arm.lower[j]):.1f}, {math.degrees(arm.upper[j]):.1f}] deg")
+            )
+        positions, stop = self._sweep(arm, path, allowed, isinstance(instruction, GuardedSearch), result)
+        path, positions = path[: stop + 1], positions[: stop + 1]
+        if isinstance(instruction, GuardedSearch) and stop == len(path) - 1 and not self._in_contact(arm, allowed):
+            result.failures.append(Failure("collision", f"the search reaches {instruction.target} without contact"))
+        self._time(arm, instruction, path, positions, result)
+        arm.q = path[-1]
+        self.scene.set_joints(arm.robot, arm.q)
+        self._carry(arm)
+
+    def _path(self, arm: _Arm, instruction, result: InstructionResult) -> tuple[np.ndarray | None, set[str]]:
+        """Joint samples of the motion and the objects its tool may touch (the work object)."""
+        from demo2prog.robots.ik import CartesianMoveError, OUTSIDE_LIMITS
+
+        if isinstance(instruction, AbsJointMove):
+            return _joint_line(arm.q, np.array(instruction.joints, dtype=float)), set()
+        target = _target(arm.program, instruction.target)
+        wobj = arm.program.wobj(target.wobj)
+        allowed = {wobj.object_id}
+        if wobj.moved_by:
+            result.failures.append(Failure("unsupported", f"target {target.name} moves with robot '{wobj.moved_by}' (master-slave) and is not simulated"))
+            return None, allowed
+        goal = self._flange_goal(arm, target, result)
+        if goal is None:
+            return None, allowed
+        if isinstance(instruction, JointMove):
+            q_goal = self._joints_for(arm, target, goal, result)
+            return (None if q_goal is None else _joint_line(arm.q, q_goal)), allowed
+        start = arm.model.flange_pose(arm.q)
+        waypoints = [goal]
+        if isinstance(instruction, CircularMove):
+            from demo2prog.passes.timing import arc_poses
+
+            via = self._flange_goal(arm, _target(arm.program, instruction.via), result)
+            if via is None:
+                return None, allowed
+            tcp_arc = arc_poses(start.compose(arm.tcp), via.compose(arm.tcp), goal.compose(arm.tcp), LINEAR_STEP)
+            waypoints = [pose.compose(arm.tcp.inverse()) for pose in tcp_arc[1:]]
+        pieces, q, current = [arm.q[None]], arm.q, start
+        for waypoint in waypoints:
+            try:
+                piece = _linear(arm, current, waypoint, q)
+            except CartesianMoveError as error:
+                check = "joint-limits" if error.reason.startswith(OUTSIDE_LIMITS) else "reachability"
+                where = (current.p + (waypoint.p - current.p) * error.index / max(1, len(error.joints))) if len(error.joints) else current.p
+                result.failures.append(Failure(check, f"the line to {target.name} cannot be followed near ({_xyz(arm.program.base.compose(Pose(tuple(where))).p)}) m: {error.reason}"))
+                return None, allowed
+            pieces.append(piece[1:])
+            q, current = piece[-1], waypoint
+        return np.vstack(pieces), allowed
+
+    def _flange_goal(self, arm: _Arm, target: Target, result: InstructionResult) -> Pose | None:
+        """The flange pose (robot base frame) for a TCP target; None (with a failure) outside the workspace."""
+        program, limits = arm.program, arm.robot.robot.limits
+        tcp = program.wobj(target.wobj).pose.compose(target.pose)
+        world = program.base.compose(tcp).p
+        low, high = np.array(limits.workspace_min), np.array(limits.workspace_max)
+        if np.any(world < low - 1e-6) or np.any(world > high + 1e-6):
+            axis = int(np.flatnonzero((world < low - 1e-6) | (world > high + 1e-6))[0])
+            result.failures.append(
+                Failure("reachability", f"target {target.name} at ({_xyz(world)}) m is outside the workspace of '{program.robot}' ({'xyz'[axis]} = {world[axis]:.3f}, box {low[axis]:g}..{high[axis]:g})")
+            )
+            return None
+        return tcp.compose(arm.tcp.inverse())
+
+    def _joints_for(self, arm: _Arm, target: Target, goal: Pose, result: InstructionResult) -> np.ndarray | None:
+        from demo2prog.robots.ik import solutions, unreachable_reason
+
+        world = _xyz(arm.program.base.compose(goal.compose(arm.tcp)).p)
+        if target.joints is not None:
+            q = np.array(target.joints, dtype=float)
+            reached = arm.model.flange_pose(q)
+            error = float(np.linalg.norm(reached.p - goal.p))
+            if error > POSE_TOLERANCE:
+                result.failures.append(Failure("reachability", f"the joints of {target.name} put the TCP {error * 1000:.1f} mm from its pose ({world}) m"))
+            return q
+        found = solutions(arm.model, goal, seeds=[arm.q], lower=arm.lower, upper=arm.upper)
+        if not found:
+            reason = unreachable_reason(arm.model, goal, arm.lower, arm.upper) or "no solution"
+            result.failures.append(Failure("reachability", f"target {target.name} at ({world}) m is {reason} for '{arm.program.robot}'"))
+            return None
+        if target.config is not None and arm.program.controller == "abb":
+            matching = [q for q in found if _config_matches(arm.model, q, target.config)]
+            if not matching:
+                result.failures.append(Failure("reachability", f"target {target.name} has no solution in configuration {list(target.config)}"))
+                return None
+            found = matching
+        return found[0]
+
+    def _sweep(self, arm: _Arm, path: np.ndarray, allowed: set[str], stop_on_contact: bool, result: InstructionResult) -> tuple[np.ndarray, int]:
+        """Move through the samples; TCP positions (K, 3) in the world and the last index reached."""
+        positions = np.zeros((len(path), 3))
+        collided = False
+        for k, q in enumerate(path):
+            self.scene.set_joints(arm.robot, q)
+            flange = self.scene.flange_pose(arm.robot)
+            positions[k] = flange.compose(arm.tcp).p
+            self._carry(arm, flange)
+            if stop_on_contact and k and self._in_contact(arm, allowed):
+                return positions, k
+            if not collided:
+                hit = self._collision(arm, allowed)
+                if hit:
+                    result.failures.append(Failure("collision", f"{hit} at ({_xyz(positions[k])}) m, {k / max(1, len(path) - 1):.0%} along the move"))
+                    collided = True
+        return positions, len(path) - 1
+
+    def _carry(self, arm: _Arm, flange: Pose | None = None) -> None:
+        if arm.held is not None:
+            flange = flange or self.scene.flange_pose(arm.robot)
+            self.scene.place_object(arm.held.object_id, flange.compose(arm.held.grip))
+
+    def _movers(self, arm: _Arm) -> tuple[list[tuple[int, int, str]], set[int], set[int]]:
+        scene, robot = self.scene, arm.robot
+        links = range(-1, scene.p.getNumJoints(robot.body, physicsClientId=scene.client))
+        movers = [(robot.body, link, f"{robot.robot.id} {scene.link_name(robot, link)}") for link in links]
+        gripping = set()
+        if robot.mounted is not None:
+            tool = robot.tools[robot.mounted]
+            gripping |= set(tool.bodies)
+            movers += [(b, -1, f"tool '{tool.device.id}'") for b in tool.bodies]
+        if arm.held is not None:
+            body = scene.objects[arm.held.object_id].body
+            gripping.add(body)
+            movers.append((body, -1, f"held '{arm.held.object_id}'"))
+        parent = scene.p.getJointInfo(robot.body, robot.flange, physicsClientId=scene.client)[16]
+        return movers, gripping, {robot.flange, parent}
+
+    def _collision(self, arm: _Arm, allowed: set[str], tool_only: bool = False) -> str | None:
+        """The first contact deeper than the margin of the arm, its tool or its part with
+        anything else, or of the arm with itself (`tool_only`: the tool's bodies only)."""
+        scene, robot = self.scene, arm.robot
+        movers, gripping, flange_links = self._movers(arm)
+        if tool_only:
+            movers = [m for m in movers if m[0] in gripping]
+        for body, link, label in movers:
+            for other, other_link in scene.overlapping(body, link):
+                if other == body and body == robot.body:
+                    continue  # self-collision below
+                if self._exempt(body, link, other, other_link, gripping, flange_links, allowed, robot.body):
+                    continue
+                if body == robot.body and link in robot.standing and other == scene.table:
+                    continue
+                depth = scene.penetration(body, link, other, other_link, COLLISION_MARGIN)
+                if depth is not None:
+                    return f"{label} hits {self._name(other, other_link)} ({depth * 1000:.1f} mm deep)"
+        if tool_only:
+            return None
+        for a, b in robot.checked_pairs:
+            depth = scene.penetration(robot.body, a, robot.body, b, COLLISION_MARGIN)
+            if depth is not None:
+                return f"self-collision: {scene.link_name(robot, a)} hits {scene.link_name(robot, b)} ({depth * 1000:.1f} mm deep)"
+        return None
+
+    def _exempt(self, body, link, other, other_link, gripping, flange_links, allowed, arm_body) -> bool:
+        """Contacts that are part of the job: the tool with its flange and with what it holds,
+        the tool and the held part with the motion's work object."""
+        if body in gripping and other in gripping:
+            return True
+        if (body in gripping and other == arm_body and other_link in flange_links) or (other in gripping and body == arm_body and link in flange_links):
+            return True
+        return body in gripping and self.scene.names.get(other) in allowed
+
+    def _in_contact(self, arm: _Arm, allowed: set[str]) -> bool:
+        _, gripping, _ = self._movers(arm)
+        targets = [self.scene.objects[o].body for o in allowed if o in self.scene.objects] + [self.scene.table]
+        return any(self.scene.touching(a, b, CONTACT_DISTANCE) for a in gripping for b in targets if a != b)
+
+    def _name(self, body: int, link: int) -> str:
+        for robot in self.scene.robots.values():
+            if robot.body == body:
+                return f"{robot.robot.id} {self.scene.link_name(robot, link)}"
+        name = self.scene.names.get(body, f"body {body}")
+        return f"'{name}'"
+
+    def _time(self, arm: _Arm, instruction, path: np.ndarray, positions: np.ndarray, result: InstructionResult) -> None:
+        """Duration at the program's speed data; joint and TCP speed checks at the peak."""
+        if len(path) < 2:
+            return
+        ds = 1.0 / (len(path) - 1)
+        dq = np.abs(np.diff(path, axis=0)) / ds  # rad per unit path parameter
+        dp = np.linalg.norm(np.diff(positions, axis=0), axis=1) / ds  # m per unit
+        velocity = arm.model.velocity
+        joint_rate = np.maximum(dq.max(axis=0), 1e-12)
+        lead = float(np.abs(path[-1] - path[0]).max())
+        cartesian = not isinstance(instruction, (AbsJointMove, JointMove))
+        length = float(dp.sum() * ds)
+        if cartesian and length > 1e-6:
+            rate = instruction.tcp_speed / length  # the controller moves the TCP at tcp_speed
+            accel = (instruction.acceleration or DEFAULT_LINEAR_ACCELERATION) / length
+        else:
+            if arm.program.controller == "abb" and dp.max() > 1e-9:  # speeddata limit the TCP of MoveJ and MoveAbsJ too
+                tcp_speed = getattr(instruction, "tcp_speed", None) or arm.robot.robot.speeds.transfer  # MoveAbsJ: the transfer speed
+                rate = min(tcp_speed / dp.max(), float(np.min(velocity / joint_rate)))
+            else:
+                rate = getattr(instruction, "joint_speed", None) or float(np.min(velocity / joint_rate))
+                rate = rate / max(lead, 1e-9) if getattr(instruction, "joint_speed", None) else rate
+            accel = instruction.acceleration / max(lead, 1e-9) if instruction.acceleration else float(np.min(arm.acceleration / joint_rate))
+        peak = min(rate, math.sqrt(accel))  # a short move never reaches its cruise speed
+        result.duration_s = 2.0 / math.sqrt(accel) if rate * rate >= accel else 1.0 / rate + rate / accel
+        ratios = dq.max(axis=0) * peak / velocity
+        result.peak_joint_speed_ratio = float(ratios.max())
+        result.peak_tcp_speed = float(dp.max() * peak)
+        if ratios.max() > 1 + SPEED_SLACK:
+            j = int(np.argmax(ratios))
+            result.failures.append(Failure("speed", f"axis {j + 1} would turn at {dq[:, j].max() * peak:.2f} rad/s, above its limit {velocity[j]:.2f} rad/s"))
+        limit = arm.robot.robot.limits.max_tcp_speed
+        programmed = getattr(instruction, "tcp_speed", None) if cartesian else None
+        if programmed is not None and programmed > limit * (1 + SPEED_SLACK):
+            result.failures.append(Failure("speed", f"programmed TCP speed {programmed:g} m/s is above the cell's max_tcp_speed {limit:g} m/s"))
+        elif result.peak_tcp_speed > limit * (1 + SPEED_SLACK):
+            result.failures.append(Failure("speed", f"the TCP reaches {result.peak_tcp_speed:.2f} m/s, above the cell's max_tcp_speed {limit:g} m/s"))
+
+    # -- grasping
+
+    def _output(self, arm: _Arm, instruction: SetOutput, result: InstructionResult) -> None:
+        """A digital output wired to a gripper's close or open line acts like the gripper instruction."""
+        for device_id in arm.robot.robot.tools:
+            device = self.cell.end_effector(device_id)
+            for role, spec in device.signals.items():
+                if instruction.signal in (spec.name, spec.controller_name) and instruction.value:
+                    if role == "close":
+                        self._close(arm, device_id, None, False, result)
+                    elif role == "open":
+                        self._open(arm, device_id, None, result)
+
+    def _close(self, arm: _Arm, device_id: str, width: float | None, suction: bool, result: InstructionResult) -> None:
+        scene = self.scene
+        device = self.cell.end_effector(device_id)
+        if arm.held is not None:
+            result.failures.append(Failure("release", f"closes while still holding '{arm.held.object_id}': it was never released"))
+            return
+        flange = scene.flange_pose(arm.robot)
+        tcp = flange.compose(device.tcp)
+        found = self._under_suction(tcp) if suction else self._between_fingers(arm, tcp)
+        if found is None:
+            self._set_fingers(arm, device_id, width or 0.0)
+            return
+        object_id, across = found
+        spec = self.specs.get(object_id)
+        mass = spec.mass if spec and spec.mass else 0.0
+        if not suction and across > device.max_width + 1e-4:
+            result.failures.append(Failure("grasp", f"gripper '{device_id}' cannot handle '{object_id}': it opens {device.max_width * 1000:.1f} mm, the part is {across * 1000:.1f} mm across its fingers"))
+            return
+        if device.max_payload and mass > device.max_payload:
+            result.failures.append(Failure("grasp", f"gripper '{device_id}' cannot handle '{object_id}': {mass:g} kg is above its max_payload {device.max_payload:g} kg"))
+            return
+        if width and not suction and abs(width - across) > 0.002:
+            result.failures.append(Failure("grasp", f"expects a part {width * 1000:.1f} mm wide, '{object_id}' is {across * 1000:.1f} mm across the fingers"))
+            return
+        self._set_fingers(arm, device_id, across)
+        arm.held = _Held(object_id, flange.inverse().compose(scene.object_pose(object_id)), result)
+        scene.colour(object_id, "moved")
+
+    def _between_fingers(self, arm: _Arm, tcp: Pose) -> tuple[str, float] | None:
+        """The part between the open fingers nearest the TCP, and its width along the closing axis."""
+        best, best_distance = None, math.inf
+        held = {a.held.object_id for a in self.arms if a.held is not None}
+        for object_id, item in self.scene.objects.items():
+            if object_id in held:
+                continue
+            relative = tcp.inverse().compose(self.scene.object_pose(object_id))
+            centre = relative.p
+            extent = np.abs(relative.matrix()[:3, :3]) @ (np.array(item.size) / 2)
+            inside = (
+                abs(centre[0]) - extent[0] < arm.fingers / 2
+                and abs(centre[1]) < extent[1] + FINGER_DEPTH / 2
+                and centre[2] + extent[2] > -FINGER_LENGTH
+                and centre[2] - extent[2] < 0.0
+            )
+            distance = float(np.linalg.norm(centre[:2]))
+            if inside and distance < best_distance:
+                best, best_distance = (object_id, float(2 * extent[0])), distance
+        return best
+
+    def _under_suction(self, tcp: Pose) -> tuple[str, float] | None:
+        for object_id, item in self.scene.objects.items():
+            relative = tcp.inverse().compose(self.scene.object_pose(object_id))
+            extent = np.abs(relative.matrix()[:3, :3]) @ (np.array(item.size) / 2)
+            if np.all(np.abs(relative.p) <= extent + SUCTION_REACH):
+                return object_id, 0.0
+        return None
+
+    def _open(self, arm: _Arm, device_id: str, width: float | None, result: InstructionResult) -> None:
+        """Open the fingers (to the width asked, else fully: a digital output cannot say how
+        far) and let go of the part; the opened fingers must not hit anything."""
+        device = self.cell.end_effector(device_id)
+        opening = min(width or device.max_width, device.max_width)
+        released = arm.held.object_id if arm.held is not None else None
+        arm.held = None
+        self._set_fingers(arm, device_id, opening)
+        hit = self._collision(arm, set(), tool_only=True)
+        if hit:
+            result.failures.append(Failure("collision", f"opening the fingers to {opening * 1000:.1f} mm: {hit}"))
+        if released is not None:
+            self.scene.settle(released)
+            self.moved[released] = result
+
+    def _set_fingers(self, arm: _Arm, device_id: str, width: float) -> None:
+        tool = arm.robot.tools.get(device_id)
+        if tool is None:
+            return
+        arm.fingers = width
+        self.scene.set_fingers(tool, width)
+        self.scene.set_joints(arm.robot, arm.q)
+
+    # -- pictures
+
+    def _keyframe(self, caption: str) -> None:
+        if self.keyframes_wanted:
+            self.frames.append((caption, self.scene.snapshot()))
+
+    def _chosen_frames(self) -> list[tuple[str, np.ndarray]]:
+        if len(self.frames) <= MAX_KEYFRAMES:
+            return self.frames
+        keep = np.unique(np.linspace(0, len(self.frames) - 1, MAX_KEYFRAMES).round().astype(int))
+        return [self.frames[i] for i in keep]
+
+
+def _target(program: Program, name: str) -> Target:
+    return program.target(name)
+
+
+def _config_matches(model, q: np.ndarray, config: tuple[int, ...]) -> bool:
+    """ABB confdata of q equal to `config`; a joint on a quadrant boundary (q4 = 0) matches both sides."""
+    from demo2prog.robots.ik import abb_confdata
+
+    wanted = tuple(config)
+    for shift in (0.0, 1e-6, -1e-6):
+        nudged = np.array(q, dtype=float)
+        nudged[[0, 3, 5]] += shift
+        if tuple(abb_confdata(model, nudged)) == wanted:
+            return True
+    return False
+
+
+def _joint_line(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    count = max(1, math.ceil(float(np.abs(b - a).max()) / JOINT_STEP))
+    return a + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)
+
+
+def _linear(arm: _Arm, start: Pose, goal: Pose, q: np.ndarray) -> np.ndarray:
+    from demo2prog.robots.ik import interpolate_linear
+
+    return interpolate_linear(arm.model, start, goal, q, step_m=LINEAR_STEP, step_rad=ANGLE_STEP, lower=arm.lower, upper=arm.upper)
+
+
+def _describe(instruction) -> str:
+    for name in ("target", "device", "signal", "partner", "name", "routine"):
+        if hasattr(instruction, name):
+            return f"{instruction.OP} {getattr(instruction, name)}"
+    return instruction.OP
+
+
+def _xyz(p: np.ndarray) -> str:
+    return ", ".join(f"{v:.3f}" for v in p)

@@ -1,0 +1,89 @@
+"""What `demo2prog validate OUT` reads: the emitted programs (through demo2prog.readback),
+the demonstration (OUT/ir from `compile --emit-ir`, or the MCAP itself) and the cell."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from demo2prog.cell import Cell
+from demo2prog.diagnostics import DemoError, Location
+from demo2prog.ir.program import Programs
+from demo2prog.ir.recording import ObjectTrack, Recording
+from demo2prog.ir.tasks import Tasks
+from demo2prog.validation import Expectation, expectation
+
+
+def read_programs(out: Path, cell: Cell) -> Programs:
+    """The RAPID and URScript programs under OUT, read back into program IR."""
+    from demo2prog.readback import read_artifacts
+
+    if not out.is_dir():
+        raise DemoError(str(out), "no such directory (the output of demo2prog compile)")
+    programs = read_artifacts(out)
+    if not programs.programs:
+        raise DemoError(str(out), "no RAPID (rapid/*.mod) or URScript (urscript/*.script) programs here")
+    robots = {r.id for r in cell.robots}
+    for program in programs.programs:
+        if program.robot not in robots:
+            raise DemoError(str(out), f"program {program.name} is for robot '{program.robot}', which cell {cell.path} does not have")
+        if programs.cell and programs.cell != cell.name:
+            raise DemoError(str(out), f"the programs were compiled for cell '{programs.cell}', not '{cell.name}' ({cell.path})")
+    return programs
+
+
+def read_expectation(out: Path, cell: Cell, demo: str | None) -> Expectation:
+    """Initial and final object poses from --demo, else from OUT/ir/recording.json."""
+    tasks = _load(out / "ir" / "tasks.json", Tasks)
+    if demo is not None:
+        from demo2prog.frontend import read_recording
+
+        recording = read_recording(demo, cell_classes={o.id: o.owl_class for o in cell.objects})
+        _add_fixtures(recording, cell)
+    else:
+        recording = _load(out / "ir" / "recording.json", Recording)
+        if recording is None:
+            raise DemoError(str(out), "no ir/recording.json: give the demonstration with --demo DEMO.mcap, or compile with --emit-ir")
+    expected = expectation(recording, tasks, cell)
+    if tasks is None:
+        expected.classes = _classes_from_kb(cell, expected.classes)
+    return expected
+
+
+def _load(path: Path, cls):
+    from demo2prog import ir
+
+    if not path.is_file():
+        return None
+    try:
+        return ir.loads(cls, path.read_text(encoding="utf-8"))
+    except (ValueError, KeyError, TypeError) as problem:
+        raise DemoError(str(path), f"not a demo2prog IR file: {problem}") from None
+
+
+def _add_fixtures(recording: Recording, cell: Cell) -> None:
+    """The cell's fixtures the recording does not track stand where the cell puts them."""
+    tracked = {o.id for o in recording.objects}
+    for item in cell.objects:
+        if item.id not in tracked and item.pose is not None:
+            pose = item.pose
+            recording.objects.append(ObjectTrack(item.id, item.owl_class, np.array([recording.start_ns]), np.array([pose.position]), np.array([pose.orientation]), source="cell"))
+
+
+def _classes_from_kb(cell: Cell, classes: dict[str, list[str]]) -> dict[str, list[str]]:
+    """Without OUT/ir/tasks.json the class ancestors (for the cell's per-class sizes) come
+    from the cell's ontologies."""
+    from demo2prog.kb import KnowledgeBase, OntologySource, UnknownName
+
+    kb = KnowledgeBase([OntologySource(path, cell.path) for path in cell.ontologies])
+    try:
+        out = {}
+        for object_id, names in classes.items():
+            try:
+                out[object_id] = kb.ancestors(names[0])
+            except UnknownName as problem:
+                raise DemoError(cell.path, f"object '{object_id}': {problem}", Location()) from None
+        return out
+    finally:
+        kb.close()
