@@ -35,35 +35,40 @@ class Expectation:
     classes: dict[str, list[str]]  # object -> its class and the ancestors, most specific first
     duration_s: float | None = None
     notes: list[str] = field(default_factory=list)
+    placements: list[tuple[str, str, Pose]] = field(default_factory=list)  # (part, destination, demonstrated pose) per task
 
 
 def expectation(recording: Recording, tasks: Tasks | None, cell: Cell) -> Expectation:
-    """Initial and final poses from the recording (fixtures the cell places: the cell's
-    pose; a part placed on such a fixture keeps its place relative to it)."""
+    """Initial poses from the recording (fixtures the cell places: the cell's pose); the
+    demonstrated final pose of each part is its pose after the last action that moves it
+    (the task's place pose: from the object track, or from the robot's flange when taught
+    kinesthetically); a part placed on a fixture the cell places keeps its place relative
+    to it."""
     initial: dict[str, Pose] = {}
-    last: dict[str, Pose] = {}
     for track in recording.objects:
         initial[track.id] = _pose(track.position[0], track.orientation[0])
-        last[track.id] = _pose(track.position[-1], track.orientation[-1])
         fixture = cell.object(track.id)
         if fixture is not None and fixture.pose is not None:
             initial[track.id] = fixture.pose
     classes = {t.id: [t.owl_class] for t in recording.objects}
     final: dict[str, Pose] = {}
     placed_by: dict[str, str] = {}
+    placements: list[tuple[str, str, Pose]] = []
     notes = []
     if tasks is not None:
         classes |= {t.name: list(t.ancestors) for t in tasks.objects}
         for task in sorted(tasks.tasks, key=lambda t: t.start_ns):
             part = next((task.parameter(n) for n in PART_PARAMETERS if task.parameter(n)), None)
-            if part is None or part not in last:
+            if part is None or part not in initial:
                 continue
             placed_by[part] = task.id
-            final[part] = _production_pose(last[part], _destination(task), recording, cell)
+            final[part] = _production_pose(task.place_pose, _destination(task), recording, cell)
+            if _destination(task):
+                placements.append((part, _destination(task), final[part]))
     else:
         notes.append("no tasks (OUT/ir/tasks.json): final poses are checked for the objects the programs move")
     duration = (recording.end_ns - recording.start_ns) / 1e9
-    return Expectation(initial, final, placed_by, classes, duration, notes)
+    return Expectation(initial, final, placed_by, classes, duration, notes, placements)
 
 
 def _destination(task) -> str | None:
@@ -99,7 +104,7 @@ def validate(programs: Programs, cell: Cell, expected: Expectation, locate=None,
             notes.append(f"object '{object_id}' has no size in the cell and is left out of the scene")
             continue
         objects[object_id] = (pose, tuple(spec.size), spec.mass or 0.0)
-    with Scene(cell, objects) as scene:
+    with Scene(cell, objects, _containers(expected, objects)) as scene:
         run = Executor(scene, cell, programs, specs, locate, keyframes).run()
         finals = {o: scene.object_pose(o) for o in scene.objects}
         results = _final_poses(expected, finals, run.moved, {o: s.size for o, s in specs.items()}, cell.place_tolerance)
@@ -117,6 +122,21 @@ def validate(programs: Programs, cell: Cell, expected: Expectation, locate=None,
         notes=notes + run.notes,
         keyframes=run.keyframes,
     )
+
+
+def _containers(expected: Expectation, objects: dict) -> set[str]:
+    """Objects the demonstration puts parts into (the part's place pose inside the
+    object's box, below its top): modelled as open boxes, not solid ones."""
+    out = set()
+    for _part, destination, placed in expected.placements:
+        if destination not in objects:
+            continue
+        pose, size, _ = objects[destination]
+        inside = placed.relative_to(pose).p
+        half = np.array(size) / 2
+        if np.all(np.abs(inside[:2]) < half[:2]) and -half[2] < inside[2] < half[2] - 0.002:
+            out.add(destination)
+    return out
 
 
 def _final_poses(expected: Expectation, finals: dict[str, Pose], moved: dict, sizes: dict, tolerance: float) -> list[ObjectResult]:

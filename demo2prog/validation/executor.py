@@ -41,6 +41,7 @@ CONTACT_DISTANCE = 0.0005  # m a guarded search stops at
 POSE_TOLERANCE = 1e-3  # m between a target's joints and its pose
 DEFAULT_LINEAR_ACCELERATION = 1.2  # m/s², when the program gives none (UR's default)
 SPEED_SLACK = 1e-3  # relative: printed speed data are rounded
+SAMPLED_SLACK = 0.01  # relative: speeds estimated along a sampled path (a joint move's TCP) differ by the sampling
 SUCTION_REACH = 0.005  # m from the TCP a suction cup takes a part
 MAX_KEYFRAMES = 12
 Locator = Callable[[Program, int], "str | None"]
@@ -445,14 +446,14 @@ class Executor:
         ratios = dq.max(axis=0) * peak / velocity
         result.peak_joint_speed_ratio = float(ratios.max())
         result.peak_tcp_speed = float(dp.max() * peak)
-        if ratios.max() > 1 + SPEED_SLACK:
+        if ratios.max() > 1 + SAMPLED_SLACK:
             j = int(np.argmax(ratios))
             result.failures.append(Failure("speed", f"axis {j + 1} would turn at {dq[:, j].max() * peak:.2f} rad/s, above its limit {velocity[j]:.2f} rad/s"))
         limit = arm.robot.robot.limits.max_tcp_speed
         programmed = getattr(instruction, "tcp_speed", None) if cartesian else None
         if programmed is not None and programmed > limit * (1 + SPEED_SLACK):
             result.failures.append(Failure("speed", f"programmed TCP speed {programmed:g} m/s is above the cell's max_tcp_speed {limit:g} m/s"))
-        elif result.peak_tcp_speed > limit * (1 + SPEED_SLACK):
+        elif result.peak_tcp_speed > limit * (1 + SAMPLED_SLACK):
             result.failures.append(Failure("speed", f"the TCP reaches {result.peak_tcp_speed:.2f} m/s, above the cell's max_tcp_speed {limit:g} m/s"))
 
     # -- grasping
@@ -512,7 +513,8 @@ class Executor:
                 and centre[2] + extent[2] > -FINGER_LENGTH
                 and centre[2] - extent[2] < 0.0
             )
-            distance = float(np.linalg.norm(centre[:2]))
+            fits = 2 * extent[0] <= arm.fingers + 1e-3  # a part wider than the opening would be in the fingers' way
+            distance = float(np.linalg.norm(centre[:2])) + (0.0 if fits else 1e3)
             if inside and distance < best_distance:
                 best, best_distance = (object_id, float(2 * extent[0])), distance
         return best

@@ -25,8 +25,10 @@ PALM_RADIUS = 0.035  # m, the gripper body between flange and fingers
 FINGER_LENGTH = 0.04  # m, from the finger tips (at the TCP) towards the flange
 FINGER_THICKNESS = 0.008  # m, along the closing axis
 FINGER_DEPTH = 0.02  # m, across it
+WALL = 0.005  # m, walls and floor of a container
 TOOL_RADIUS = 0.02  # m, a powered tool (spindle) from the flange to its tip
 SETTLE_STEPS = 240  # at most 1 s at pybullet's 240 Hz for a released object to come to rest
+SUPPORT_GAP = 0.001  # m: a released part this close above something rests on it
 SETTLE_SPEED = 0.002  # m/s below which a released object is at rest
 MIN_MASS = 0.01  # kg for objects the cell gives no mass
 INERTIAL = '<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>'
@@ -86,7 +88,7 @@ def _visual_urdf(urdf: Path, directory: Path) -> Path:
 class Scene:
     """A pybullet DIRECT client holding the cell. Close it (or use `with`)."""
 
-    def __init__(self, cell: Cell, objects: dict[str, tuple[Pose, tuple[float, float, float], float]]):
+    def __init__(self, cell: Cell, objects: dict[str, tuple[Pose, tuple[float, float, float], float]], containers: set[str] = frozenset()):
         from demo2prog.synth.render import _pybullet
 
         self.p = _pybullet()
@@ -96,7 +98,7 @@ class Scene:
         self.table = self._box(TABLE_SIZE, Pose((0.5, 0.0, -TABLE_SIZE[2] / 2)), 0.0, COLOURS["table"])
         self.objects: dict[str, SceneObject] = {}
         for object_id, (pose, size, mass) in sorted(objects.items()):
-            body = self._box(size, pose, 0.0, COLOURS["object"])
+            body = self._open_box(size, pose) if object_id in containers else self._box(size, pose, 0.0, COLOURS["object"])
             self.objects[object_id] = SceneObject(object_id, body, size, max(mass, MIN_MASS))
         self.robots = {robot.id: self._robot(robot) for robot in cell.robots}
         self.names = {self.table: TABLE_ID} | {o.body: o.id for o in self.objects.values()}
@@ -126,6 +128,17 @@ class Scene:
         collision = self.p.createCollisionShape(self.p.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
         visual = self.p.createVisualShape(self.p.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba), physicsClientId=self.client)
         return self.p.createMultiBody(mass, collision, visual, list(pose.position), list(pose.orientation), physicsClientId=self.client)
+
+    def _open_box(self, size, pose: Pose) -> int:
+        """A container: a floor and four walls WALL thick, open at the top."""
+        x, y, z = size
+        t = min(WALL, x / 4, y / 4, z / 4)
+        halves = [(x / 2, y / 2, t / 2), (t / 2, y / 2, z / 2), (t / 2, y / 2, z / 2), (x / 2, t / 2, z / 2), (x / 2, t / 2, z / 2)]
+        centres = [(0, 0, -z / 2 + t / 2), (-x / 2 + t / 2, 0, 0), (x / 2 - t / 2, 0, 0), (0, -y / 2 + t / 2, 0), (0, y / 2 - t / 2, 0)]
+        boxes = [self.p.GEOM_BOX] * 5
+        collision = self.p.createCollisionShapeArray(boxes, halfExtents=halves, collisionFramePositions=centres, physicsClientId=self.client)
+        visual = self.p.createVisualShapeArray(boxes, halfExtents=halves, visualFramePositions=centres, rgbaColors=[list(COLOURS["object"])] * 5, physicsClientId=self.client)
+        return self.p.createMultiBody(0.0, collision, visual, list(pose.position), list(pose.orientation), physicsClientId=self.client)
 
     def _cylinder(self, radius: float, length: float, pose: Pose) -> int:
         collision = self.p.createCollisionShape(self.p.GEOM_CYLINDER, radius=radius, height=length, physicsClientId=self.client)
@@ -235,8 +248,23 @@ class Scene:
     def place_object(self, object_id: str, pose: Pose) -> None:
         self.p.resetBasePositionAndOrientation(self.objects[object_id].body, list(pose.position), list(pose.orientation), physicsClientId=self.client)
 
+    def supported(self, object_id: str) -> bool:
+        """Whether something touches the object (within SUPPORT_GAP) below its centre."""
+        item = self.objects[object_id]
+        centre = self.object_pose(object_id).p
+        others = [o.body for o in self.objects.values() if o.id != object_id] + [self.table]
+        for body in others:
+            for point in self.p.getClosestPoints(item.body, body, SUPPORT_GAP, physicsClientId=self.client):
+                if point[5][2] < centre[2] - 1e-4:
+                    return True
+        return False
+
     def settle(self, object_id: str) -> Pose:
-        """Let a released object come to rest under gravity (everything else stays put)."""
+        """A released object that rests on something (or is pressed into it: snap fits and
+        studs are not modelled) stays where it is; one with nothing under it falls under
+        gravity until it comes to rest (everything else stays put)."""
+        if self.supported(object_id):
+            return self.object_pose(object_id)
         p, c, item = self.p, self.client, self.objects[object_id]
         p.changeDynamics(item.body, -1, mass=item.mass, physicsClientId=c)
         p.resetBaseVelocity(item.body, [0, 0, 0], [0, 0, 0], physicsClientId=c)

@@ -1,0 +1,203 @@
+"""Validation in pybullet of the emitted programs, read back from RAPID/URScript: a clean
+example passes; injected faults are caught with the right diagnostic at the right
+instruction; the CLI's exit status and report files."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import pytest
+from click.testing import CliRunner
+
+from conftest import ROOT
+
+from demo2prog.ir.geometry import Pose
+from demo2prog.ir.program import GripperClose, GripperOpen, JointMove, LinearMove
+
+SWITCH = ROOT / "examples" / "switch_panel"
+
+
+@pytest.fixture(scope="module")
+def switch_out(tmp_path_factory):
+    """The switch-panel example compiled (with its IR) into a directory."""
+    from demo2prog.pipeline import CompileOptions, compile_demo, write_tree
+
+    out = tmp_path_factory.mktemp("validation") / "switch"
+    result = compile_demo(str(SWITCH / "demo.mcap"), str(SWITCH / "cell.yaml"), CompileOptions(emit_ir=True, targets=("urscript",)))
+    write_tree(result.artifacts, out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def inputs(switch_out):
+    from demo2prog.cell import load_cell
+    from demo2prog.validation.inputs import read_expectation, read_programs
+
+    cell = load_cell(str(SWITCH / "cell.yaml"))
+    return read_programs(switch_out, cell), cell, read_expectation(switch_out, cell, None)
+
+
+def _validate(programs, cell, expected):
+    from demo2prog.validation import validate
+
+    return validate(programs, cell, expected, keyframes=False)
+
+
+def _failures(report, index=None):
+    return [(r.index, f) for r in report.instructions for f in r.failures if index is None or r.index == index] + (
+        [(None, f) for o in report.objects for f in o.failures] if index is None else []
+    )
+
+
+def _first(program, kind):
+    return next(k for k, i in enumerate(program.all_instructions()) if isinstance(i, kind))
+
+
+def _lower_limits(cell, z_min=-1.0, reach=3.0):
+    """The same cell with a workspace box large enough to let a target leave the arm's reach."""
+    cell = copy.deepcopy(cell)
+    for robot in cell.robots:
+        robot.limits.workspace_min = (-reach, -reach, z_min)
+        robot.limits.workspace_max = (reach, reach, reach)
+    return cell
+
+
+def test_the_example_validates(inputs):
+    programs, cell, expected = inputs
+    report = _validate(programs, cell, expected)
+    assert report.ok, report.text()
+    assert report.objects and all(o.position_error <= cell.place_tolerance for o in report.objects)
+    assert 0 < report.cycle_time < report.demonstration_s
+    tasks = report.tasks()
+    assert [t.task for t in tasks] == sorted(t.task for t in tasks) and all(t.ok for t in tasks)
+    assert all(r.source.segment for r in report.instructions)
+
+
+def test_unreachable_target(inputs):
+    programs, cell, expected = inputs
+    programs = copy.deepcopy(programs)
+    program = programs.programs[0]
+    index = _first(program, JointMove)
+    move = program.all_instructions()[index]
+    target = program.target(move.target)
+    wobj = program.wobj(target.wobj)
+    far = program.base.compose(wobj.pose).inverse().compose(Pose((1.6, 0.0, 0.3), target.pose.orientation))  # UR5e reach: 0.85 m
+    target.pose, target.joints = Pose(far.position, target.pose.orientation), None
+    report = _validate(programs, _lower_limits(cell), expected)
+    failures = _failures(report, index)
+    assert any(f.check == "reachability" and "out of reach" in f.message and move.target in f.message for _, f in failures), failures
+    assert not report.ok
+
+
+def test_target_outside_the_workspace(inputs):
+    programs, cell, expected = inputs
+    programs = copy.deepcopy(programs)
+    program = programs.programs[0]
+    index = _first(program, LinearMove)
+    target = program.target(program.all_instructions()[index].target)
+    target.pose = Pose((target.pose.position[0], target.pose.position[1], target.pose.position[2] - 0.2), target.pose.orientation)
+    report = _validate(programs, cell, expected)
+    assert any(f.check == "reachability" and "outside the workspace" in f.message for _, f in _failures(report, index))
+
+
+def test_collision_on_the_way_into_the_table(inputs):
+    programs, cell, expected = inputs
+    programs = copy.deepcopy(programs)
+    program = programs.programs[0]
+    index = _first(program, LinearMove)
+    move = program.all_instructions()[index]
+    target = program.target(move.target)
+    frame = program.base.compose(program.wobj(target.wobj).pose)
+    world = frame.compose(target.pose)
+    lowered = Pose((world.position[0], world.position[1], -0.03), world.orientation)  # 3 cm into the table
+    target.pose = lowered.relative_to(frame)
+    report = _validate(programs, _lower_limits(cell), expected)
+    failures = _failures(report, index)
+    work_object = program.wobj(target.wobj).object_id
+    hits = [f for _, f in failures if f.check == "collision" and "tool 'gripper' hits '" in f.message]
+    assert hits and f"'{work_object}'" not in hits[0].message, failures  # the way down, through what is below
+
+
+def test_gripper_cannot_handle_the_part(inputs):
+    programs, cell, expected = inputs
+    cell = copy.deepcopy(cell)
+    gripper = next(e for e in cell.end_effectors if e.max_width > 0)
+    gripper.max_width = 0.01  # the stage handle is 20 mm wide
+    report = _validate(programs, cell, expected)
+    grasps = [(k, f) for k, f in _failures(report) if f.check == "grasp"]
+    assert grasps and all("cannot handle 'stage1'" in f.message and "10.0 mm" in f.message for _, f in grasps), grasps
+    closes = {k for k, i in enumerate(programs.programs[0].all_instructions()) if isinstance(i, GripperClose)}
+    assert {k for k, _ in grasps} <= closes
+
+
+def test_missing_release(inputs):
+    programs, cell, expected = inputs
+    programs = copy.deepcopy(programs)
+    program = programs.programs[0]
+    instructions = program.instructions
+    task = expected.placed_by["stage1"]
+    grasp = next(k for k, i in enumerate(instructions) if isinstance(i, GripperClose) and i.source.task == task)
+    release = next(k for k, i in enumerate(instructions) if k > grasp and isinstance(i, GripperOpen))
+    del instructions[release]
+    report = _validate(programs, cell, expected)
+    releases = [(k, f) for k, f in _failures(report) if f.check == "release"]
+    assert releases and all("'stage1'" in f.message for _, f in releases), _failures(report)
+    assert any(f.check == "final-pose" and "'stage1'" in f.message for _, f in _failures(report))
+    assert not report.ok
+
+
+def test_speed_above_the_cell_limit_in_the_text(switch_out, inputs):
+    """Edit the URScript: one movel at 2.5 m/s (the cell allows 1 m/s)."""
+    from demo2prog.readback import read_urscript
+
+    _, cell, expected = inputs
+    script = next((switch_out / "urscript").glob("*.script"))
+    lines = script.read_text().splitlines()
+    line = next(k for k, text in enumerate(lines) if text.lstrip().startswith("movel(") and " v=" in text)
+    head, _, tail = lines[line].partition(" v=")
+    lines[line] = head + " v=2.5" + tail[tail.index(","):]
+    programs = copy.deepcopy(inputs[0])
+    programs.programs = [read_urscript("\n".join(lines) + "\n", script.name)]
+    report = _validate(programs, cell, expected)
+    speed = [f for _, f in _failures(report) if f.check == "speed"]
+    assert speed and "2.5 m/s is above the cell's max_tcp_speed 1 m/s" in speed[0].message, _failures(report)
+
+
+def test_symmetric_angle_ignores_box_symmetry():
+    from demo2prog.ir.geometry import quat_from_rpy
+    from demo2prog.validation import _symmetric_angle
+
+    a = Pose()
+    half_turn = Pose((0, 0, 0), tuple(quat_from_rpy(0, 0, math.pi)))
+    tilted = Pose((0, 0, 0), tuple(quat_from_rpy(0, math.radians(10), 0)))
+    assert _symmetric_angle(a, half_turn, (0.1, 0.05, 0.02)) == pytest.approx(0, abs=1e-6)
+    assert _symmetric_angle(a, tilted, (0.1, 0.05, 0.02)) == pytest.approx(10, abs=1e-6)
+
+
+def test_cli_validate(switch_out, tmp_path):
+    from demo2prog.cli import main
+
+    runner = CliRunner()
+    report_dir = tmp_path / "report"
+    result = runner.invoke(main, ["validate", str(switch_out), "--cell", str(SWITCH / "cell.yaml"), "--report", str(report_dir), "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["ok"] and data["failures"] == [] and data["tasks"]
+    assert all(i["location"].startswith("urscript/") and ":" in i["location"] for i in data["instructions"])
+    assert {p.name for p in report_dir.iterdir()} == {"report.json", "report.txt", "keyframes.png"}
+    assert (report_dir / "keyframes.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_validate_failure_and_bad_input(switch_out, tmp_path):
+    from demo2prog.cli import main
+
+    tight = tmp_path / "cell.yaml"
+    tight.write_text((SWITCH / "cell.yaml").read_text().replace("max_width: 0.085", "max_width: 0.01"))
+    runner = CliRunner()
+    result = runner.invoke(main, ["validate", str(switch_out), "--cell", str(tight), "--report", str(tmp_path / "r")])
+    assert result.exit_code == 1
+    assert "demo2prog: validation: urscript/" in result.stderr and "grasp: gripper 'gripper' cannot handle 'stage1'" in result.stderr
+    missing = runner.invoke(main, ["validate", str(tmp_path / "nothing"), "--cell", str(SWITCH / "cell.yaml")])
+    assert missing.exit_code == 2 and "no such directory" in missing.stderr and "Traceback" not in missing.output
