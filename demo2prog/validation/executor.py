@@ -44,6 +44,7 @@ SPEED_SLACK = 1e-3  # relative: printed speed data are rounded
 SAMPLED_SLACK = 0.01  # relative: speeds estimated along a sampled path (a joint move's TCP) differ by the sampling
 SUCTION_REACH = 0.005  # m from the TCP a suction cup takes a part
 MAX_KEYFRAMES = 12
+MAX_FAILURE_FRAMES = 4
 Locator = Callable[[Program, int], "str | None"]
 
 
@@ -70,6 +71,7 @@ class _Arm:
     pc: int = 0
     handovers: list[float] = field(default_factory=list)
     fingers: float = 0.0
+    contact: str | None = None  # the collision the arm is in after its last motion
 
     @property
     def done(self) -> bool:
@@ -342,12 +344,15 @@ class Executor:
             positions[k] = flange.compose(arm.tcp).p
             self._carry(arm, flange)
             if stop_on_contact and k and self._in_contact(arm, allowed):
+                arm.contact = None
                 return positions, k
             if not collided:
                 hit = self._collision(arm, allowed)
-                if hit:
+                if hit and not (k == 0 and _contact(hit) == arm.contact):  # a contact the previous motion ended in is reported there
                     result.failures.append(Failure("collision", f"{hit} at ({_xyz(positions[k])}) m, {k / max(1, len(path) - 1):.0%} along the move"))
-                    collided = True
+                    self._keyframe(f"FAIL {result.source.task} {result.what}: collision", failure=True)
+                collided = bool(hit)
+        arm.contact = _contact(self._collision(arm, allowed)) if collided else None
         return positions, len(path) - 1
 
     def _carry(self, arm: _Arm, flange: Pose | None = None) -> None:
@@ -536,6 +541,7 @@ class Executor:
         arm.held = None
         self._set_fingers(arm, device_id, opening)
         hit = self._collision(arm, set(), tool_only=True)
+        arm.contact = _contact(hit)
         if hit:
             result.failures.append(Failure("collision", f"opening the fingers to {opening * 1000:.1f} mm: {hit}"))
         if released is not None:
@@ -552,19 +558,30 @@ class Executor:
 
     # -- pictures
 
-    def _keyframe(self, caption: str) -> None:
-        if self.keyframes_wanted:
-            self.frames.append((caption, self.scene.snapshot()))
+    def _keyframe(self, caption: str, failure: bool = False) -> None:
+        """A picture of the cell now: after each task, at the end, and at the first failures."""
+        if not self.keyframes_wanted or (failure and sum(f for _, _, f in self.frames) >= MAX_FAILURE_FRAMES):
+            return
+        self.frames.append((caption, self.scene.snapshot(), failure))
 
     def _chosen_frames(self) -> list[tuple[str, np.ndarray]]:
-        if len(self.frames) <= MAX_KEYFRAMES:
-            return self.frames
-        keep = np.unique(np.linspace(0, len(self.frames) - 1, MAX_KEYFRAMES).round().astype(int))
-        return [self.frames[i] for i in keep]
+        """At most MAX_KEYFRAMES in the order they were taken: every failure frame, the
+        others evenly spread."""
+        failures = [k for k, frame in enumerate(self.frames) if frame[2]]
+        others = [k for k, frame in enumerate(self.frames) if not frame[2]]
+        room = MAX_KEYFRAMES - len(failures)
+        if len(others) > room:
+            others = [others[i] for i in np.unique(np.linspace(0, len(others) - 1, room).round().astype(int))]
+        return [self.frames[k][:2] for k in sorted(failures + others)]
 
 
 def _target(program: Program, name: str) -> Target:
     return program.target(name)
+
+
+def _contact(hit: str | None) -> str | None:
+    """What touches what, without the depth."""
+    return hit.rsplit(" (", 1)[0] if hit else None
 
 
 def _config_matches(model, q: np.ndarray, config: tuple[int, ...]) -> bool:
