@@ -19,15 +19,22 @@ from demo2prog.ir.program import GripperClose, GripperOpen, JointMove, LinearMov
 SWITCH = ROOT / "examples" / "switch_panel"
 
 
+def _compile_into(example, out):
+    """The example's RAPID and URScript programs and its IR, written to `out`."""
+    from demo2prog.cell import load_cell
+    from demo2prog.pipeline import CompileOptions, compile_demo, write_tree
+
+    controllers = {r.controller for r in load_cell(str(example / "cell.yaml")).robots}
+    targets = tuple(t for t, c in (("rapid", "abb"), ("urscript", "ur")) if c in controllers)
+    result = compile_demo(str(example / "demo.mcap"), str(example / "cell.yaml"), CompileOptions(emit_ir=True, targets=targets))
+    write_tree(result.artifacts, out)
+    return out
+
+
 @pytest.fixture(scope="module")
 def switch_out(tmp_path_factory):
     """The switch-panel example compiled (with its IR) into a directory."""
-    from demo2prog.pipeline import CompileOptions, compile_demo, write_tree
-
-    out = tmp_path_factory.mktemp("validation") / "switch"
-    result = compile_demo(str(SWITCH / "demo.mcap"), str(SWITCH / "cell.yaml"), CompileOptions(emit_ir=True, targets=("urscript",)))
-    write_tree(result.artifacts, out)
-    return out
+    return _compile_into(SWITCH, tmp_path_factory.mktemp("validation") / "switch")
 
 
 @pytest.fixture(scope="module")
@@ -201,3 +208,62 @@ def test_cli_validate_failure_and_bad_input(switch_out, tmp_path):
     assert "demo2prog: validation: urscript/" in result.stderr and "grasp: gripper 'gripper' cannot handle 'stage1'" in result.stderr
     missing = runner.invoke(main, ["validate", str(tmp_path / "nothing"), "--cell", str(SWITCH / "cell.yaml")])
     assert missing.exit_code == 2 and "no such directory" in missing.stderr and "Traceback" not in missing.output
+
+
+# Examples whose emitted programs do not pass validation, and why (the compiler's and
+# the backends' findings, not the simulator's; see docs/validation.md).
+KNOWN_FAILURES = {
+    "control_cabinet": (
+        "blocks go onto the rail 8.5 mm apart (2.3 mm gaps): the closed fingers hit the block inserted before, and the "
+        "gripper opens fully (85 mm) on release because the URScript gripper idiom cannot say a width; the UR5e's upper "
+        "arm hits the screwdriver standing in its holder on the way to the duct (t11)"
+    ),
+    "kitchen": (
+        "place and pick approaches inside the mug and the basin leave the TCP below their rims, so the joint moves from "
+        "there sweep the fingers through the walls; the gripper opens fully (140 mm) inside the basin; the demonstrated "
+        "teabag rests 20 mm above the mug's floor"
+    ),
+}
+VALIDATED = [e[0] for e in __import__("conftest").EXAMPLES] + ["control_cabinet_rgbd"]
+
+
+@pytest.mark.parametrize(
+    "example",
+    [pytest.param(e, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILURES[e])) if e in KNOWN_FAILURES else e for e in VALIDATED],
+)
+def test_bundled_example_validates(example, tmp_path, switch_out):
+    """Every bundled example with a cell, compiled, read back and simulated (lid_box has no cell)."""
+    from demo2prog.cell import load_cell
+    from demo2prog.validation.inputs import read_expectation, read_programs
+
+    directory = ROOT / "examples" / example
+    out = switch_out if example == "switch_panel" else _compile_into(directory, tmp_path / "out")
+    cell = load_cell(str(directory / "cell.yaml"))
+    report = _validate(read_programs(out, cell), cell, read_expectation(out, cell, None))
+    assert report.ok, report.text()
+    assert report.cycle_time < report.demonstration_s
+
+
+def test_readback_keeps_the_interlock(compiled, tmp_path):
+    """The clear of turn_out at start reads back as an output, the hand-overs as the compile had them."""
+    from demo2prog.ir.program import AwaitTurn, HandOver, SetOutput
+    from demo2prog.pipeline import write_tree
+    from demo2prog.readback import read_artifacts
+
+    write_tree(compiled.artifacts, tmp_path / "out")
+    back = {p.robot: p for p in read_artifacts(tmp_path / "out").programs}
+    for program in compiled.programs.programs:
+        def turns(p):
+            return [(type(i).__name__, getattr(i, "count", None), getattr(i, "value", None)) for i in p.all_instructions() if isinstance(i, (HandOver, AwaitTurn)) or (isinstance(i, SetOutput) and i.signal == "turn_out")]
+
+        assert turns(back[program.robot]) == turns(program)
+
+
+def test_cli_compile_validate(tmp_path):
+    from demo2prog.cli import main
+
+    out = tmp_path / "out"
+    result = CliRunner().invoke(main, ["compile", str(SWITCH / "demo.mcap"), "--cell", str(SWITCH / "cell.yaml"), "--target", "urscript", "-o", str(out), "--validate"])
+    assert result.exit_code == 0, result.output
+    assert "validation of switch_panel_ur5e in cell switch-panel: PASS" in result.stdout
+    assert (out / "validation" / "report.json").is_file() and (out / "urscript").is_dir()
