@@ -82,47 +82,43 @@ def test_the_example_validates(inputs):
     assert all(r.source.segment for r in report.instructions)
 
 
-def test_unreachable_target(inputs):
-    programs, cell, expected = inputs
+def _moved_target(programs, kind, world_position):
+    """A copy of the programs whose first `kind` move goes to a target at `world_position`
+    (keeping its orientation; the pose only, no joints): (programs, instruction index, program)."""
     programs = copy.deepcopy(programs)
     program = programs.programs[0]
-    index = _first(program, JointMove)
-    move = program.all_instructions()[index]
-    target = program.target(move.target)
-    wobj = program.wobj(target.wobj)
-    far = program.base.compose(wobj.pose).inverse().compose(Pose((1.6, 0.0, 0.3), target.pose.orientation))  # UR5e reach: 0.85 m
-    target.pose, target.joints = Pose(far.position, target.pose.orientation), None
+    index = _first(program, kind)
+    target = program.target(program.all_instructions()[index].target)
+    frame = program.base.compose(program.wobj(target.wobj).pose)
+    world = frame.compose(target.pose)
+    position = world_position(world.p)
+    target.pose, target.joints = Pose(tuple(position), world.orientation).relative_to(frame), None
+    return programs, index, program
+
+
+def test_unreachable_target(inputs):
+    programs, cell, expected = inputs
+    programs, index, program = _moved_target(programs, JointMove, lambda p: (1.6, 0.0, 0.3))  # UR5e reach: 0.85 m
     report = _validate(programs, _lower_limits(cell), expected)
+    name = program.all_instructions()[index].target
     failures = _failures(report, index)
-    assert any(f.check == "reachability" and "out of reach" in f.message and move.target in f.message for _, f in failures), failures
+    assert any(f.check == "reachability" and "out of reach" in f.message and name in f.message for _, f in failures), failures
     assert not report.ok
 
 
 def test_target_outside_the_workspace(inputs):
     programs, cell, expected = inputs
-    programs = copy.deepcopy(programs)
-    program = programs.programs[0]
-    index = _first(program, LinearMove)
-    target = program.target(program.all_instructions()[index].target)
-    target.pose = Pose((target.pose.position[0], target.pose.position[1], target.pose.position[2] - 0.2), target.pose.orientation)
+    programs, index, _ = _moved_target(programs, LinearMove, lambda p: (p[0], p[1], p[2] - 0.2))
     report = _validate(programs, cell, expected)
     assert any(f.check == "reachability" and "outside the workspace" in f.message for _, f in _failures(report, index))
 
 
 def test_collision_on_the_way_into_the_table(inputs):
     programs, cell, expected = inputs
-    programs = copy.deepcopy(programs)
-    program = programs.programs[0]
-    index = _first(program, LinearMove)
-    move = program.all_instructions()[index]
-    target = program.target(move.target)
-    frame = program.base.compose(program.wobj(target.wobj).pose)
-    world = frame.compose(target.pose)
-    lowered = Pose((world.position[0], world.position[1], -0.03), world.orientation)  # 3 cm into the table
-    target.pose = lowered.relative_to(frame)
+    programs, index, program = _moved_target(programs, LinearMove, lambda p: (p[0], p[1], -0.03))  # 3 cm into the table
     report = _validate(programs, _lower_limits(cell), expected)
     failures = _failures(report, index)
-    work_object = program.wobj(target.wobj).object_id
+    work_object = program.wobj(program.target(program.all_instructions()[index].target).wobj).object_id
     hits = [f for _, f in failures if f.check == "collision" and "tool 'gripper' hits '" in f.message]
     assert hits and f"'{work_object}'" not in hits[0].message, failures  # the way down, through what is below
 
