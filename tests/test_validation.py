@@ -210,14 +210,16 @@ def test_cli_validate_failure_and_bad_input(switch_out, tmp_path):
 # the backends' findings, not the simulator's; see docs/validation.md).
 KNOWN_FAILURES = {
     "control_cabinet": (
-        "blocks go onto the rail 8.5 mm apart (2.3 mm gaps): the closed fingers hit the block inserted before, and the "
-        "gripper opens fully (85 mm) on release because the URScript gripper idiom cannot say a width; the UR5e's upper "
-        "arm hits the screwdriver standing in its holder on the way to the duct (t11)"
+        "blocks go onto the rail 8.5 mm apart, 2.3 mm gaps: the fingers (modelled 8 mm thick) closed on a block hit the "
+        "one inserted before, and opening on release (fully, 85 mm, as the URScript gripper idiom says no width; even "
+        "the 26 mm the IR asks for) sweeps through the neighbours; fully open, the fingers also graze the blocks 40 mm "
+        "apart in the tray (t07, t14); the UR5e's upper arm hits the screwdriver "
+        "standing in its holder on the way to the duct (t11)"
     ),
     "kitchen": (
-        "place and pick approaches inside the mug and the basin leave the TCP below their rims, so the joint moves from "
-        "there sweep the fingers through the walls; the gripper opens fully (140 mm) inside the basin; the demonstrated "
-        "teabag rests 20 mm above the mug's floor"
+        "the approach above a place inside the mug (0.09 m) is below its rim (0.10 m), so the joint move from there "
+        "sweeps the fingers through its wall (t02, t05), likewise the sponge through the basin wall (t04); fully opened "
+        "fingers (140 mm) hit the basin walls (t03); the demonstrated teabag rests 20 mm above the mug's floor"
     ),
 }
 VALIDATED = [e[0] for e in __import__("conftest").EXAMPLES] + ["control_cabinet_rgbd"]
@@ -263,3 +265,20 @@ def test_cli_compile_validate(tmp_path):
     assert result.exit_code == 0, result.output
     assert "validation of switch_panel_ur5e in cell switch-panel: PASS" in result.stdout
     assert (out / "validation" / "report.json").is_file() and (out / "urscript").is_dir()
+
+
+def test_cli_validate_programs_only_with_the_demonstration(switch_out, tmp_path):
+    """Without OUT/ir: the object poses from --demo, the classes from the cell's ontologies."""
+    import shutil
+
+    from demo2prog.cli import main
+
+    bare = tmp_path / "bare"
+    shutil.copytree(switch_out / "urscript", bare / "urscript")
+    runner = CliRunner()
+    needs_demo = runner.invoke(main, ["validate", str(bare), "--cell", str(SWITCH / "cell.yaml")])
+    assert needs_demo.exit_code == 2 and "--demo" in needs_demo.stderr
+    result = runner.invoke(main, ["validate", str(bare), "--cell", str(SWITCH / "cell.yaml"), "--demo", str(SWITCH / "demo.mcap"), "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert [o["object_id"] for o in data["objects"]] == ["stage1"] and data["objects"][0]["ok"]

@@ -65,8 +65,9 @@ def expectation(recording: Recording, tasks: Tasks | None, cell: Cell) -> Expect
             final[part] = _production_pose(task.place_pose, _destination(task), recording, cell)
             if _destination(task):
                 placements.append((part, _destination(task), final[part]))
-    else:
-        notes.append("no tasks (OUT/ir/tasks.json): final poses are checked for the objects the programs move")
+    else:  # the recording's last poses, checked for the objects the programs move
+        final = {t.id: _pose(t.position[-1], t.orientation[-1]) for t in recording.objects}
+        notes.append("no tasks (OUT/ir/tasks.json): final poses are checked for the objects the programs move, against the recording's last poses")
     duration = (recording.end_ns - recording.start_ns) / 1e9
     return Expectation(initial, final, placed_by, classes, duration, notes, placements)
 
@@ -141,12 +142,12 @@ def _containers(expected: Expectation, objects: dict) -> set[str]:
 
 def _final_poses(expected: Expectation, finals: dict[str, Pose], moved: dict, sizes: dict, tolerance: float) -> list[ObjectResult]:
     results = []
-    for object_id in sorted(set(expected.final) | set(moved)):
+    for object_id in sorted(set(expected.placed_by) | set(moved)):
         if object_id not in finals:
             continue
         simulated = finals[object_id]
         target = expected.final.get(object_id)
-        if target is None:  # moved by a program, no task moves it: it should not have moved
+        if target is None:  # moved by a program, though no task moves it: it should not have moved
             target = expected.initial[object_id]
         error = float(np.linalg.norm(simulated.p - target.p))
         angle = _symmetric_angle(simulated, target, sizes.get(object_id))

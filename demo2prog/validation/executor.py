@@ -124,17 +124,15 @@ class Executor:
     # -- scheduling
 
     def run(self) -> Run:
-        last_task: dict[str, str] = {}
         while True:
             runnable = [a for a in self.arms if not a.done and not self._blocked(a)]
             if not runnable:
                 break
             arm = min(runnable, key=lambda a: a.clock)
             task = arm.current.source.task
-            if last_task.get(arm.program.name) not in (None, task):
-                self._keyframe(f"{arm.program.robot} after {last_task[arm.program.name]}")
-            last_task[arm.program.name] = task
             self._step(arm)
+            if task and (arm.done or arm.current.source.task != task):
+                self._keyframe(f"{arm.program.robot} after {task} ({arm.clock:.1f} s)")
         for arm in self.arms:
             if not arm.done:
                 result = self._result(arm, arm.current)
@@ -439,12 +437,15 @@ class Executor:
             rate = instruction.tcp_speed / length  # the controller moves the TCP at tcp_speed
             accel = (instruction.acceleration or DEFAULT_LINEAR_ACCELERATION) / length
         else:
+            fastest = float(np.min(velocity / joint_rate))  # every joint within its velocity limit
+            joint_speed = getattr(instruction, "joint_speed", None)
             if arm.program.controller == "abb" and dp.max() > 1e-9:  # speeddata limit the TCP of MoveJ and MoveAbsJ too
                 tcp_speed = getattr(instruction, "tcp_speed", None) or arm.robot.robot.speeds.transfer  # MoveAbsJ: the transfer speed
-                rate = min(tcp_speed / dp.max(), float(np.min(velocity / joint_rate)))
+                rate = min(tcp_speed / dp.max(), fastest)
+            elif joint_speed:  # URScript movej: the leading joint at v
+                rate = joint_speed / max(lead, 1e-9)
             else:
-                rate = getattr(instruction, "joint_speed", None) or float(np.min(velocity / joint_rate))
-                rate = rate / max(lead, 1e-9) if getattr(instruction, "joint_speed", None) else rate
+                rate = fastest
             accel = instruction.acceleration / max(lead, 1e-9) if instruction.acceleration else float(np.min(arm.acceleration / joint_rate))
         peak = min(rate, math.sqrt(accel))  # a short move never reaches its cruise speed
         result.duration_s = 2.0 / math.sqrt(accel) if rate * rate >= accel else 1.0 / rate + rate / accel

@@ -39,7 +39,7 @@ def read_expectation(out: Path, cell: Cell, demo: str | None) -> Expectation:
     if demo is not None:
         from demo2prog.frontend import read_recording
 
-        recording = read_recording(demo, cell_classes={o.id: o.owl_class for o in cell.objects})
+        recording = read_recording(demo, object_classes={o.id: o.owl_class for o in cell.objects})
         _add_fixtures(recording, cell)
     else:
         recording = _load(out / "ir" / "recording.json", Recording)
@@ -63,7 +63,11 @@ def _load(path: Path, cls):
 
 
 def _add_fixtures(recording: Recording, cell: Cell) -> None:
-    """The cell's fixtures the recording does not track stand where the cell puts them."""
+    """The cell's fixtures the recording does not track stand where the cell puts them;
+    objects without a class in the recording take the cell's."""
+    for track in recording.objects:
+        if not track.owl_class and cell.object(track.id) is not None:
+            track.owl_class = cell.object(track.id).owl_class
     tracked = {o.id for o in recording.objects}
     for item in cell.objects:
         if item.id not in tracked and item.pose is not None:

@@ -204,8 +204,9 @@ class Scene:
             self.p.resetBasePositionAndOrientation(body, [0.0, 0.0, -50.0], [0, 0, 0, 1], physicsClientId=self.client)
 
     def _self_pairs(self, robot: SceneRobot) -> list[tuple[int, int]]:
-        """Link pairs checked for self-collision: not neighbours in the chain and apart at
-        the home position (pairs touching there touch by construction of the model)."""
+        """Link pairs checked for self-collision: neither neighbours nor next-but-one in
+        the chain (their shapes meet at the joints), and apart at the home position (pairs
+        touching there touch by construction of the model)."""
         p, c = self.p, self.client
         links = [-1] + list(range(p.getNumJoints(robot.body, physicsClientId=c)))
         parents = {i: p.getJointInfo(robot.body, i, physicsClientId=c)[16] for i in links[1:]}
@@ -306,13 +307,17 @@ class Scene:
     def snapshot(self, width: int = 320, height: int = 240) -> np.ndarray:
         """An RGB image (H, W, 3) of the cell from above and in front (TinyRenderer)."""
         p, c = self.p, self.client
-        centre = self._centre()
-        view = p.computeViewMatrixFromYawPitchRoll(list(centre), 1.8, 35.0, -40.0, 0.0, 2, physicsClientId=c)
+        centre, extent = self._extent()
+        view = p.computeViewMatrixFromYawPitchRoll(list(centre), max(0.8, 1.5 * extent), 35.0, -40.0, 0.0, 2, physicsClientId=c)
         projection = p.computeProjectionMatrixFOV(45.0, width / height, 0.05, 6.0, physicsClientId=c)
         image = p.getCameraImage(width, height, view, projection, renderer=p.ER_TINY_RENDERER, physicsClientId=c)[2]
         return np.asarray(image, dtype=np.uint8).reshape(height, width, 4)[..., :3]
 
-    def _centre(self) -> np.ndarray:
-        points = [r.robot.base.p for r in self.robots.values()] + [self.object_pose(o).p for o in self.objects]
-        centre = np.mean(points, axis=0) if points else np.zeros(3)
-        return np.array([centre[0], centre[1], 0.1])
+    def _extent(self) -> tuple[np.ndarray, float]:
+        """The middle of the robot bases and objects, and the size of their spread (m)."""
+        points = np.array([r.robot.base.p for r in self.robots.values()] + [self.object_pose(o).p for o in self.objects]).reshape(-1, 3)
+        if not len(points):
+            return np.array([0.0, 0.0, 0.1]), 1.0
+        low, high = points.min(axis=0), points.max(axis=0)
+        centre = (low + high) / 2
+        return np.array([centre[0], centre[1], 0.15]), float(np.linalg.norm(high[:2] - low[:2]))
