@@ -282,3 +282,39 @@ def test_cli_validate_programs_only_with_the_demonstration(switch_out, tmp_path)
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
     assert [o["object_id"] for o in data["objects"]] == ["stage1"] and data["objects"][0]["ok"]
+
+
+def _as_search(programs, pick):
+    """A copy of the programs with LinearMove number `pick(program)` turned into a guarded search."""
+    from demo2prog.ir.program import GuardedSearch
+
+    programs = copy.deepcopy(programs)
+    program = programs.programs[0]
+    index = pick(program)
+    move = program.instructions[index]
+    program.instructions[index] = GuardedSearch(move.target, move.tool, move.tcp_speed, move.source, force=10.0)
+    return programs, index
+
+
+def _world_z(program, instruction):
+    target = program.target(instruction.target)
+    return program.base.compose(program.wobj(target.wobj).pose).compose(target.pose).p[2]
+
+
+def test_guarded_search_stops_at_contact(inputs):
+    programs, cell, expected = inputs
+
+    def press(program):  # the lowest linear move onto a button
+        def on_button(i):
+            return isinstance(i, LinearMove) and program.wobj(program.target(i.target).wobj).object_id.startswith("button")
+
+        moves = [k for k, i in enumerate(program.instructions) if on_button(i)]
+        return min(moves, key=lambda k: _world_z(program, program.instructions[k]))
+
+    searching, index = _as_search(programs, press)
+    report = _validate(searching, cell, expected)
+    assert not _failures(report, index), _failures(report, index)
+    lifted, index, _ = _moved_target(programs, LinearMove, lambda p: (p[0], p[1], p[2] + 0.05))  # ends in the air
+    lifted, index = _as_search(lifted, lambda program: index)
+    report = _validate(lifted, cell, expected)
+    assert any("without contact" in f.message for _, f in _failures(report, index)), _failures(report, index)

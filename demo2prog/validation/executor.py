@@ -435,7 +435,7 @@ class Executor:
         length = float(dp.sum() * ds)
         if cartesian and length > 1e-6:
             rate = instruction.tcp_speed / length  # the controller moves the TCP at tcp_speed
-            accel = (instruction.acceleration or DEFAULT_LINEAR_ACCELERATION) / length
+            accel = (getattr(instruction, "acceleration", None) or DEFAULT_LINEAR_ACCELERATION) / length
         else:
             fastest = float(np.min(velocity / joint_rate))  # every joint within its velocity limit
             joint_speed = getattr(instruction, "joint_speed", None)
@@ -446,7 +446,8 @@ class Executor:
                 rate = joint_speed / max(lead, 1e-9)
             else:
                 rate = fastest
-            accel = instruction.acceleration / max(lead, 1e-9) if instruction.acceleration else float(np.min(arm.acceleration / joint_rate))
+            given = getattr(instruction, "acceleration", None)
+            accel = given / max(lead, 1e-9) if given else float(np.min(arm.acceleration / joint_rate))
         peak = min(rate, math.sqrt(accel))  # a short move never reaches its cruise speed
         result.duration_s = 2.0 / math.sqrt(accel) if rate * rate >= accel else 1.0 / rate + rate / accel
         ratios = dq.max(axis=0) * peak / velocity
