@@ -47,6 +47,6 @@ object_classes:
   LinearStage:
     size: [0.06, 0.06, 0.03]
     mass: 0.2
-    grasp: {offset: {position: [0, 0, 0.012], rpy_deg: [180, 0, 90]}, approach: 0.05, width: 0.03}
+    grasp: {offset: {position: [0, 0, 0.012], rpy_deg: [180, 0, 90]}, approach: 0.05, width: 0.06}
   Rail: {size: [0.03, 0.40, 0.02]}
   ControlPanel: {size: [0.40, 0.50, 0.10]}

@@ -1057,7 +1057,7 @@
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 14.47-16.4s t04</Name>
     <CommandID>42</CommandID>
-    <Setting>0.3529</Setting>
+    <Setting>0.7059</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 14.47-16.4s t04</Name>
@@ -1453,7 +1453,7 @@
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 26-27.97s t07</Name>
     <CommandID>73</CommandID>
-    <Setting>0.3529</Setting>
+    <Setting>0.7059</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 26-27.97s t07</Name>
