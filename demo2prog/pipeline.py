@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import shutil
@@ -106,19 +107,119 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
 
 
 def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passes: Pipeline, options: CompileOptions, timer: _Timer) -> CompileResult:
+    recording = timer.run("frontend", lambda: read_stage(demo, cell, options))
+    taxonomy = taxonomy_stage(demo, recording, cell, kb)
+    perceived = perception_stage(demo, recording, cell, taxonomy, options, timer)
+    segments = timer.run("segmentation", lambda: segmentation_stage(perceived, cell, taxonomy, options))
+    classified = kb_stage(demo, perceived, segments, cell, kb, taxonomy, passes, options, timer)
+    lowered = lowering_stage(demo, perceived, classified, cell, taxonomy, passes, timer)
+    artifacts: dict[str, str] = {}
+    for target in targets:
+        artifacts.update(timer.run(f"backend:{target}", lambda t=target: backend_stage(t, demo, cell, classified, lowered, options)))
+    actions, tasks, programs = classified.actions, classified.tasks, lowered.programs
+    warnings = compile_warnings(perceived, segments, classified, lowered)
+    result = CompileResult(recording, perceived.features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
+    if options.emit_kb:
+        from demo2prog.kb_export import turtle
+
+        result.kb_turtle = timer.run("kb-export", lambda: turtle(kb.world, kb.run_iri))
+    kb.save()
+    if options.emit_ir:
+        result.artifacts.update(result.ir_files())
+    return result
+
+
+# ------------------------------------------------------------------------ stages
+#
+# Each stage is a function from the IR of the stages before it (and the cell, the
+# ontologies' class hierarchy and the options) to its own IR, so that a batch build
+# (demo2prog/build/) can cache each one's output and run only what changed.
+
+
+@dataclass
+class Taxonomy:
+    """The asserted class hierarchy of every class the recording and the cell name:
+    class name -> the class and its named ancestors, most specific first."""
+
+    ancestors: dict[str, list[str]] = field(default_factory=dict)
+
+    def __call__(self, class_name: str) -> list[str]:
+        return self.ancestors[class_name]
+
+
+@dataclass
+class Perceived:
+    """The perception stage's output: the recording as later stages see it (objects
+    located from markers, notes; no hand or image data) and its per-frame features."""
+
+    recording: Recording
+    features: Features
+    warnings: list[str] = field(default_factory=list)  # marker localisation
+
+
+@dataclass
+class Classified:
+    """The KB stage's output: the classified actions and the tasks after the task passes."""
+
+    actions: ClassifiedActions
+    tasks: Tasks
+    warnings: list[str] = field(default_factory=list)  # of the task passes
+
+
+@dataclass
+class Lowered:
+    """The lowering stage's output: the robot programs after the program passes."""
+
+    programs: Programs
+    warnings: list[str] = field(default_factory=list)  # of the program passes
+
+
+def read_stage(demo: str, cell: Cell, options: CompileOptions) -> Recording:
+    """Decode the recording and give its objects their classes from the cell; add the
+    cell's fixtures that the recording does not track."""
     cell_classes = {o.id: o.owl_class for o in cell.objects}
-    recording = timer.run("frontend", lambda: read_recording(demo, options.topics, cell_classes))
-    _resolve_objects(demo, recording, cell, kb)
-    marker_warnings = timer.run("markers", lambda: locate_marked_objects(demo, recording, cell, kb.ancestors))
-    specs = {o.id: cell.spec_for(o.id, kb.ancestors(o.owl_class)) for o in recording.objects}
-    geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
+    recording = read_recording(demo, options.topics, cell_classes)
+    _complete_objects(demo, recording, cell)
+    return recording
+
+
+def taxonomy_stage(demo: str, recording: Recording, cell: Cell, kb: KnowledgeBase) -> Taxonomy:
+    """Check that the ontologies know every object class; their ancestors."""
+    _check_classes(demo, recording, cell, kb)
+    names = sorted({o.owl_class for o in recording.objects} | {o.owl_class for o in cell.objects})
+    return Taxonomy({name: kb.ancestors(name) for name in names})
+
+
+def perception_stage(demo: str, recording: Recording, cell: Cell, taxonomy: Taxonomy, options: CompileOptions, timer: _Timer | None = None) -> Perceived:
+    """Object poses from markers (in place), then the per-frame features."""
+    timer = timer or _Timer()
+    marker_warnings = timer.run("markers", lambda: locate_marked_objects(demo, recording, cell, taxonomy))
     if recording.hands:
-        features = timer.run("perception", lambda: perceive(recording, {k: s.size for k, s in specs.items()}, options.perception))
-        segments = timer.run("segmentation", lambda: _segment(features, geometry, options, kb))
+        sizes = {k: s.size for k, s in object_specs(cell, recording.objects, taxonomy).items()}
+        features = timer.run("perception", lambda: perceive(recording, sizes, options.perception))
     else:  # kinesthetic teaching: the robot was led by hand
         models = _robot_models(cell)
         features = timer.run("perception", lambda: _robot_features(demo, recording, cell, models))
-        segments = timer.run("segmentation", lambda: _segment_taught(features, geometry, cell, models))
+    later = dataclasses.replace(recording, hands=[], cameras=[], objects=list(recording.objects), notes=list(recording.notes))
+    return Perceived(later, features, marker_warnings)
+
+
+def segmentation_stage(perceived: Perceived, cell: Cell, taxonomy: Taxonomy, options: CompileOptions) -> Segments:
+    specs = object_specs(cell, perceived.recording.objects, taxonomy)
+    geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
+    if perceived.features.tcp is None:  # a hand demonstration
+        return _segment(perceived.features, geometry, options, taxonomy)
+    return _segment_taught(perceived.features, geometry, cell, _robot_models(cell))
+
+
+def kb_stage(
+    demo: str, perceived: Perceived, segments: Segments, cell: Cell, kb: KnowledgeBase, taxonomy: Taxonomy,
+    passes: Pipeline, options: CompileOptions, timer: _Timer | None = None,
+) -> Classified:
+    """The actions into the KB, one reasoner run, then tasks by SPARQL and the task passes."""
+    timer = timer or _Timer()
+    recording = perceived.recording
+    specs = object_specs(cell, recording.objects, taxonomy)
 
     def populate_and_classify() -> ClassifiedActions:
         _populate(kb, recording, cell)
@@ -130,26 +231,45 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
             raise _inconsistency(demo, problem, segments, recording) from None
 
     actions = timer.run("kb", populate_and_classify)
-    objects = {o.id: o for o in recording.objects}
-    context = PassContext(cell=cell, demo=demo, objects=objects, specs=specs)
+    context = _pass_context(demo, cell, recording, specs)
     tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording))
     tasks = timer.run("task passes", lambda: passes.run_tasks(tasks, context))
-    programs = timer.run("lowering", lambda: expand(tasks, cell, objects, specs, demo))
-    programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
-    emit = backends.EmitContext(demo=demo, cell=cell, programs=programs, tasks=tasks, options={"crcl_xml": str(options.crcl_xml)})
-    artifacts: dict[str, str] = {}
-    for target in targets:
-        artifacts.update(timer.run(f"backend:{target}", lambda t=target: backends.load(t).emit(emit)))
-    warnings = marker_warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings + context.warnings
-    result = CompileResult(recording, features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
-    if options.emit_kb:
-        from demo2prog.kb_export import turtle
+    return Classified(actions, tasks, context.warnings)
 
-        result.kb_turtle = timer.run("kb-export", lambda: turtle(kb.world, kb.run_iri))
-    kb.save()
-    if options.emit_ir:
-        result.artifacts.update(result.ir_files())
-    return result
+
+def lowering_stage(demo: str, perceived: Perceived, classified: Classified, cell: Cell, taxonomy: Taxonomy, passes: Pipeline, timer: _Timer | None = None) -> Lowered:
+    """Tasks into robot programs, then the program passes."""
+    timer = timer or _Timer()
+    objects = perceived.recording.objects
+    specs = object_specs(cell, objects, taxonomy)
+    context = _pass_context(demo, cell, perceived.recording, specs)
+    programs = timer.run("lowering", lambda: expand(classified.tasks, cell, {o.id: o for o in objects}, specs, demo))
+    programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
+    return Lowered(programs, context.warnings)
+
+
+def backend_stage(target: str, demo: str, cell: Cell, classified: Classified, lowered: Lowered, options: CompileOptions) -> dict[str, str]:
+    """The files one target writes (relative path -> text)."""
+    emit = backends.EmitContext(
+        demo=demo, cell=cell, programs=lowered.programs, tasks=classified.tasks, options={"crcl_xml": str(options.crcl_xml)}
+    )
+    return backends.load(target).emit(emit)
+
+
+def compile_warnings(perceived: Perceived, segments: Segments, classified: Classified, lowered: Lowered) -> list[str]:
+    """Every stage's warnings, in the order the stages ran."""
+    actions, tasks, programs = classified.actions, classified.tasks, lowered.programs
+    passes = classified.warnings + lowered.warnings
+    return perceived.warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings + passes
+
+
+def object_specs(cell: Cell, objects: list[ObjectTrack], taxonomy: Taxonomy) -> dict:
+    """Object id -> its spec, merged from the cell's classes and the object itself."""
+    return {o.id: cell.spec_for(o.id, taxonomy(o.owl_class)) for o in objects}
+
+
+def _pass_context(demo: str, cell: Cell, recording: Recording, specs: dict) -> PassContext:
+    return PassContext(cell=cell, demo=demo, objects={o.id: o for o in recording.objects}, specs=specs)
 
 
 def _knowledge_base(demo: str, cell: Cell, options: CompileOptions) -> KnowledgeBase:
@@ -219,14 +339,14 @@ def _segment_taught(features: Features, geometry: dict[str, ObjectGeometry], cel
     return segment_taught(features, geometry, models[robot.id], robot.base, tool)
 
 
-def _segment(features: Features, geometry: dict[str, ObjectGeometry], options: CompileOptions, kb: KnowledgeBase) -> Segments:
+def _segment(features: Features, geometry: dict[str, ObjectGeometry], options: CompileOptions, ancestors: Callable[[str], list[str]]) -> Segments:
     """The FSM, and the learned segmenter unless switched off (--no-learned-segmenter)."""
     if not options.learned_segmentation:
         return segment(features, geometry, options.segmentation)
     from demo2prog.segmentation.learned import object_kind, shipped_segmenter
 
     segmenter = shipped_segmenter()
-    kinds = {o.id: object_kind(kb.ancestors(o.owl_class), segmenter.object_kinds) for o in features.objects}
+    kinds = {o.id: object_kind(ancestors(o.owl_class), segmenter.object_kinds) for o in features.objects}
     return segment(features, geometry, options.segmentation, segmenter, kinds)
 
 
@@ -261,31 +381,40 @@ def _ontology_sources(cell: Cell, extra: tuple[str, ...]) -> list[OntologySource
     return sources
 
 
-def _resolve_objects(demo: str, recording: Recording, cell: Cell, kb: KnowledgeBase) -> None:
-    """Give every object its class (recording first, then cell) and check the ontology knows it;
-    add the cell's fixtures that the recording does not track."""
+def _complete_objects(demo: str, recording: Recording, cell: Cell) -> None:
+    """Give every object its class (recording first, then cell); add the cell's fixtures
+    that the recording does not track."""
     for track in recording.objects:
-        where = Location(topic=track.source, time_s=recording.seconds(int(track.t_ns[0])))
-        cell_object = cell.object(track.id)
         if not track.owl_class:
+            cell_object = cell.object(track.id)
             if cell_object is None:
+                where = Location(topic=track.source, time_s=recording.seconds(int(track.t_ns[0])))
                 raise DemoError(demo, f"object '{track.id}' has no class here or in the cell", where)
             track.owl_class = cell_object.owl_class
-        try:
-            kb.owl_class(track.owl_class)
-        except UnknownName as problem:
-            raise DemoError(demo, f"object '{track.id}': {problem}", where) from None
     tracked = {o.id for o in recording.objects}
     for cell_object in cell.objects:
-        try:
-            kb.owl_class(cell_object.owl_class)
-        except UnknownName as problem:
-            raise DemoError(cell.path, f"object '{cell_object.id}': {problem}", Location(line=cell_object.line)) from None
         if cell_object.id not in tracked and cell_object.pose is not None:
             pose = cell_object.pose
             recording.objects.append(
                 ObjectTrack(cell_object.id, cell_object.owl_class, np.array([recording.start_ns]), np.array([pose.position]), np.array([pose.orientation]), source="cell")
             )
+
+
+def _check_classes(demo: str, recording: Recording, cell: Cell, kb: KnowledgeBase) -> None:
+    """Every class the recording and the cell name is one the ontologies define."""
+    for track in recording.objects:
+        if track.source == "cell":
+            continue  # a fixture of the cell: checked with the cell's objects
+        try:
+            kb.owl_class(track.owl_class)
+        except UnknownName as problem:
+            where = Location(topic=track.source, time_s=recording.seconds(int(track.t_ns[0])))
+            raise DemoError(demo, f"object '{track.id}': {problem}", where) from None
+    for cell_object in cell.objects:
+        try:
+            kb.owl_class(cell_object.owl_class)
+        except UnknownName as problem:
+            raise DemoError(cell.path, f"object '{cell_object.id}': {problem}", Location(line=cell_object.line)) from None
 
 
 def _populate(kb: KnowledgeBase, recording: Recording, cell: Cell) -> None:
