@@ -219,9 +219,11 @@ def _pass_options(values: tuple[str, ...]) -> dict[str, dict[str, str]]:
     return options
 
 
-def compile_options(function):
+def compile_options(function=None, *, cell_required: bool = True):
+    if function is None:
+        return lambda f: compile_options(f, cell_required=cell_required)
     options = [
-        click.option("--cell", "cell", required=True, help="Cell description (YAML)."),
+        click.option("--cell", "cell", required=cell_required, help="Cell description (YAML)."),
         click.option("--target", help=f"Comma-separated targets ({', '.join(TARGET_NAMES)}); default: all the cell supports."),
         click.option("--reasoner", type=click.Choice(["hermit", "pellet"]), default="hermit", show_default=True),
         click.option("--topic", multiple=True, metavar="CHANNEL=/TOPIC", help="Read a channel from another topic, e.g. hands=/vision/hands."),
@@ -353,12 +355,26 @@ def _scores_json(scores) -> dict:
 
 
 @main.command()
-@click.argument("demo")
-@compile_options
-@click.option("--golden", required=True, help="Directory of expected artifacts and IR.")
+@click.argument("demo", required=False)
+@compile_options(cell_required=False)
+@click.option("--golden", help="Directory of expected artifacts and IR.")
 @click.option("--update", is_flag=True, help="Rewrite the golden directory from this compile (deliberately).")
-def check(demo, golden, update, **params):
-    """Compile DEMO and compare every artifact and IR file with GOLDEN; exit 1 on any difference."""
+@click.option("--manifest", "manifest_file", metavar="FILE.toml", help="Check every [[demo]] of a build manifest that names a golden directory.")
+@click.option("-j", "--jobs", default=1, show_default=True, type=click.IntRange(min=1), help="With --manifest: parallel worker processes.")
+@click.option("--cache-dir", help="With --manifest: the build cache (default: the manifest's).")
+@click.option("--json", "as_json", is_flag=True, help="With --manifest: print a machine-readable summary.")
+def check(demo, golden, update, manifest_file, jobs, cache_dir, as_json, **params):
+    """Compile DEMO and compare every artifact and IR file with GOLDEN; exit 1 on any difference.
+
+    With --manifest, build the manifest (with its cache) and compare each demonstration's
+    output with its `golden` directory, for CI."""
+    if manifest_file:
+        if demo or golden or update:
+            _fail(DemoError("--manifest", "give either --manifest or DEMO with --cell and --golden"))
+        _check_manifest(manifest_file, jobs, cache_dir, as_json)
+        return
+    if not demo or not params["cell"] or not golden:
+        _fail(DemoError("check", "needs DEMO, --cell and --golden (or --manifest FILE)"))
 
     def work():
         from demo2prog.golden import compare, update_golden
@@ -380,6 +396,120 @@ def check(demo, golden, update, **params):
         click.echo(f"demo2prog: {len(report.differences)} of {report.compared} golden files differ: {', '.join(report.differences)}", err=True)
         sys.exit(1)
     click.echo(f"{golden}: {report.compared} files match")
+
+
+def _check_manifest(manifest_file: str, jobs: int, cache_dir: str | None, as_json: bool) -> None:
+    from demo2prog.build.manifest import load_manifest
+    from demo2prog.build.runner import BuildOptions
+
+    manifest = _guarded(lambda: load_manifest(manifest_file))
+    checked = [job for job in manifest.jobs if job.golden]
+    if not checked:
+        _fail(DemoError(manifest_file, "no [[demo]] entry names a 'golden' directory"))
+    manifest.jobs = checked
+    options = BuildOptions(jobs=jobs, keep_going=True, cache_dir=cache_dir, extra_options={"emit_ir": True, "crcl_xml": True})
+    summary = _run_build(manifest, options, as_json=as_json, quiet=True)
+
+    def compare_all():
+        from demo2prog.golden import compare_tree
+
+        return {r.output: compare_tree(r.output, job.golden) for r, job in zip(summary.results, checked) if r.status != "failed"}
+
+    reports = _guarded(compare_all)
+    failed = [r for r in summary.results if r.status == "failed"]
+    rows = []
+    for result, job in zip(summary.results, checked):
+        report = reports.get(result.output)
+        if report is None:
+            rows.append({"name": job.name, "golden": job.golden, "status": "failed", "error": result.error, "differences": []})
+            continue
+        status = "differs" if report.differences else "matches"
+        rows.append({"name": job.name, "golden": job.golden, "status": status, "compared": report.compared, "differences": report.differences})
+        if report.differences and not as_json:
+            click.echo(report.diff, nl=False)
+    differing = [row for row in rows if row["status"] == "differs"]
+    if as_json:
+        click.echo(json.dumps({"checked": rows, "build": summary.as_json()}, indent=2))
+    else:
+        for row in rows:
+            detail = f"{row['compared']} files match" if row["status"] == "matches" else (
+                f"{len(row['differences'])} of {row['compared']} differ: {', '.join(row['differences'])}" if row["status"] == "differs" else row["error"]
+            )
+            click.echo(f"{row['name']}: {detail}")
+    if failed:
+        sys.exit(max(r.exit_status for r in failed))
+    if differing:
+        click.echo(f"demo2prog: {len(differing)} of {len(rows)} demonstrations differ from their golden files", err=True)
+        sys.exit(1)
+
+
+# ------------------------------------------------------------------------- build
+
+
+@main.command()
+@click.option("--manifest", "manifest_file", default="demo2prog.toml", show_default=True, metavar="FILE.toml", help="The build manifest.")
+@click.option("-j", "--jobs", default=1, show_default=True, type=click.IntRange(min=1), help="Worker processes (or Dask workers).")
+@click.option("--dry-run", is_flag=True, help="List what would be built, build nothing.")
+@click.option("--force", is_flag=True, help="Rebuild every stage, whatever the cache holds.")
+@click.option("-k", "--keep-going", is_flag=True, help="Build the other jobs when one fails.")
+@click.option("--cache-dir", help="The stage cache (default: the manifest's [build] cache).")
+@click.option("--report", is_flag=True, help="Also write OUT/report.html for every job.")
+@click.option("--scheduler", type=click.Choice(["local", "dask"]), default="local", show_default=True, help="Local worker processes, or Dask distributed.")
+@click.option("--dask-address", metavar="tcp://HOST:PORT", help="A running Dask scheduler (default: a LocalCluster on 127.0.0.1).")
+@click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary.")
+def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, scheduler, dask_address, as_json):
+    """Build every job of a manifest (demonstrations x cells x targets), rebuilding only the
+    stages whose inputs changed; exit non-zero if any job fails (docs/build.md)."""
+    from demo2prog.build.manifest import load_manifest
+    from demo2prog.build.runner import BuildOptions
+
+    manifest = _guarded(lambda: load_manifest(manifest_file))
+    options = BuildOptions(
+        jobs=jobs, force=force, keep_going=keep_going, dry_run=dry_run, cache_dir=cache_dir, scheduler=scheduler, dask_address=dask_address, report=report
+    )
+    summary = _run_build(manifest, options, as_json=as_json)
+    if dry_run:
+        from demo2prog.build.runner import plan_lines
+
+        if as_json:
+            plans = {output: {"up_to_date": p.up_to_date, "cached": p.cached, "to_run": p.to_run} for output, p in summary.plans.items()}
+            click.echo(json.dumps({"dry_run": True, "jobs": plans}, indent=2))
+        else:
+            for line in plan_lines(summary, [job.output for job in manifest.jobs]):
+                click.echo(line)
+        return
+    if as_json:
+        click.echo(json.dumps(summary.as_json(), indent=2))
+    sys.exit(summary.exit_status)
+
+
+def _run_build(manifest, options, as_json: bool, quiet: bool = False):
+    """Run a build with a progress bar (tty only, not with --json); the table on stdout."""
+    from demo2prog.build.runner import progress, run_build, table
+
+    bar = None if options.dry_run else progress(len(manifest.jobs), enabled=not as_json)
+
+    def finished(result) -> None:
+        if bar is not None:
+            bar.label = f"{result.name}: {result.status}"
+            bar.update(1)
+        if result.status == "failed":
+            click.echo(f"demo2prog: error: {result.name}: {result.error}", err=True)
+
+    if bar is not None:
+        bar.__enter__()
+    try:
+        summary = _guarded(lambda: run_build(manifest, options, finished))
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+    if not options.dry_run and not as_json:
+        for result in summary.results:
+            for message in result.warnings:
+                warn(f"{result.name}: {message}")
+        if not quiet or summary.count("failed"):
+            click.echo(table(summary))
+    return summary
 
 
 # --------------------------------------------------------------------- calibrate

@@ -28,10 +28,22 @@ def golden_files(result: CompileResult) -> dict[str, str]:
 
 
 def compare(result: CompileResult, golden: str) -> Report:
+    return compare_files(golden_files(result), golden)
+
+
+def compare_tree(output: str, golden: str) -> Report:
+    """Compare a build's output directory (its artifacts and IR; not report.html nor
+    validation/) with a golden directory."""
+    root = Path(output)
+    produced = {str(p.relative_to(root)): p.read_text(encoding="utf-8") for p in sorted(root.rglob("*")) if p.is_file()}
+    kept = {path: text for path, text in produced.items() if path not in EXCLUDED and path != "report.html" and not path.startswith("validation/")}
+    return compare_files(kept, golden)
+
+
+def compare_files(produced: dict[str, str], golden: str) -> Report:
     root = Path(golden)
     if not root.is_dir():
         raise DemoError(golden, "golden directory not found (create it with `demo2prog check ... --update`)")
-    produced = golden_files(result)
     expected = {str(p.relative_to(root)): p for p in sorted(root.rglob("*")) if p.is_file()}
     report = Report()
     chunks: list[str] = []

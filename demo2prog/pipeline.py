@@ -450,8 +450,10 @@ def write_file(path: str | os.PathLike, text: str) -> None:
         raise
 
 
-def write_tree(files: dict[str, str], out: str | os.PathLike) -> None:
-    """Write all files under `out` or none: build a sibling temporary directory, then swap it in."""
+def write_tree(files: dict[str, str], out: str | os.PathLike, keep: tuple[str, ...] = ()) -> None:
+    """Write all files under `out` or none: build a sibling temporary directory, then swap it in.
+
+    The subdirectories of `out` named in `keep` are carried over (copied) into the new tree."""
     target = Path(out)
     if target.exists() and not target.is_dir():
         raise DemoError(str(out), "output path exists and is not a directory")
@@ -463,6 +465,9 @@ def write_tree(files: dict[str, str], out: str | os.PathLike) -> None:
             path = staging / relative
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text, encoding="utf-8", newline="\n")
+        for name in keep:
+            if (target / name).is_dir() and not (staging / name).exists():
+                shutil.copytree(target / name, staging / name)
         if target.exists():
             retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
             os.replace(target, retired / "previous")

@@ -1,0 +1,166 @@
+"""A content-addressed store of stage outputs, under .demo2prog-cache/ (or --cache-dir).
+
+    keys/ab/<key>       the digest of the output a stage produced for that key
+    objects/cd/<digest> that output, pickled
+    files.json          size, mtime and inode -> sha256 of input files (like git's index)
+    stamps/<out>.json   what an output directory was written from, to know it is current
+
+A stage's key is a sha256 over what it reads (graph.py); an output's digest is a sha256
+of its exact content (`fingerprint`), so a stage that reruns and produces the same
+output leaves every later stage's key as it was (early cut-off). Every file is written
+to a temporary name and renamed: concurrent builds sharing a cache never see half a file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pickle
+import struct
+import tempfile
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def sha256_text(*parts: str) -> str:
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(part.encode("utf-8"))
+        digest.update(b"\0")
+    return digest.hexdigest()
+
+
+def fingerprint(value: Any) -> str:
+    """sha256 of a value's exact content: floats bit for bit, arrays by dtype, shape and
+    bytes, dataclasses field by field (including fields the IR codec leaves out)."""
+    digest = hashlib.sha256()
+    _feed(digest, value)
+    return digest.hexdigest()
+
+
+def _feed(digest: Any, value: Any) -> None:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        digest.update(f"<{type(value).__qualname__}".encode())
+        for field in dataclasses.fields(value):
+            digest.update(field.name.encode() + b"=")
+            _feed(digest, getattr(value, field.name))
+        digest.update(b">")
+    elif isinstance(value, np.ndarray):
+        digest.update(f"a{value.dtype.str}{value.shape}".encode())
+        digest.update(np.ascontiguousarray(value).tobytes())
+    elif isinstance(value, (str, bool, int, type(None))) or isinstance(value, np.integer | np.bool_):
+        digest.update(f"{type(value).__name__}:{value!r};".encode())
+    elif isinstance(value, (float, np.floating)):
+        digest.update(b"f" + struct.pack("<d", float(value)))
+    elif isinstance(value, Enum):
+        digest.update(f"e{type(value).__qualname__}.{value.name};".encode())
+    elif isinstance(value, dict):
+        digest.update(b"{")
+        for key, item in value.items():
+            _feed(digest, key)
+            _feed(digest, item)
+        digest.update(b"}")
+    elif isinstance(value, (list, tuple)):
+        digest.update(b"[" if isinstance(value, list) else b"(")
+        for item in value:
+            _feed(digest, item)
+        digest.update(b"]")
+    elif isinstance(value, (set, frozenset)):
+        digest.update(b"s")
+        for item in sorted(value, key=repr):
+            _feed(digest, item)
+    elif isinstance(value, Path):
+        digest.update(f"p{value};".encode())
+    else:
+        digest.update(pickle.dumps(value, protocol=5))
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+class Cache:
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+
+    def _key_path(self, key: str) -> Path:
+        return self.root / "keys" / key[:2] / key
+
+    def _object_path(self, digest: str) -> Path:
+        return self.root / "objects" / digest[:2] / digest
+
+    def lookup(self, key: str) -> str | None:
+        """The digest of the output stored for `key`, if its output is still there."""
+        try:
+            digest = self._key_path(key).read_text(encoding="ascii").strip()
+        except OSError:
+            return None
+        return digest if self._object_path(digest).is_file() else None
+
+    def load(self, digest: str) -> Any:
+        with self._object_path(digest).open("rb") as stream:
+            return pickle.load(stream)
+
+    def store(self, key: str, value: Any) -> str:
+        digest = fingerprint(value)
+        target = self._object_path(digest)
+        if not target.is_file():
+            write_atomic(target, pickle.dumps(value, protocol=5))
+        write_atomic(self._key_path(key), digest.encode("ascii"))
+        return digest
+
+    # -- stamps: what an output directory holds
+
+    def _stamp_path(self, output: str) -> Path:
+        return self.root / "stamps" / f"{sha256_text(str(Path(output).resolve()))[:32]}.json"
+
+    def stamp(self, output: str) -> dict | None:
+        try:
+            return json.loads(self._stamp_path(output).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+
+    def write_stamp(self, output: str, stamp: dict) -> None:
+        write_atomic(self._stamp_path(output), json.dumps(stamp, indent=1, sort_keys=True).encode("utf-8"))
+
+
+class FileDigests:
+    """sha256 of input files, recomputed only when size, mtime or inode change."""
+
+    def __init__(self, cache: Cache):
+        self.path = cache.root / "files.json"
+        try:
+            self.known: dict[str, list] = json.loads(self.path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            self.known = {}
+        self.changed = False
+
+    def digest(self, path: str | os.PathLike) -> str:
+        resolved = str(Path(path).resolve())
+        status = os.stat(resolved)
+        signature = [status.st_size, status.st_mtime_ns, status.st_ino]
+        entry = self.known.get(resolved)
+        if entry is not None and entry[:3] == signature:
+            return entry[3]
+        digest = hashlib.sha256(Path(resolved).read_bytes()).hexdigest()
+        self.known[resolved] = [*signature, digest]
+        self.changed = True
+        return digest
+
+    def save(self) -> None:
+        if self.changed:
+            write_atomic(self.path, json.dumps(self.known, sort_keys=True).encode("utf-8"))
+            self.changed = False

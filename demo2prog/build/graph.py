@@ -1,0 +1,400 @@
+"""The stage graph of one job (a demonstration in a cell) and each stage's cache key.
+
+    recording ─▶ taxonomy ─▶ perception ─▶ segmentation ─▶ kb ─▶ lowering ─▶ backend:<target>…
+                                                                         └─▶ ir, report
+
+`recording` (the decoded MCAP) is not stored: it is cheap to decode again and large
+with images. Every other stage's output is stored in the cache under its key, a sha256
+of the stage's name, the demo2prog version, a digest of the package's own code, the
+digests of the outputs it reads, the options it reads and the content of the inputs it
+reads: the demonstration, the cell (all of it, or only the part the stage reads), the
+ontologies (docs/build.md lists them per stage).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from demo2prog import __version__
+from demo2prog.build.cache import Cache, sha256_text
+from demo2prog.build.manifest import Job
+from demo2prog.diagnostics import DemoError
+
+# Stage -> the stages whose output it reads.
+DEPENDS: dict[str, tuple[str, ...]] = {
+    "taxonomy": ("recording",),
+    "perception": ("recording", "taxonomy"),
+    "segmentation": ("perception", "taxonomy"),
+    "kb": ("perception", "segmentation", "taxonomy"),
+    "lowering": ("perception", "kb", "taxonomy"),
+    "backend": ("kb", "lowering"),
+    "ir": ("recording", "perception", "segmentation", "kb", "lowering"),
+    "report": ("perception", "segmentation", "kb", "lowering"),
+}
+# Stage -> the inputs it reads ("cell-front": the cell without the robots' limits,
+# speeds, home, signals and skills, nor its name and place tolerance).
+INPUTS: dict[str, tuple[str, ...]] = {
+    "recording": ("demo", "cell-front"),
+    "taxonomy": ("cell-front", "ontologies"),
+    "perception": ("cell-front",),
+    "segmentation": ("cell-front",),
+    "kb": ("cell", "ontologies"),
+    "lowering": ("cell",),
+    "backend": ("cell",),
+    "ir": (),
+    "report": ("cell", "validation"),
+}
+# Stage -> the options it reads.
+OPTIONS: dict[str, tuple[str, ...]] = {
+    "recording": ("topics",),
+    "taxonomy": (),
+    "perception": ("confidence", "grasp_classifier"),
+    "segmentation": ("velocity_threshold", "learned_segmentation"),
+    "kb": ("reasoner", "passes", "pass_options"),
+    "lowering": ("passes", "pass_options"),
+    "backend": ("crcl_xml",),
+    "ir": (),
+    "report": ("crcl_xml",),
+}
+PRODUCES_FILES = ("backend", "ir", "report")
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """A job with everything its keys need: sent to a worker process as it is."""
+
+    job: Job
+    targets: tuple[str, ...]
+    options: dict[str, Any]
+    inputs: dict[str, str]  # input name -> content digest
+
+    def stages(self) -> list[str]:
+        stages = ["taxonomy", "perception", "segmentation", "kb", "lowering"] + [f"backend:{t}" for t in self.targets]
+        if self.options.get("emit_ir"):
+            stages.append("ir")
+        if self.options.get("report"):
+            stages.append("report")
+        return stages
+
+
+def kind(stage: str) -> str:
+    return stage.split(":", 1)[0]
+
+
+def upstream(stage: str) -> tuple[str, ...]:
+    return DEPENDS[kind(stage)]
+
+
+def stage_key(spec: JobSpec, stage: str, digests: dict[str, str]) -> str:
+    """The cache key of a stage, from the digests of the outputs it reads."""
+    name = kind(stage)
+    parts = [stage, __version__, spec.inputs["source"]]
+    parts += [f"{d}={digests[d]}" for d in DEPENDS.get(name, ())]
+    parts += [f"{i}={spec.inputs[i]}" for i in INPUTS[name]]
+    parts += [f"{o}={json.dumps(spec.options.get(o), sort_keys=True)}" for o in OPTIONS[name]]
+    if name in ("recording", "backend"):
+        parts.append(f"name={Path(spec.job.demo).name}")  # artifacts and IR name the recording
+    if name == "report":
+        parts.append(f"targets={','.join(spec.targets)}")
+    return sha256_text(*parts)
+
+
+def recording_digest(spec: JobSpec) -> str:
+    """The recording is not stored; its key stands for its content."""
+    return stage_key(spec, "recording", {})
+
+
+def outputs_key(spec: JobSpec, digests: dict[str, str]) -> str:
+    """What the output directory is made of."""
+    produced = [f"{s}={digests[s]}" for s in spec.stages() if kind(s) in PRODUCES_FILES]
+    return sha256_text(spec.job.output, *produced)
+
+
+# ------------------------------------------------------------------------ planning
+
+
+@dataclass
+class Plan:
+    """What a build of the job would do, from the cache alone (nothing is loaded)."""
+
+    cached: list[str] = field(default_factory=list)
+    to_run: list[str] = field(default_factory=list)  # the first of these runs; later ones may be cut off
+    up_to_date: bool = False
+
+
+def plan(spec: JobSpec, cache: Cache, force: bool = False) -> Plan:
+    result = Plan()
+    digests = {"recording": recording_digest(spec)}
+    for stage in spec.stages():
+        if force or any(d not in digests for d in upstream(stage)):
+            result.to_run.append(stage)
+            continue
+        digest = cache.lookup(stage_key(spec, stage, digests))
+        if digest is None:
+            result.to_run.append(stage)
+        else:
+            digests[stage] = digest
+            result.cached.append(stage)
+    if not result.to_run:
+        result.up_to_date = output_current(spec, cache, outputs_key(spec, digests))
+    return result
+
+
+def output_current(spec: JobSpec, cache: Cache, key: str) -> bool:
+    """The output directory holds what the stamp says, written from these outputs."""
+    from demo2prog.build.cache import sha256_text as digest_text
+
+    stamp = cache.stamp(spec.job.output)
+    if stamp is None or stamp.get("key") != key:
+        return False
+    root = Path(spec.job.output)
+    for relative, digest in stamp.get("files", {}).items():
+        try:
+            text = (root / relative).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            return False
+        if digest_text(text) != digest:
+            return False
+    return True
+
+
+# ------------------------------------------------------------------------ running
+
+
+@dataclass
+class JobResult:
+    name: str
+    cell: str
+    output: str
+    status: str  # "built", "up-to-date" or "failed"
+    built: list[str] = field(default_factory=list)
+    cached: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+    files: int = 0
+    warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    error: str | None = None
+    exit_status: int = 0
+
+
+@lru_cache(maxsize=8)
+def _cell(path: str, digest: str):
+    from demo2prog.cell import load_cell
+
+    return load_cell(path)
+
+
+def compile_options(options: dict[str, Any], targets: tuple[str, ...]):
+    """CompileOptions from a manifest's [options]."""
+    from demo2prog.frontend import TopicMap
+    from demo2prog.perception import PerceptionOptions
+    from demo2prog.pipeline import CompileOptions
+    from demo2prog.segmentation import SegmentationOptions
+
+    topics = [f"{channel}={topic}" for channel, topic in options.get("topics", {}).items()]
+    return CompileOptions(
+        targets=targets,
+        crcl_xml=options.get("crcl_xml", False),
+        reasoner=options.get("reasoner", "hermit"),
+        topics=TopicMap.from_options(tuple(topics)),
+        ontologies=tuple(options.get("ontologies", ())),
+        perception=PerceptionOptions(grasp_classifier=options.get("grasp_classifier", "lstm"), confidence_threshold=float(options.get("confidence", 0.5))),
+        segmentation=SegmentationOptions(velocity_threshold=float(options.get("velocity_threshold", 0.3))),
+        learned_segmentation=options.get("learned_segmentation", True),
+        passes=tuple(options["passes"]) if "passes" in options else None,
+        pass_options={name: {k: str(v) for k, v in values.items()} for name, values in options.get("pass_options", {}).items()},
+    )
+
+
+class JobGraph:
+    """Runs the stages of one job that the cache does not hold, in order."""
+
+    def __init__(self, spec: JobSpec, cache: Cache, force: bool = False):
+        self.spec, self.cache, self.force = spec, cache, force
+        self.job = spec.job
+        self.cell = _cell(self.job.cell, spec.inputs["cell"])
+        self.options = compile_options(spec.options, spec.targets)
+        self.digests: dict[str, str] = {"recording": recording_digest(spec)}
+        self.values: dict[str, Any] = {}
+        self.result = JobResult(self.job.name, self.job.cell_name, self.job.output, "built")
+
+    def run(self) -> JobResult:
+        start = time.perf_counter()
+        for stage in self.spec.stages():
+            key = stage_key(self.spec, stage, self.digests)
+            digest = None if self.force else self.cache.lookup(key)
+            if digest is None:
+                began = time.perf_counter()
+                value = self._compute(stage)
+                self.result.stage_seconds[stage] = time.perf_counter() - began
+                digest = self.cache.store(key, value)
+                self.values[stage] = value
+                self.result.built.append(stage)
+            else:
+                self.result.cached.append(stage)
+            self.digests[stage] = digest
+        self._write()
+        self.result.seconds = time.perf_counter() - start
+        return self.result
+
+    def value(self, stage: str) -> Any:
+        if stage not in self.values:
+            self.values[stage] = self._recording() if stage == "recording" else self.cache.load(self.digests[stage])
+        return self.values[stage]
+
+    def _recording(self):
+        from demo2prog.pipeline import read_stage
+
+        return read_stage(self.job.demo, self.cell, self.options)
+
+    def _kb(self):
+        from demo2prog.pipeline import _knowledge_base
+
+        return _knowledge_base(self.job.demo, self.cell, self.options)
+
+    def _passes(self):
+        from demo2prog.passes import Pipeline
+
+        return Pipeline.build(self.options.passes, self.options.pass_options)
+
+    def _compute(self, stage: str) -> Any:
+        from demo2prog import pipeline
+
+        demo, cell, options = self.job.demo, self.cell, self.options
+        name = kind(stage)
+        if name == "taxonomy":
+            kb = self._kb()
+            try:
+                return pipeline.taxonomy_stage(demo, self.value("recording"), cell, kb)
+            finally:
+                kb.close()
+        if name == "perception":
+            recording = self.value("recording")
+            perceived = pipeline.perception_stage(demo, recording, cell, self.value("taxonomy"), options)
+            return perceived
+        if name == "segmentation":
+            return pipeline.segmentation_stage(self.value("perception"), cell, self.value("taxonomy"), options)
+        if name == "kb":
+            kb = self._kb()
+            try:
+                taxonomy = self.value("taxonomy")
+                return pipeline.kb_stage(demo, self.value("perception"), self.value("segmentation"), cell, kb, taxonomy, self._passes(), options)
+            finally:
+                kb.close()
+        if name == "lowering":
+            return pipeline.lowering_stage(demo, self.value("perception"), self.value("kb"), cell, self.value("taxonomy"), self._passes())
+        if name == "backend":
+            return pipeline.backend_stage(stage.split(":", 1)[1], demo, cell, self.value("kb"), self.value("lowering"), options)
+        if name == "ir":
+            return self._ir_files()
+        if name == "report":
+            return {"report.html": self._report()}
+        raise ValueError(stage)
+
+    def _full_recording(self):
+        """The recording as compile_demo has it at the end: objects from markers too."""
+        recording = self.value("recording")
+        later = self.value("perception").recording
+        return dataclasses.replace(recording, objects=later.objects, notes=later.notes)
+
+    def _ir_files(self) -> dict[str, str]:
+        from demo2prog import ir
+
+        classified, lowered = self.value("kb"), self.value("lowering")
+        stages = {
+            "recording": self._full_recording(),
+            "features": self.value("perception").features,
+            "segments": self.value("segmentation"),
+            "actions": classified.actions,
+            "tasks": classified.tasks,
+            "program": lowered.programs,
+        }
+        return {f"ir/{name}.json": ir.dumps(value) for name, value in stages.items()}
+
+    def _report(self) -> str:
+        from demo2prog.report import ReportData, render
+
+        artifacts: dict[str, str] = {}
+        written: dict[str, str] = {}
+        for stage in self.spec.stages():
+            if kind(stage) == "backend":
+                artifacts.update(self.value(stage))
+            if kind(stage) in ("backend", "ir"):
+                written.update(self.value(stage))
+        data = ReportData.from_stages(
+            self.job.demo, self.cell, self.value("perception"), self.value("segmentation"), self.value("kb"), self.value("lowering"), artifacts
+        )
+        validation = Path(self.job.output) / "validation" if _kept(written, self.job.output) else None
+        return render(data, validation)
+
+    def warnings(self) -> tuple[list[str], list[str]]:
+        from demo2prog.pipeline import compile_warnings
+
+        perceived = self.value("perception")
+        return compile_warnings(perceived, self.value("segmentation"), self.value("kb"), self.value("lowering")), perceived.recording.notes
+
+    def _write(self) -> None:
+        from demo2prog.build.cache import sha256_text as digest_text
+        from demo2prog.pipeline import write_tree
+
+        files: dict[str, str] = {}
+        for stage in self.spec.stages():
+            if kind(stage) in PRODUCES_FILES:
+                files.update(self.value(stage))
+        key = outputs_key(self.spec, self.digests)
+        self.result.warnings, self.result.notes = self.warnings()
+        if not output_current(self.spec, self.cache, key):
+            write_tree(files, self.job.output, keep=_kept(files, self.job.output))
+        self.result.files = len(files)
+        stamp = {"key": key, "files": {path: digest_text(text) for path, text in sorted(files.items())}}
+        stamp |= {"warnings": self.result.warnings, "notes": self.result.notes}
+        self.cache.write_stamp(self.job.output, stamp)
+
+
+def _kept(files: dict[str, str], output: str) -> tuple[str, ...]:
+    """OUT/validation/ (written by `demo2prog validate`) stays if the programs it validated
+    are the ones written now."""
+    root = Path(output)
+    if not (root / "validation").is_dir():
+        return ()
+    for relative, text in files.items():
+        if relative == "report.html":
+            continue
+        try:
+            if (root / relative).read_text(encoding="utf-8") != text:
+                return ()
+        except (OSError, UnicodeDecodeError):
+            return ()
+    return ("validation",)
+
+
+def build_job(spec: JobSpec, cache_root: str, force: bool = False) -> JobResult:
+    """Build one job (in whatever process runs it); a user error fails the job, not the build."""
+    start = time.perf_counter()
+    try:
+        return JobGraph(spec, Cache(cache_root), force).run()
+    except DemoError as error:
+        return _failed(spec, str(error), error.exit_status, start)
+    except Exception as error:  # a bug: the other jobs still get built
+        return _failed(spec, f"internal error: {type(error).__name__}: {error}", 1, start)
+
+
+def _failed(spec: JobSpec, message: str, status: int, start: float) -> JobResult:
+    job = spec.job
+    return JobResult(job.name, job.cell_name, job.output, "failed", seconds=time.perf_counter() - start, error=message, exit_status=status)
+
+
+def up_to_date_result(spec: JobSpec, cache: Cache, stages: list[str]) -> JobResult:
+    job = spec.job
+    stamp = cache.stamp(job.output) or {}
+    return JobResult(
+        job.name, job.cell_name, job.output, "up-to-date", cached=stages, files=len(stamp.get("files", {})),
+        warnings=stamp.get("warnings", []), notes=stamp.get("notes", []),
+    )

@@ -1,0 +1,271 @@
+"""Build manifests (TOML): which demonstrations to compile, in which cells, to which targets.
+
+```toml
+[build]
+output = "build/{demo}"            # one directory per job; {demo} and {cell} are replaced
+cache = ".demo2prog-cache"        # relative to the manifest
+
+[options]                          # compile options of every job (docs/build.md)
+crcl_xml = true
+
+[cells]
+cabinet = "control_cabinet/cell.yaml"
+
+[[demo]]
+name = "control_cabinet"
+file = "control_cabinet/demo.mcap"  # or: glob = "recordings/*.mcap"
+cell = "cabinet"                    # a name from [cells] or a path; or: cells = [...]
+targets = ["rapid", "crcl"]         # default: every target the cell's robots take
+golden = "../golden/control_cabinet"
+```
+
+Paths are relative to the manifest's folder. Every problem is a DemoError naming the
+manifest and the line of the offending entry.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from demo2prog.diagnostics import DemoError, Location
+
+TARGETS = ("rapid", "urscript", "pddl", "crcl")
+DEFAULT_OUTPUT = "build/{demo}"
+DEFAULT_CACHE = ".demo2prog-cache"
+OPTION_TYPES: dict[str, type | tuple[type, ...]] = {
+    "emit_ir": bool,
+    "crcl_xml": bool,
+    "report": bool,
+    "reasoner": str,
+    "ontologies": list,
+    "topics": dict,
+    "confidence": (int, float),
+    "velocity_threshold": (int, float),
+    "grasp_classifier": str,
+    "learned_segmentation": bool,
+    "passes": list,
+    "pass_options": dict,
+}
+CHOICES = {"reasoner": ("hermit", "pellet"), "grasp_classifier": ("lstm", "prototype")}
+DEMO_KEYS = {"name", "file", "glob", "cell", "cells", "targets", "golden"}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One demonstration compiled in one cell: the unit the build schedules."""
+
+    name: str
+    demo: str  # path of the MCAP file
+    cell: str  # path of the cell description
+    cell_name: str
+    targets: tuple[str, ...] | None  # None: every target the cell supports
+    output: str  # the output directory, replaced as a whole
+    golden: str | None = None
+    line: int | None = None  # of the manifest entry
+
+
+@dataclass
+class Manifest:
+    path: str
+    jobs: list[Job]
+    options: dict[str, Any] = field(default_factory=dict)
+    cache: str = DEFAULT_CACHE
+
+
+class _Lines:
+    """Line numbers for a TOML file (tomllib gives none): the n-th `[[demo]]` header, and
+    a key after a given line."""
+
+    def __init__(self, text: str):
+        self.lines = text.splitlines()
+
+    def table(self, name: str, index: int | None = None) -> int | None:
+        pattern = re.compile(rf"^\s*\[\[\s*{re.escape(name)}\s*\]\]" if index is not None else rf"^\s*\[\s*{re.escape(name)}\s*\]")
+        found = [i + 1 for i, line in enumerate(self.lines) if pattern.match(line)]
+        position = index if index is not None else 0
+        return found[position] if position < len(found) else None
+
+    def key(self, key: str, after: int | None) -> int | None:
+        pattern = re.compile(rf"^\s*\"?{re.escape(key)}\"?\s*=")
+        for number in range((after or 1) - 1, len(self.lines)):
+            if pattern.match(self.lines[number]):
+                return number + 1
+            if number + 1 != after and self.lines[number].lstrip().startswith("["):
+                break
+        return after
+
+
+def load_manifest(path: str) -> Manifest:
+    file = Path(path)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DemoError(path, "no such manifest") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise DemoError(path, f"cannot read the manifest ({error})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise _syntax_error(path, error) from None
+    return _Reader(path, file.parent, data, _Lines(text)).manifest()
+
+
+def _syntax_error(path: str, error: tomllib.TOMLDecodeError) -> DemoError:
+    message = str(error)
+    found = re.search(r"\(at line (\d+), column (\d+)\)", message)
+    if found:
+        message = message[: found.start()].strip()
+        return DemoError(path, f"not valid TOML: {message}", Location(line=int(found[1]), column=int(found[2])))
+    return DemoError(path, f"not valid TOML: {message}")
+
+
+class _Reader:
+    def __init__(self, path: str, folder: Path, data: dict, lines: _Lines):
+        self.path, self.folder, self.data, self.lines = path, folder, data, lines
+
+    def fail(self, message: str, line: int | None) -> DemoError:
+        return DemoError(self.path, message, Location(line=line) if line else None)
+
+    def manifest(self) -> Manifest:
+        unknown = sorted(set(self.data) - {"build", "options", "cells", "demo"})
+        if unknown:
+            raise self.fail(f"unknown table '{unknown[0]}' (known: build, options, cells, demo)", self.lines.table(unknown[0]) or self.lines.key(unknown[0], 1))
+        build = self._table("build")
+        for key in sorted(set(build) - {"output", "cache"}):
+            raise self.fail(f"unknown key '{key}' in [build] (known: output, cache)", self.lines.key(key, self.lines.table("build")))
+        output = self._string(build, "output", DEFAULT_OUTPUT, self.lines.table("build"))
+        cache = self._string(build, "cache", DEFAULT_CACHE, self.lines.table("build"))
+        options = self._options()
+        cells = {name: self._file(value, f"cell '{name}'", self.lines.key(name, self.lines.table("cells"))) for name, value in self._cells().items()}
+        entries = self.data.get("demo", [])
+        if not isinstance(entries, list) or not entries:
+            raise self.fail("no demonstrations: add [[demo]] entries", None)
+        jobs = [job for index, entry in enumerate(entries) for job in self._jobs(index, entry, cells, output)]
+        self._unique(jobs)
+        return Manifest(self.path, jobs, options, os.path.normpath(self.folder / cache))
+
+    def _table(self, name: str) -> dict:
+        value = self.data.get(name, {})
+        if not isinstance(value, dict):
+            raise self.fail(f"'{name}' must be a table", self.lines.key(name, 1))
+        return value
+
+    def _string(self, table: dict, key: str, default: str | None, after: int | None) -> str | None:
+        value = table.get(key, default)
+        if value is not None and not isinstance(value, str):
+            raise self.fail(f"'{key}' must be a string", self.lines.key(key, after))
+        return value
+
+    def _options(self) -> dict[str, Any]:
+        options = self._table("options")
+        header = self.lines.table("options")
+        for key, value in options.items():
+            line = self.lines.key(key, header)
+            if key not in OPTION_TYPES:
+                raise self.fail(f"unknown option '{key}' (known: {', '.join(sorted(OPTION_TYPES))})", line)
+            wanted = OPTION_TYPES[key]
+            if not isinstance(value, wanted) or (wanted is not bool and isinstance(value, bool)):
+                kind = "a number" if key in ("confidence", "velocity_threshold") else f"a {getattr(wanted, '__name__', 'value')}"
+                raise self.fail(f"option '{key}' must be {kind}", line)
+            if key in CHOICES and value not in CHOICES[key]:
+                raise self.fail(f"option '{key}' is '{value}'; choose one of {', '.join(CHOICES[key])}", line)
+        if "ontologies" in options:
+            options["ontologies"] = [str(self._file(o, "ontology", self.lines.key("ontologies", header))) for o in options["ontologies"]]
+        return options
+
+    def _cells(self) -> dict[str, str]:
+        cells = self._table("cells")
+        for name, value in cells.items():
+            if not isinstance(value, str):
+                raise self.fail(f"cell '{name}' must be a path (a string)", self.lines.key(name, self.lines.table("cells")))
+        return cells
+
+    def _file(self, value: Any, what: str, line: int | None) -> str:
+        if not isinstance(value, str):
+            raise self.fail(f"{what} must be a path (a string)", line)
+        path = self.folder / value
+        if not path.is_file():
+            raise self.fail(f"{what}: no such file '{value}'", line)
+        return str(path)
+
+    def _jobs(self, index: int, entry: Any, cells: dict[str, str], output: str) -> list[Job]:
+        header = self.lines.table("demo", index)
+        if not isinstance(entry, dict):
+            raise self.fail("a [[demo]] entry must be a table", header)
+        for key in sorted(set(entry) - DEMO_KEYS):
+            raise self.fail(f"unknown key '{key}' in [[demo]] (known: {', '.join(sorted(DEMO_KEYS))})", self.lines.key(key, header))
+        demos = self._demo_files(entry, header)
+        names = self._cell_names(entry, cells, header)
+        targets = self._targets(entry, header)
+        golden = entry.get("golden")
+        if golden is not None and not isinstance(golden, str):
+            raise self.fail("'golden' must be a path (a string)", self.lines.key("golden", header))
+        if golden is not None and len(demos) * len(names) > 1:
+            raise self.fail("'golden' needs a single demonstration in a single cell", self.lines.key("golden", header))
+        if "name" in entry and (not isinstance(entry["name"], str) or len(demos) != 1):
+            raise self.fail("'name' must be a string, for a single demonstration (with 'glob', names are the file names)", self.lines.key("name", header))
+        jobs = []
+        for demo in demos:
+            name = entry.get("name") or Path(demo).stem
+            for cell_name, cell in names:
+                out = output.replace("{demo}", name).replace("{cell}", cell_name)
+                jobs.append(Job(name, demo, cell, cell_name, targets, os.path.normpath(self.folder / out), golden and os.path.normpath(self.folder / golden), header))
+        return jobs
+
+    def _demo_files(self, entry: dict, header: int | None) -> list[str]:
+        if ("file" in entry) == ("glob" in entry):
+            raise self.fail("a [[demo]] entry needs 'file' or 'glob' (one of them)", header)
+        if "file" in entry:
+            return [self._file(entry["file"], "demonstration", self.lines.key("file", header))]
+        pattern = entry["glob"]
+        if not isinstance(pattern, str):
+            raise self.fail("'glob' must be a string", self.lines.key("glob", header))
+        found = sorted(str(p) for p in self.folder.glob(pattern) if p.is_file())
+        if not found:
+            raise self.fail(f"'glob' = '{pattern}' matches no file", self.lines.key("glob", header))
+        return found
+
+    def _cell_names(self, entry: dict, cells: dict[str, str], header: int | None) -> list[tuple[str, str]]:
+        if ("cell" in entry) == ("cells" in entry):
+            raise self.fail("a [[demo]] entry needs 'cell' or 'cells' (one of them)", header)
+        key = "cell" if "cell" in entry else "cells"
+        values = [entry["cell"]] if key == "cell" else entry["cells"]
+        line = self.lines.key(key, header)
+        if not isinstance(values, list) or not values or not all(isinstance(v, str) for v in values):
+            raise self.fail(f"'{key}' must be a cell name or path" + (" list" if key == "cells" else ""), line)
+        resolved = []
+        for value in values:
+            if value in cells:
+                resolved.append((value, cells[value]))
+            else:
+                resolved.append((Path(value).stem, self._file(value, f"cell '{value}' (not in [cells])", line)))
+        return resolved
+
+    def _targets(self, entry: dict, header: int | None) -> tuple[str, ...] | None:
+        if "targets" not in entry:
+            return None
+        targets = entry["targets"]
+        line = self.lines.key("targets", header)
+        if not isinstance(targets, list) or not targets or not all(isinstance(t, str) for t in targets):
+            raise self.fail("'targets' must be a list of target names", line)
+        for target in targets:
+            if target not in TARGETS:
+                raise self.fail(f"unknown target '{target}'; available: {', '.join(TARGETS)}", line)
+        return tuple(dict.fromkeys(targets))
+
+    def _unique(self, jobs: list[Job]) -> None:
+        seen: dict[str, Job] = {}
+        for job in jobs:
+            if job.output in seen:
+                other = seen[job.output]
+                raise self.fail(
+                    f"jobs '{other.name}' ({other.cell_name}) and '{job.name}' ({job.cell_name}) would both write {Path(job.output).name}; "
+                    "use {demo} and {cell} in [build] output",
+                    job.line,
+                )
+            seen[job.output] = job

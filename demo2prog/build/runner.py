@@ -1,0 +1,288 @@
+"""Run a manifest: plan every job from the cache, build what is out of date in a pool of
+worker processes (or on a Dask cluster), report a table or JSON.
+
+A worker process builds whole jobs, one after another, so the modules it imports (torch,
+owlready2, pinocchio) and the models it loads stay warm across demonstrations.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable, Iterable
+
+from demo2prog.build.cache import Cache, FileDigests, fingerprint, sha256_text
+from demo2prog.build.graph import JobResult, JobSpec, Plan, build_job, plan, up_to_date_result
+from demo2prog.build.manifest import Job, Manifest
+from demo2prog.diagnostics import DemoError
+
+SOURCE_SUFFIXES = {".py", ".j2", ".lark", ".pt", ".json", ".yaml", ".urdf", ".md", ".xsd", ".txt"}
+
+
+@dataclass
+class BuildOptions:
+    jobs: int = 1
+    force: bool = False
+    keep_going: bool = False
+    dry_run: bool = False
+    cache_dir: str | None = None
+    scheduler: str = "local"  # "local" (processes) or "dask"
+    dask_address: str | None = None  # a running scheduler; none: a LocalCluster on 127.0.0.1
+    report: bool = False
+    extra_options: dict = field(default_factory=dict)  # e.g. emit_ir for `check --manifest`
+
+
+@dataclass
+class BuildSummary:
+    results: list[JobResult]
+    seconds: float
+    dry_run: bool = False
+    plans: dict[str, Plan] = field(default_factory=dict)
+
+    def count(self, status: str) -> int:
+        return sum(1 for r in self.results if r.status == status)
+
+    @property
+    def exit_status(self) -> int:
+        return max((r.exit_status for r in self.results if r.status in ("failed", "skipped")), default=0)
+
+    def as_json(self) -> dict:
+        return {
+            "jobs": [asdict(r) for r in self.results],
+            "built": self.count("built"),
+            "up_to_date": self.count("up-to-date"),
+            "failed": self.count("failed"),
+            "skipped": self.count("skipped"),
+            "seconds": round(self.seconds, 3),
+            "dry_run": self.dry_run,
+        }
+
+
+# ------------------------------------------------------------------------ inputs
+
+
+@lru_cache(maxsize=1)
+def source_digest() -> str:
+    """The package's own code, templates, grammars and models (not the ontologies: they
+    are an input of the stages that read them)."""
+    from demo2prog.resources import grammars_dir, templates_dir
+
+    package = Path(__file__).resolve().parent.parent
+    roots = [package, templates_dir(), grammars_dir()]
+    digest = hashlib.sha256()
+    for root in roots:
+        for path in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in SOURCE_SUFFIXES and "__pycache__" not in p.parts):
+            if "_data" in path.relative_to(root).parts[:1] and root == package:
+                continue  # a wheel's copy of templates/, grammars/ and ontology/
+            digest.update(str(path.relative_to(root)).encode() + b"\0")
+            digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
+
+
+class Inputs:
+    """Content digests of the cells, ontologies and demonstrations of a build."""
+
+    def __init__(self, cache: Cache, options: dict):
+        self.files = FileDigests(cache)
+        self.options = options
+        self._cells: dict[str, tuple] = {}
+
+    def cell(self, path: str):
+        """(cell, full digest, front digest, ontologies digest) of a cell file, loaded once."""
+        if path not in self._cells:
+            from demo2prog.cell import load_cell
+            from demo2prog.kb import BASE_ONTOLOGIES
+            from demo2prog.resources import ontology_dir
+
+            cell = load_cell(path)
+            urdfs = [self.files.digest(r.urdf) for r in cell.robots if r.urdf is not None]
+            front = _front(cell)
+            ontologies = [ontology_dir() / f"{n}.owl" for n in BASE_ONTOLOGIES] + list(cell.ontologies) + [Path(o) for o in self.options.get("ontologies", ())]
+            self._cells[path] = (
+                cell,
+                sha256_text(fingerprint(_without_path(cell)), *urdfs),
+                sha256_text(fingerprint(front), *urdfs),
+                sha256_text(*(f"{p.name}={self.files.digest(p)}" for p in ontologies)),
+            )
+        return self._cells[path]
+
+    def spec(self, job: Job, options: dict) -> JobSpec:
+        from demo2prog.pipeline import _targets
+
+        cell, full, front, ontologies = self.cell(job.cell)
+        targets = tuple(_targets(job.targets, cell))
+        inputs = {
+            "source": source_digest(),
+            "demo": self.files.digest(job.demo),
+            "cell": full,
+            "cell-front": front,
+            "ontologies": ontologies,
+            "validation": self._validation(job.output) if options.get("report") else "",
+        }
+        return JobSpec(job, targets, options, inputs)
+
+    def _validation(self, output: str) -> str:
+        folder = Path(output) / "validation"
+        if not folder.is_dir():
+            return "none"
+        files = sorted(p for p in folder.rglob("*") if p.is_file())
+        return sha256_text(*(f"{p.relative_to(folder)}={self.files.digest(p)}" for p in files))
+
+    def save(self) -> None:
+        self.files.save()
+
+
+def _without_path(cell):
+    import dataclasses
+
+    return dataclasses.replace(cell, path="")
+
+
+def _front(cell):
+    """What the stages before the KB read of a cell: not the robots' motion parameters."""
+    import dataclasses
+
+    robots = [dataclasses.replace(r, limits=None, speeds=None, home=(), signals={}, skills=[], controller="") for r in cell.robots]
+    return dataclasses.replace(cell, path="", name="", place_tolerance=0.0, notes=[], robots=robots)
+
+
+# ------------------------------------------------------------------------ running
+
+
+def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[JobResult], None] | None = None) -> BuildSummary:
+    start = time.perf_counter()
+    cache = Cache(options.cache_dir or manifest.cache)
+    job_options = dict(manifest.options) | options.extra_options | ({"report": True} if options.report else {})
+    inputs = Inputs(cache, job_options)
+    specs, results = [], []
+    for job in manifest.jobs:
+        try:
+            specs.append(inputs.spec(job, job_options))
+        except DemoError as error:
+            if not options.keep_going:
+                raise
+            results.append(JobResult(job.name, job.cell_name, job.output, "failed", error=str(error), exit_status=error.exit_status))
+    inputs.save()
+    plans = {spec.job.output: plan(spec, cache, options.force) for spec in specs}
+    if options.dry_run:
+        return BuildSummary(results, time.perf_counter() - start, dry_run=True, plans=plans)
+    todo = []
+    for spec in specs:
+        current = plans[spec.job.output]
+        if current.up_to_date:
+            results.append(up_to_date_result(spec, cache, current.cached))
+            if on_result:
+                on_result(results[-1])
+        else:
+            todo.append(spec)
+    results += _execute(todo, str(cache.root), options, on_result)
+    order = {job.output: i for i, job in enumerate(manifest.jobs)}
+    results.sort(key=lambda r: order.get(r.output, len(order)))
+    return BuildSummary(results, time.perf_counter() - start, plans=plans)
+
+
+def _execute(specs: list[JobSpec], cache_root: str, options: BuildOptions, on_result: Callable | None) -> list[JobResult]:
+    if not specs:
+        return []
+    if options.scheduler == "dask":
+        from demo2prog.build.distributed import run_on_dask
+
+        return run_on_dask(specs, cache_root, options, on_result)
+    if options.jobs <= 1:
+        return _sequential(specs, cache_root, options, on_result)
+    return _pool(specs, cache_root, options, on_result)
+
+
+def _sequential(specs: list[JobSpec], cache_root: str, options: BuildOptions, on_result: Callable | None) -> list[JobResult]:
+    results = []
+    for index, spec in enumerate(specs):
+        result = build_job(spec, cache_root, options.force)
+        results.append(result)
+        if on_result:
+            on_result(result)
+        if result.status == "failed" and not options.keep_going:
+            results += [_skipped(s) for s in specs[index + 1:]]
+            break
+    return results
+
+
+def _worker_init() -> None:
+    """One compute thread per worker: the workers are the parallelism."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+
+
+def _pool(specs: list[JobSpec], cache_root: str, options: BuildOptions, on_result: Callable | None) -> list[JobResult]:
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")  # no inherited locks or JVM state
+    results: list[JobResult] = []
+    with ProcessPoolExecutor(max_workers=options.jobs, mp_context=context, initializer=_worker_init) as pool:
+        pending: dict[Future, JobSpec] = {pool.submit(build_job, spec, cache_root, options.force): spec for spec in specs}
+        stopping = False
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                spec = pending.pop(future)
+                result = _skipped(spec) if future.cancelled() else future.result()
+                results.append(result)
+                if on_result:
+                    on_result(result)
+                if result.status == "failed" and not options.keep_going and not stopping:
+                    stopping = True
+                    for other in pending:
+                        other.cancel()
+    return results
+
+
+def _skipped(spec: JobSpec) -> JobResult:
+    job = spec.job
+    return JobResult(job.name, job.cell_name, job.output, "skipped", error="not built: an earlier job failed (use --keep-going)", exit_status=0)
+
+
+def plan_lines(summary: BuildSummary, specs_order: Iterable[str]) -> list[str]:
+    lines = []
+    for output in specs_order:
+        current = summary.plans.get(output)
+        if current is None:
+            continue
+        if current.up_to_date:
+            lines.append(f"{output}: up to date")
+        else:
+            lines.append(f"{output}: would run {', '.join(current.to_run)}" + (f" (cached: {', '.join(current.cached)})" if current.cached else ""))
+    return lines
+
+
+def table(summary: BuildSummary) -> str:
+    """The summary table printed after a build."""
+    rows = [("job", "cell", "status", "stages run", "cached", "warnings", "seconds")]
+    for r in summary.results:
+        rows.append((r.name, r.cell, r.status, str(len(r.built)), str(len(r.cached)), str(len(r.warnings)), f"{r.seconds:.2f}"))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(cell.ljust(w) if i < 3 else cell.rjust(w) for i, (cell, w) in enumerate(zip(row, widths))) for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    counts = f"{summary.count('built')} built, {summary.count('up-to-date')} up to date, {summary.count('failed')} failed"
+    if summary.count("skipped"):
+        counts += f", {summary.count('skipped')} skipped"
+    lines.append(f"{counts} in {summary.seconds:.2f} s")
+    return "\n".join(lines)
+
+
+def progress(total: int, enabled: bool):
+    """A progress bar on stderr (a tty only), fed with each finished job."""
+    import click
+
+    if not enabled or not sys.stderr.isatty() or total == 0:
+        return None
+    return click.progressbar(length=total, label="building", file=sys.stderr, show_pos=True)
