@@ -443,6 +443,31 @@ def _check_manifest(manifest_file: str, jobs: int, cache_dir: str | None, as_jso
         sys.exit(1)
 
 
+# ------------------------------------------------------------------------ report
+
+
+@main.command()
+@click.argument("demo")
+@compile_options
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="HTML file to write.")
+@click.option("--validation", "validation_dir", type=click.Path(file_okay=False), help="A directory with the validation report.json and image (e.g. OUT/validation).")
+def report(demo, output, validation_dir, **params):
+    """Compile DEMO and write an HTML report: timeline, actions, tasks, programs, validation."""
+
+    def work():
+        from pathlib import Path
+
+        from demo2prog.pipeline import compile_demo, write_file
+        from demo2prog.report import ReportData, render
+
+        result = compile_demo(demo, params["cell"], _compile_options(params))
+        data = ReportData.from_result(demo, result.programs.cell or params["cell"], result)
+        write_file(output, render(data, Path(validation_dir) if validation_dir else None))
+
+    _guarded(work)
+    click.echo(output)
+
+
 # ------------------------------------------------------------------------- build
 
 
