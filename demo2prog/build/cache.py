@@ -124,8 +124,12 @@ class Cache:
 
     # -- stamps: what an output directory holds
 
+    def relative(self, output: str) -> str:
+        """An output directory as seen from the cache (a project moved as a whole keeps its stamps)."""
+        return os.path.relpath(Path(output).resolve(), self.root.resolve())
+
     def _stamp_path(self, output: str) -> Path:
-        return self.root / "stamps" / f"{sha256_text(str(Path(output).resolve()))[:32]}.json"
+        return self.root / "stamps" / f"{sha256_text(self.relative(output))[:32]}.json"
 
     def stamp(self, output: str) -> dict | None:
         try:

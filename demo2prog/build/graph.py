@@ -48,7 +48,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "lowering": ("cell",),
     "backend": ("cell",),
     "ir": (),
-    "report": ("cell", "validation"),
+    "report": ("cell", "validation", "source-report"),
 }
 # Stage -> the options it reads.
 OPTIONS: dict[str, tuple[str, ...]] = {
@@ -110,10 +110,10 @@ def recording_digest(spec: JobSpec) -> str:
     return stage_key(spec, "recording", {})
 
 
-def outputs_key(spec: JobSpec, digests: dict[str, str]) -> str:
+def outputs_key(spec: JobSpec, cache: Cache, digests: dict[str, str]) -> str:
     """What the output directory is made of."""
     produced = [f"{s}={digests[s]}" for s in spec.stages() if kind(s) in PRODUCES_FILES]
-    return sha256_text(spec.job.output, *produced)
+    return sha256_text(cache.relative(spec.job.output), *produced)
 
 
 # ------------------------------------------------------------------------ planning
@@ -142,7 +142,7 @@ def plan(spec: JobSpec, cache: Cache, force: bool = False) -> Plan:
             digests[stage] = digest
             result.cached.append(stage)
     if not result.to_run:
-        result.up_to_date = output_current(spec, cache, outputs_key(spec, digests))
+        result.up_to_date = output_current(spec, cache, outputs_key(spec, cache, digests))
     return result
 
 
@@ -348,7 +348,7 @@ class JobGraph:
         for stage in self.spec.stages():
             if kind(stage) in PRODUCES_FILES:
                 files.update(self.value(stage))
-        key = outputs_key(self.spec, self.digests)
+        key = outputs_key(self.spec, self.cache, self.digests)
         self.result.warnings, self.result.notes = self.warnings()
         if not output_current(self.spec, self.cache, key):
             write_tree(files, self.job.output, keep=_kept(files, self.job.output))

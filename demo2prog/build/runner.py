@@ -67,20 +67,29 @@ class BuildSummary:
 # ------------------------------------------------------------------------ inputs
 
 
-@lru_cache(maxsize=1)
-def source_digest() -> str:
+REPORT_CODE = ("demo2prog/report.py", "templates/report/")
+# Code that reads stage outputs but makes none of them: changing it rebuilds nothing
+# (the report's own code is in the report stage's key).
+NOT_STAGE_CODE = ("demo2prog/cli.py", "demo2prog/build/runner.py", "demo2prog/build/distributed.py", "demo2prog/build/manifest.py", *REPORT_CODE)
+
+
+@lru_cache(maxsize=2)
+def source_digest(report: bool = False) -> str:
     """The package's own code, templates, grammars and models (not the ontologies: they
-    are an input of the stages that read them)."""
+    are an input of the stages that read them); with `report`, the report's code only."""
     from demo2prog.resources import grammars_dir, templates_dir
 
     package = Path(__file__).resolve().parent.parent
-    roots = [package, templates_dir(), grammars_dir()]
+    roots = {"demo2prog": package, "templates": templates_dir(), "grammars": grammars_dir()}
     digest = hashlib.sha256()
-    for root in roots:
+    for name, root in roots.items():
         for path in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in SOURCE_SUFFIXES and "__pycache__" not in p.parts):
-            if "_data" in path.relative_to(root).parts[:1] and root == package:
+            relative = f"{name}/{path.relative_to(root).as_posix()}"
+            if relative.startswith("demo2prog/_data/"):
                 continue  # a wheel's copy of templates/, grammars/ and ontology/
-            digest.update(str(path.relative_to(root)).encode() + b"\0")
+            if relative.startswith(REPORT_CODE if report else NOT_STAGE_CODE) != report:
+                continue
+            digest.update(relative.encode() + b"\0")
             digest.update(hashlib.sha256(path.read_bytes()).digest())
     return digest.hexdigest()
 
@@ -119,6 +128,7 @@ class Inputs:
         targets = tuple(_targets(job.targets, cell))
         inputs = {
             "source": source_digest(),
+            "source-report": source_digest(report=True),
             "demo": self.files.digest(job.demo),
             "cell": full,
             "cell-front": front,
@@ -172,7 +182,7 @@ def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[Jo
     plans = {spec.job.output: plan(spec, cache, options.force) for spec in specs}
     if options.dry_run:
         return BuildSummary(results, time.perf_counter() - start, dry_run=True, plans=plans)
-    todo = []
+    todo, rewrite = [], []
     for spec in specs:
         current = plans[spec.job.output]
         if current.up_to_date:
@@ -180,7 +190,9 @@ def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[Jo
             if on_result:
                 on_result(results[-1])
         else:
-            todo.append(spec)
+            (todo if current.to_run else rewrite).append(spec)
+    # Every stage cached, only the output directory to write: not worth a worker.
+    results += _sequential(rewrite, str(cache.root), options, on_result)
     results += _execute(todo, str(cache.root), options, on_result)
     order = {job.output: i for i, job in enumerate(manifest.jobs)}
     results.sort(key=lambda r: order.get(r.output, len(order)))

@@ -1,0 +1,231 @@
+"""`demo2prog build`: manifests, the stage cache, parallel and distributed builds."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from demo2prog.build.manifest import load_manifest
+from demo2prog.build.runner import BuildOptions, run_build
+from demo2prog.cli import main
+from demo2prog.diagnostics import DemoError
+
+from conftest import ROOT
+
+DUPLO = ROOT / "examples" / "duplo_tower"
+EXTRA_OWL = """<?xml version="1.0"?>
+<rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#" xmlns:owl="http://www.w3.org/2002/07/owl#"
+         xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#" xml:base="http://example.org/extra">
+  <owl:Ontology rdf:about="http://example.org/extra"/>
+  <owl:Class rdf:about="http://example.org/extra#Gadget"/>
+  {more}
+</rdf:RDF>
+"""
+
+
+def _project(folder: Path, demos: int = 1, bad: bool = False) -> Path:
+    """A manifest compiling copies of the Duplo example (kinesthetic: quick to build)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copy(DUPLO / "cell.yaml", folder / "cell.yaml")
+    (folder / "extra.owl").write_text(EXTRA_OWL.format(more=""), encoding="utf-8")
+    entries = []
+    for index in range(demos):
+        shutil.copy(DUPLO / "demo.mcap", folder / f"tower{index}.mcap")
+        entries.append(f'[[demo]]\nfile = "tower{index}.mcap"\ncell = "duplo"\n')
+    if bad:
+        (folder / "broken.mcap").write_bytes(b"not an mcap file")
+        entries.append('[[demo]]\nfile = "broken.mcap"\ncell = "duplo"\n')
+    manifest = folder / "demo2prog.toml"
+    manifest.write_text(
+        '[build]\noutput = "out/{demo}"\ncache = "cache"\n\n[options]\ncrcl_xml = true\nontologies = ["extra.owl"]\n\n'
+        '[cells]\nduplo = "cell.yaml"\n\n' + "\n".join(entries),
+        encoding="utf-8",
+    )
+    return manifest
+
+
+def _build(manifest: Path, **options):
+    return run_build(load_manifest(str(manifest)), BuildOptions(**options))
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """One demonstration built once: the cache the cache tests start from."""
+    manifest = _project(tmp_path_factory.mktemp("built"))
+    summary = _build(manifest)
+    assert [r.status for r in summary.results] == ["built"], summary.results
+    return manifest, summary
+
+
+def _fresh_copy(built, tmp_path) -> Path:
+    manifest, _ = built
+    shutil.copytree(manifest.parent, tmp_path / "p")
+    return tmp_path / "p" / "demo2prog.toml"
+
+
+def test_first_build_matches_compile(built, tmp_path):
+    manifest, summary = built
+    result = summary.results[0]
+    assert result.built == ["taxonomy", "perception", "segmentation", "kb", "lowering", "backend:urscript", "backend:pddl", "backend:crcl"]
+    done = subprocess.run(
+        [sys.executable, "-m", "demo2prog.cli", "compile", str(manifest.parent / "tower0.mcap"), "--cell", str(manifest.parent / "cell.yaml"),
+         "--ontology", str(manifest.parent / "extra.owl"), "--crcl-xml", "-o", str(tmp_path / "compiled")],
+        capture_output=True, text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert _tree(Path(result.output)) == _tree(tmp_path / "compiled")
+
+
+def test_same_inputs_no_work(built, tmp_path):
+    manifest = _fresh_copy(built, tmp_path)
+    before = _tree(manifest.parent / "out")
+    (manifest.parent / "cell.yaml").touch()  # a new mtime, the same content
+    os.utime(manifest.parent / "tower0.mcap", (1, 1))
+    summary = _build(manifest)
+    assert [r.status for r in summary.results] == ["up-to-date"]
+    assert summary.results[0].built == []
+    assert _tree(manifest.parent / "out") == before
+
+
+def test_dry_run_lists_without_building(built, tmp_path):
+    manifest = _fresh_copy(built, tmp_path)
+    cell = manifest.parent / "cell.yaml"
+    cell.write_text(cell.read_text().replace("transfer: 0.25", "transfer: 0.3"))
+    summary = _build(manifest, dry_run=True)
+    plan = next(iter(summary.plans.values()))
+    assert plan.cached == ["taxonomy", "perception", "segmentation"]
+    assert plan.to_run[0] == "kb" and not plan.up_to_date
+    assert summary.results == []
+    again = _build(manifest, dry_run=True)
+    assert next(iter(again.plans.values())).to_run[0] == "kb"  # still nothing built
+    out = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--dry-run"])
+    assert out.exit_code == 0 and "would run kb" in out.output
+
+
+def test_cell_edit_invalidates_only_stages_that_read_it(built, tmp_path):
+    manifest = _fresh_copy(built, tmp_path)
+    cell = manifest.parent / "cell.yaml"
+    cell.write_text(cell.read_text().replace("transfer: 0.25", "transfer: 0.3"))  # a speed: the KB and later read it
+    result = _build(manifest).results[0]
+    assert result.cached == ["taxonomy", "perception", "segmentation"]
+    assert result.built[:2] == ["kb", "lowering"]
+    assert "0.3" in (Path(result.output) / "urscript" / "duplo_tower_ur5e.script").read_text()
+
+
+def test_ontology_edit_invalidates_from_the_kb_on(built, tmp_path):
+    manifest = _fresh_copy(built, tmp_path)
+    extra = manifest.parent / "extra.owl"
+    extra.write_text(EXTRA_OWL.format(more='<owl:Class rdf:about="http://example.org/extra#Widget"/>'), encoding="utf-8")
+    result = _build(manifest).results[0]
+    # The taxonomy is recomputed (it loads the ontologies) and comes out the same, so the
+    # stages before the KB keep their outputs; the KB reasons again; what it classifies
+    # is unchanged, so lowering and the backends are cut off.
+    assert result.built == ["taxonomy", "kb"]
+    assert result.cached == ["perception", "segmentation", "lowering", "backend:urscript", "backend:pddl", "backend:crcl"]
+
+
+def test_force_rebuilds_everything_to_the_same_bytes(built, tmp_path):
+    manifest = _fresh_copy(built, tmp_path)
+    before = _tree(manifest.parent / "out")
+    result = _build(manifest, force=True).results[0]
+    assert result.cached == [] and len(result.built) == 8
+    assert _tree(manifest.parent / "out") == before
+
+
+def test_deleted_output_is_written_again_from_the_cache(built, tmp_path):
+    manifest = _fresh_copy(built, tmp_path)
+    before = _tree(manifest.parent / "out")
+    victim = manifest.parent / "out" / "tower0" / "pddl" / "problem.pddl"
+    victim.write_text("edited by hand")
+    result = _build(manifest).results[0]
+    assert result.status == "built" and result.built == []
+    assert _tree(manifest.parent / "out") == before
+
+
+def test_parallel_and_dask_builds_write_the_same_bytes(tmp_path):
+    serial = _project(tmp_path / "serial", demos=2)
+    assert _build(serial).exit_status == 0
+    parallel = _project(tmp_path / "parallel", demos=2)
+    summary = _build(parallel, jobs=2)
+    assert [r.status for r in summary.results] == ["built", "built"]
+    assert _tree(parallel.parent / "out") == _tree(serial.parent / "out")
+    pytest.importorskip("dask.distributed")
+    distributed = _project(tmp_path / "dask", demos=2)
+    summary = _build(distributed, jobs=2, scheduler="dask")
+    assert [r.status for r in summary.results] == ["built", "built"]
+    assert _tree(distributed.parent / "out") == _tree(serial.parent / "out")
+
+
+def test_keep_going_builds_the_others_and_fails(tmp_path):
+    manifest = _project(tmp_path / "p", demos=1, bad=True)
+    text = manifest.read_text()
+    broken = '[[demo]]\nfile = "broken.mcap"\ncell = "duplo"\n'
+    manifest.write_text(text.replace(broken, "").replace("[[demo]]", broken + "\n[[demo]]", 1))  # the broken one first
+    stopped = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--json"])
+    report = json.loads(stopped.stdout)
+    assert stopped.exit_code == 2
+    assert [j["status"] for j in report["jobs"]] == ["failed", "skipped"]
+    assert "broken.mcap" in report["jobs"][0]["error"] and "broken.mcap" in stopped.stderr
+    kept = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--keep-going", "--json"])
+    report = json.loads(kept.stdout)
+    assert kept.exit_code == 2
+    assert [j["status"] for j in report["jobs"]] == ["failed", "built"]
+    assert not (manifest.parent / "out" / "broken").exists()
+    assert (manifest.parent / "out" / "tower0" / "pddl" / "domain.pddl").is_file()
+
+
+@pytest.mark.parametrize(
+    "text, line, message",
+    [
+        ('[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\ncolour = "red"\n', 4, "unknown key 'colour'"),
+        ('[options]\nreasoner = "fact++"\n[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\n', 2, "option 'reasoner'"),
+        ('[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\n\n[[demo]]\nfile = "missing.mcap"\ncell = "duplo"\n', 6, "no such file 'missing.mcap'"),
+        ('[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\ntargets = ["basic"]\n', 4, "unknown target 'basic'"),
+        ('[[demo]]\nfile = "tower0.mcap"\ncell = \n', 3, "not valid TOML"),
+        ('[[demo]]\nglob = "*.mcap"\ncell = "duplo"\n[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\n', 4, "would both write"),
+    ],
+)
+def test_manifest_errors_name_file_and_line(tmp_path, text, line, message):
+    folder = tmp_path / "p"
+    _project(folder)
+    manifest = folder / "bad.toml"
+    manifest.write_text('[cells]\nduplo = "cell.yaml"\n' + text if "[cells]" not in text else text, encoding="utf-8")
+    offset = 0 if "[cells]" in text else 2
+    with pytest.raises(DemoError) as caught:
+        load_manifest(str(manifest))
+    assert caught.value.where is not None and caught.value.where.line == line + offset
+    assert message in str(caught.value)
+    out = CliRunner().invoke(main, ["build", "--manifest", str(manifest)])
+    assert out.exit_code == 2
+    assert f"bad.toml:{line + offset}" in out.stderr and "Traceback" not in out.stderr
+    assert not (folder / "out").exists()
+
+
+def test_examples_manifest_checks_against_the_goldens(tmp_path):
+    """The CI check: every bundled example, built from examples/manifest.toml, equals golden/."""
+    import tomllib
+
+    source = ROOT / "examples" / "manifest.toml"
+    manifest = load_manifest(str(source))
+    assert {job.name for job in manifest.jobs} == {p.name for p in (ROOT / "golden").iterdir() if p.is_dir()}
+    data = tomllib.loads(source.read_text())
+    lines = [f'[build]\noutput = "{tmp_path / "out"}/{{demo}}"\ncache = "{tmp_path / "cache"}"\n', "[options]"]
+    lines += [f"{key} = {str(value).lower()}" for key, value in data["options"].items()]
+    for job in manifest.jobs:  # the same jobs, with absolute paths
+        lines.append(f'\n[[demo]]\nname = "{job.name}"\nfile = "{Path(job.demo).resolve()}"\ncell = "{Path(job.cell).resolve()}"\ngolden = "{Path(job.golden).resolve()}"')
+    copy = tmp_path / "manifest.toml"
+    copy.write_text("\n".join(lines) + "\n")
+    done = subprocess.run([sys.executable, "-m", "demo2prog.cli", "check", "--manifest", str(copy), "-j", "2"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr
+    assert done.stdout.count("files match") == len(manifest.jobs)
