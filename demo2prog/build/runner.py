@@ -98,6 +98,7 @@ class Inputs:
     """Content digests of the cells, ontologies and demonstrations of a build."""
 
     def __init__(self, cache: Cache, options: dict):
+        self.cache = cache
         self.files = FileDigests(cache)
         self.options = options
         self._cells: dict[str, tuple] = {}
@@ -122,10 +123,8 @@ class Inputs:
         return self._cells[path]
 
     def spec(self, job: Job, options: dict) -> JobSpec:
-        from demo2prog.pipeline import _targets
-
         cell, full, front, ontologies = self.cell(job.cell)
-        targets = tuple(_targets(job.targets, cell))
+        targets = self._targets(job, cell, full)
         inputs = {
             "source": source_digest(),
             "source-report": source_digest(report=True),
@@ -136,6 +135,24 @@ class Inputs:
             "validation": self._validation(job.output) if options.get("report") else "",
         }
         return JobSpec(job, targets, options, inputs)
+
+    def _targets(self, job: Job, cell, cell_digest: str) -> tuple[str, ...]:
+        """The targets of a job: the ones it asks for, checked against the cell's robots,
+        or every one they take. Remembered in the cache (finding them imports every backend)."""
+        import json
+
+        key = sha256_text(source_digest(), cell_digest, json.dumps(job.targets))
+        path = self.cache.root / "targets" / key[:2] / key
+        try:
+            return tuple(json.loads(path.read_text(encoding="utf-8")))
+        except (OSError, ValueError):
+            pass
+        from demo2prog.build.cache import write_atomic
+        from demo2prog.pipeline import _targets
+
+        targets = tuple(_targets(job.targets, cell))
+        write_atomic(path, json.dumps(targets).encode("utf-8"))
+        return targets
 
     def _validation(self, output: str) -> str:
         folder = Path(output) / "validation"
