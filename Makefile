@@ -5,7 +5,7 @@ BIN = $(VENV)/bin
 EXAMPLE = examples/control_cabinet
 RGBD = examples/control_cabinet_rgbd
 
-.PHONY: setup run test examples goldens check-goldens benchmarks
+.PHONY: setup run test examples goldens check-goldens check-manifest benchmarks
 
 setup:
 	$(PYTHON) -m venv $(VENV)
@@ -37,7 +37,12 @@ goldens:
 check-goldens:
 	for e in $(GOLDEN_EXAMPLES); do $(BIN)/demo2prog check examples/$$e/demo.mcap --cell examples/$$e/cell.yaml --golden golden/$$e || exit 1; done
 
+# The same comparison as one cached, parallel build of examples/manifest.toml (docs/build.md).
+check-manifest:
+	$(BIN)/demo2prog check --manifest examples/manifest.toml -j 2
+
 benchmarks:
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/perception.py
 	$(BIN)/python benchmarks/kb.py
+	$(BIN)/python benchmarks/build.py
