@@ -148,8 +148,6 @@ def plan(spec: JobSpec, cache: Cache, force: bool = False) -> Plan:
 
 def output_current(spec: JobSpec, cache: Cache, key: str) -> bool:
     """The output directory holds what the stamp says, written from these outputs."""
-    from demo2prog.build.cache import sha256_text as digest_text
-
     stamp = cache.stamp(spec.job.output)
     if stamp is None or stamp.get("key") != key:
         return False
@@ -159,7 +157,7 @@ def output_current(spec: JobSpec, cache: Cache, key: str) -> bool:
             text = (root / relative).read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError):
             return False
-        if digest_text(text) != digest:
+        if sha256_text(text) != digest:
             return False
     return True
 
@@ -172,7 +170,7 @@ class JobResult:
     name: str
     cell: str
     output: str
-    status: str  # "built", "up-to-date" or "failed"
+    status: str  # "built", "up-to-date", "failed" or "skipped" (not started: an earlier job failed)
     built: list[str] = field(default_factory=list)
     cached: list[str] = field(default_factory=list)
     seconds: float = 0.0
@@ -276,9 +274,7 @@ class JobGraph:
             finally:
                 kb.close()
         if name == "perception":
-            recording = self.value("recording")
-            perceived = pipeline.perception_stage(demo, recording, cell, self.value("taxonomy"), options)
-            return perceived
+            return pipeline.perception_stage(demo, self.value("recording"), cell, self.value("taxonomy"), options)
         if name == "segmentation":
             return pipeline.segmentation_stage(self.value("perception"), cell, self.value("taxonomy"), options)
         if name == "kb":
@@ -341,7 +337,6 @@ class JobGraph:
         return compile_warnings(perceived, self.value("segmentation"), self.value("kb"), self.value("lowering")), perceived.recording.notes
 
     def _write(self) -> None:
-        from demo2prog.build.cache import sha256_text as digest_text
         from demo2prog.pipeline import write_tree
 
         files: dict[str, str] = {}
@@ -353,7 +348,7 @@ class JobGraph:
         if not output_current(self.spec, self.cache, key):
             write_tree(files, self.job.output, keep=_kept(files, self.job.output))
         self.result.files = len(files)
-        stamp = {"key": key, "files": {path: digest_text(text) for path, text in sorted(files.items())}}
+        stamp = {"key": key, "files": {path: sha256_text(text) for path, text in sorted(files.items())}}
         stamp |= {"warnings": self.result.warnings, "notes": self.result.notes}
         self.cache.write_stamp(self.job.output, stamp)
 

@@ -34,7 +34,6 @@ from typing import Any
 
 from demo2prog.diagnostics import DemoError, Location
 
-TARGETS = ("rapid", "urscript", "pddl", "crcl")
 DEFAULT_OUTPUT = "build/{demo}"
 DEFAULT_CACHE = ".demo2prog-cache"
 OPTION_TYPES: dict[str, type | tuple[type, ...]] = {
@@ -253,9 +252,12 @@ class _Reader:
         line = self.lines.key("targets", header)
         if not isinstance(targets, list) or not targets or not all(isinstance(t, str) for t in targets):
             raise self.fail("'targets' must be a list of target names", line)
+        from demo2prog.backends import available  # the built-in targets and any installed as entry points
+
+        known = available()
         for target in targets:
-            if target not in TARGETS:
-                raise self.fail(f"unknown target '{target}'; available: {', '.join(TARGETS)}", line)
+            if target not in known:
+                raise self.fail(f"unknown target '{target}'; available: {', '.join(known)}", line)
         return tuple(dict.fromkeys(targets))
 
     def _unique(self, jobs: list[Job]) -> None:
