@@ -229,3 +229,19 @@ def test_examples_manifest_checks_against_the_goldens(tmp_path):
     done = subprocess.run([sys.executable, "-m", "demo2prog.cli", "check", "--manifest", str(copy), "-j", "2"], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr
     assert done.stdout.count("files match") == len(manifest.jobs)
+
+
+def test_manifest_demonstrations_times_cells(tmp_path):
+    _project(tmp_path, demos=2)
+    shutil.copy(tmp_path / "cell.yaml", tmp_path / "other.yaml")
+    manifest = tmp_path / "grid.toml"
+    manifest.write_text(
+        '[build]\noutput = "out/{demo}-{cell}"\n[cells]\nduplo = "cell.yaml"\n\n'
+        '[[demo]]\nglob = "tower*.mcap"\ncells = ["duplo", "other.yaml"]\ntargets = ["pddl"]\n'
+    )
+    jobs = load_manifest(str(manifest)).jobs
+    assert [(j.name, j.cell_name, Path(j.output).name) for j in jobs] == [
+        ("tower0", "duplo", "tower0-duplo"), ("tower0", "other", "tower0-other"),
+        ("tower1", "duplo", "tower1-duplo"), ("tower1", "other", "tower1-other"),
+    ]
+    assert all(j.targets == ("pddl",) for j in jobs)
