@@ -130,20 +130,34 @@ def _scores(data: ReportData) -> list[dict[str, Any]]:
 
 
 def read_validation(folder: Path | None) -> dict[str, Any] | None:
-    """The validation report in `folder` (report.json and the PNG images beside it)."""
+    """The validation report in `folder`: report.json (its scalar fields, and for each list
+    how many entries it has and how many are not ok), report.txt, the PNG images."""
     if folder is None or not (folder / VALIDATION_REPORT).is_file():
         return None
     try:
         report = json.loads((folder / VALIDATION_REPORT).read_text(encoding="utf-8"))
     except (OSError, ValueError) as error:
-        return {"error": f"cannot read {VALIDATION_REPORT}: {error}", "fields": [], "images": []}
-    fields = [(k, v if isinstance(v, (str, int, float, bool)) or v is None else json.dumps(v, sort_keys=True)) for k, v in report.items()] if isinstance(report, dict) else []
-    images = [
-        {"name": p.name, "data": base64.b64encode(p.read_bytes()).decode("ascii")}
-        for p in sorted(folder.glob("*.png"))
-    ]
-    status = report.get("ok", report.get("passed", report.get("status"))) if isinstance(report, dict) else None
-    return {"error": None, "status": status, "fields": fields, "images": images}
+        return {"error": f"cannot read {VALIDATION_REPORT}: {error}", "fields": [], "images": [], "text": None}
+    report = report if isinstance(report, dict) else {"report": report}
+    fields = [(key, _summary(value)) for key, value in report.items()]
+    text_file = folder / "report.txt"
+    images = [{"name": p.name, "data": base64.b64encode(p.read_bytes()).decode("ascii")} for p in sorted(folder.glob("*.png"))]
+    return {
+        "error": None,
+        "status": report.get("ok", report.get("passed", report.get("status"))),
+        "fields": fields,
+        "text": text_file.read_text(encoding="utf-8") if text_file.is_file() else None,
+        "images": images,
+    }
+
+
+def _summary(value: Any) -> Any:
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if isinstance(value, list) and all(isinstance(v, dict) for v in value):
+        failing = sum(1 for v in value if v.get("ok") is False)
+        return f"{len(value)} entries" + (f", {failing} not ok" if failing else "")
+    return json.dumps(value, sort_keys=True)
 
 
 # ------------------------------------------------------------------------ timeline

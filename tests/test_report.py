@@ -55,11 +55,13 @@ def test_report_of_a_hand_demonstration(compiled, tmp_path):
 def test_report_shows_a_validation_result(compiled, tmp_path):
     folder = tmp_path / "validation"
     folder.mkdir()
-    (folder / "report.json").write_text(json.dumps({"ok": False, "collisions": 1, "cycle_time_s": 12.5, "violations": [{"what": "joint 3 limit"}]}))
-    png = _png(folder / "keyframe.png")
+    tasks = [{"id": "t01", "ok": True}, {"id": "t02", "ok": False}]
+    (folder / "report.json").write_text(json.dumps({"ok": False, "cycle_time": 12.5, "tasks": tasks, "limits": {"joint": "3"}}))
+    (folder / "report.txt").write_text("t02: joint 3 beyond its limit\n")
+    png = _png(folder / "keyframes.png")
     html = render(ReportData.from_result("demo.mcap", "cell", compiled), folder)
     assert "Not validated" not in html
-    assert "collisions" in html and "12.5" in html and "joint 3 limit" in html
+    assert "12.5" in html and "2 entries, 1 not ok" in html and "t02: joint 3 beyond its limit" in html
     assert base64.b64encode(png).decode() in html
     assert re.search(r'class="bad">False<', html)
 
