@@ -2,15 +2,16 @@
 
 - a no-op rebuild of COUNT demonstrations (target: under 1 s): `demo2prog build` in a
   fresh process, end to end, on a manifest whose every job is up to date;
-- the speed-up of -j 2 over -j 1 on a full build of 2N demonstrations (target: close
-  to 2 on 2 free cores);
-- full build time for N and 2N demonstrations at -j 1 and their ratio (target: 2.0,
-  linear).
+- full build time for N and 2N demonstrations at -j 1, in a process that has done its
+  imports (a build of one other demonstration first), and their ratio (target: 2.0,
+  linear);
+- the speed-up of -j 2 over -j 1 on a full build of 2N demonstrations, end to end in
+  fresh processes (target: close to 2 on 2 free cores).
 
 The demonstrations are synthetic (`demo2prog synth`, varying seeds of one scenario),
 written under a temporary directory that is removed afterwards.
 
-    python benchmarks/build.py [--count 100] [--n 4] [--scenario duplo-tower] [--keep DIR]
+    python benchmarks/build.py [--count 100] [--n 8] [--scenario duplo-tower] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -69,10 +70,22 @@ def build(file: Path, jobs: int = 1, *extra: str) -> float:
     return seconds
 
 
+def in_process(file: Path) -> float:
+    """Seconds for a build in this process (its imports already done by an earlier one)."""
+    from demo2prog.build.manifest import load_manifest
+    from demo2prog.build.runner import BuildOptions, run_build
+
+    start = time.perf_counter()
+    summary = run_build(load_manifest(str(file)), BuildOptions())
+    if summary.exit_status:
+        raise SystemExit(f"build of {file} failed: {[r.error for r in summary.results if r.error]}")
+    return time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--count", type=int, default=100, help="demonstrations in the no-op rebuild")
-    parser.add_argument("--n", type=int, default=4, help="N for the full builds of N and 2N demonstrations")
+    parser.add_argument("--n", type=int, default=8, help="N for the full builds of N and 2N demonstrations")
     parser.add_argument("--scenario", default="duplo-tower", choices=sorted(CELLS))
     parser.add_argument("--keep", help="work in this directory and keep it (demonstrations are reused)")
     args = parser.parse_args()
@@ -81,7 +94,7 @@ def main() -> None:
     try:
         print(f"cores: {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}; scenario {args.scenario}; work in {folder}")
         started = time.perf_counter()
-        demos = generate(args.scenario, folder / "demos", max(args.count, 2 * args.n))
+        demos = generate(args.scenario, folder / "demos", max(args.count, 2 * args.n + 1))
         print(f"generated {len(demos)} demonstrations in {time.perf_counter() - started:.1f} s")
 
         many = manifest(folder, "noop", demos[: args.count], cell)
@@ -93,14 +106,15 @@ def main() -> None:
         small = manifest(folder, "n", demos[: args.n], cell)
         double = manifest(folder, "2n", demos[: 2 * args.n], cell)
         parallel = manifest(folder, "2n-j2", demos[: 2 * args.n], cell)
-        t_n = build(small, 1)
-        t_2n = build(double, 1)
-        t_2n_j2 = build(parallel, 2)
+        warm = manifest(folder, "warm-up", demos[2 * args.n: 2 * args.n + 1], cell)
+        in_process(warm)  # imports and models loaded: what is left is the work per demonstration
+        t_n, t_2n = in_process(small), in_process(double)
+        print(f"full build, -j 1, in a warm process: {args.n} demonstrations {t_n:.1f} s, {2 * args.n} demonstrations {t_2n:.1f} s; "
+              f"ratio {t_2n / t_n:.2f} (linear: 2.00)")
+        serial, both = build(double, 1, "--force"), build(parallel, 2)
+        print(f"full build of {2 * args.n} demonstrations, fresh process: -j 1 {serial:.1f} s, -j 2 {both:.1f} s; "
+              f"speed-up {serial / both:.2f}x (target close to 2x on 2 free cores; each worker imports torch, owlready2, pinocchio once)")
         print(f"load average now {os.getloadavg()[0]:.1f} (other work on the machine slows -j 2 most)")
-        print(f"full build, -j 1: {args.n} demonstrations {t_n:.1f} s, {2 * args.n} demonstrations {t_2n:.1f} s; "
-              f"ratio {t_2n / t_n:.2f} (linear: 2.00; the fixed start-up cost pulls it below)")
-        print(f"full build of {2 * args.n} demonstrations: -j 1 {t_2n:.1f} s, -j 2 {t_2n_j2:.1f} s; speed-up {t_2n / t_2n_j2:.2f}x "
-              f"(target close to 2x on 2 free cores)")
     finally:
         if not args.keep:
             shutil.rmtree(folder, ignore_errors=True)
