@@ -57,14 +57,22 @@ def manifest(folder: Path, name: str, demos: list[Path], cell: Path) -> Path:
     return file
 
 
+CPU_SECONDS: dict[str, float] = {}  # manifest name -> CPU seconds of its last build (all processes)
+
+
 def build(file: Path, jobs: int = 1, *extra: str) -> float:
     """Seconds for `demo2prog build` in a fresh process (imports included)."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-m", "demo2prog.cli", "build", "--manifest", str(file), "-j", str(jobs), "--json", *extra],
         capture_output=True, text=True, env=ENVIRONMENT,
     )
     seconds = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU_SECONDS[file.stem] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"build of {file} failed:\n{done.stderr[-2000:]}")
     return seconds
@@ -114,7 +122,9 @@ def main() -> None:
         serial, both = build(double, 1, "--force"), build(parallel, 2)
         print(f"full build of {2 * args.n} demonstrations, fresh process: -j 1 {serial:.1f} s, -j 2 {both:.1f} s; "
               f"speed-up {serial / both:.2f}x (target close to 2x on 2 free cores; each worker imports torch, owlready2, pinocchio once)")
-        print(f"load average now {os.getloadavg()[0]:.1f} (other work on the machine slows -j 2 most)")
+        cores_serial, cores_both = CPU_SECONDS["2n"] / serial, CPU_SECONDS["2n-j2"] / both
+        print(f"cores busy on average: -j 1 {cores_serial:.2f} (the reasoner's JVM and BLAS use more than one), -j 2 {cores_both:.2f}; "
+              f"load average now {os.getloadavg()[0]:.1f} (other work on the machine takes from -j 2 first)")
     finally:
         if not args.keep:
             shutil.rmtree(folder, ignore_errors=True)
