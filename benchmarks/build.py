@@ -123,7 +123,7 @@ def main() -> None:
         print(f"full build of {2 * args.n} demonstrations, fresh process: -j 1 {serial:.1f} s, -j 2 {both:.1f} s; "
               f"speed-up {serial / both:.2f}x (target close to 2x on 2 free cores; each worker imports torch, owlready2, pinocchio once)")
         cores_serial, cores_both = CPU_SECONDS["2n"] / serial, CPU_SECONDS["2n-j2"] / both
-        print(f"cores busy on average: -j 1 {cores_serial:.2f} (the reasoner's JVM and BLAS use more than one), -j 2 {cores_both:.2f}; "
+        print(f"cores busy on average (CPU time / wall time): -j 1 {cores_serial:.2f}, -j 2 {cores_both:.2f}; "
               f"load average now {os.getloadavg()[0]:.1f} (other work on the machine takes from -j 2 first)")
     finally:
         if not args.keep:
