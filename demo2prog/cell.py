@@ -179,6 +179,15 @@ class CellObject:
 
 
 @dataclass
+class TableSpec:
+    """The work surface objects rest on when nothing known is under them (`table:`)."""
+
+    id: str | None = None  # None: the cell's one Table object, else an individual `table`
+    height: float = 0.0  # m, world-frame z of the table top
+    line: int = 0  # of the `table` mapping; 0 when the cell has none
+
+
+@dataclass
 class Cell:
     path: str  # as given by the user
     name: str
@@ -193,6 +202,7 @@ class Cell:
     marker_dictionary: str = DEFAULT_DICTIONARY  # ArUco dictionary of every marker of the cell
     cameras: dict[str, Any] = field(default_factory=dict)  # camera frame -> calibration.CameraCalibration
     dual_arm: DualArm | None = None
+    table: TableSpec = field(default_factory=TableSpec)
 
     def robot(self, robot_id: str) -> Robot:
         return next(r for r in self.robots if r.id == robot_id)
@@ -451,6 +461,7 @@ def load_cell(path: str) -> Cell:
         marker_dictionary=dictionary,
         cameras=_cameras(reader, root, file.parent),
         dual_arm=_dual_arm(reader, root, robots),
+        table=_table(reader, root),
     )
 
 
@@ -671,6 +682,22 @@ def _dual_arm(reader: _Reader, root: _Mapping, robots: list[Robot]) -> DualArm |
     if master not in arms.values():
         raise reader.fail(reader.mark(node, "master"), f"dual_arm 'master' must be '{arms['left']}' or '{arms['right']}'")
     return DualArm(arms["left"], arms["right"], master, node.line)
+
+
+def _table(reader: _Reader, root: _Mapping) -> TableSpec:
+    if "table" not in root:
+        return TableSpec()
+    node = reader.mapping(root, "table")
+    for key in node:
+        if key not in ("id", "height"):
+            raise reader.fail(reader.mark(node, str(key)), f"unknown field '{key}' under 'table' (expected id, height)")
+    height = reader.value(node, "height", float, 0.0)
+    if not math.isfinite(height):
+        raise reader.fail(reader.mark(node, "height"), f"'height' must be a finite number, got {height}")
+    table_id = reader.value(node, "id", str, None)
+    if table_id is not None and not table_id:
+        raise reader.fail(reader.mark(node, "id"), "'id' must be a non-empty name")
+    return TableSpec(table_id, height, node.line)
 
 
 def _cell_object(reader: _Reader, object_id: str, node: _Mapping, dictionary: str) -> CellObject:

@@ -15,7 +15,7 @@ import re
 import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,6 +23,9 @@ from demo2prog.diagnostics import DemoError
 from demo2prog.ir.actions import ClassifiedAction, ClassifiedActions
 from demo2prog.ir.segments import Segments
 from demo2prog.resources import ontology_dir
+
+if TYPE_CHECKING:
+    from demo2prog.segmentation import TableTop
 
 BASE_ONTOLOGIES = ("skill", "grasp", "workcell", "action", "task")
 OWL_ON_PROPERTY = "http://www.w3.org/2002/07/owl#onProperty"
@@ -225,11 +228,12 @@ class KnowledgeBase:
                 individual.isSubDeviceOf = [self._objects[mounted_on]]
         self._objects[device_id] = individual
 
-    def add_capabilities(self, cell, specs: dict, objects: dict) -> None:
+    def add_capabilities(self, cell, specs: dict, objects: dict, table: TableTop | None = None) -> None:
         """canHandle and canReach from the cell's numbers (docs/knowledge-base.md):
         an end effector handles an object it can grasp (width, payload) or work on (the
         cell gives a working point); a robot reaches an object whose positions at rest
-        (where it is picked, placed or worked on) all lie in its workspace box."""
+        (where it is picked, placed or worked on) all lie in its workspace box, and the
+        `table` if the box's height range takes in the table top."""
         with self.run:
             if cell.dual_arm is not None:
                 left, right = (self._objects[r] for r in (cell.dual_arm.left, cell.dual_arm.right))
@@ -239,8 +243,10 @@ class KnowledgeBase:
                 low, high = np.array(robot.limits.workspace_min), np.array(robot.limits.workspace_max)
                 for object_id, track in objects.items():
                     rest = _rest_positions(track)
-                    if object_id in self._objects and np.all((rest >= low) & (rest <= high)):
+                    if object_id in self._objects and np.all((rest >= low) & (rest <= high)) and (table is None or object_id != table.id):
                         device.canReach.append(self._objects[object_id])
+                if table is not None and low[2] <= table.height <= high[2]:
+                    device.canReach.append(self._objects[table.id])
                 for tool_id in robot.tools:
                     tool = cell.end_effector(tool_id)
                     handled = [o for o in objects if o in self._objects and _handles(tool, specs.get(o))]

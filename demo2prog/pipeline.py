@@ -24,13 +24,13 @@ from demo2prog.ir.program import Programs
 from demo2prog.ir.recording import ObjectTrack, Recording
 from demo2prog.ir.segments import Segments
 from demo2prog.ir.tasks import Tasks
-from demo2prog.kb import Inconsistent, KnowledgeBase, OntologySource, UnknownName, classify_actions
+from demo2prog.kb import NS, Inconsistent, KnowledgeBase, OntologySource, UnknownName, classify_actions
 from demo2prog.lowering.motions import expand
 from demo2prog.lowering.tasks import Unreproducible, construct_tasks
 from demo2prog.passes import PassContext, Pipeline
 from demo2prog.perception import PerceptionOptions, perceive
 from demo2prog.perception.markers import locate_marked_objects
-from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, segment
+from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, TableTop, segment
 
 TARGETS = ("rapid", "urscript", "pddl", "crcl")
 IR_FILES = ("recording", "features", "segments", "actions", "tasks", "program")
@@ -110,20 +110,21 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
     cell_classes = {o.id: o.owl_class for o in cell.objects}
     recording = timer.run("frontend", lambda: read_recording(demo, options.topics, cell_classes))
     _resolve_objects(demo, recording, cell, kb)
+    table, table_class = _work_surface(recording, cell, kb)
     marker_warnings = timer.run("markers", lambda: locate_marked_objects(demo, recording, cell, kb.ancestors))
     specs = {o.id: cell.spec_for(o.id, kb.ancestors(o.owl_class)) for o in recording.objects}
     geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
     if recording.hands:
         features = timer.run("perception", lambda: perceive(recording, {k: s.size for k, s in specs.items()}, options.perception))
-        segments = timer.run("segmentation", lambda: _segment(features, geometry, options, kb))
+        segments = timer.run("segmentation", lambda: _segment(features, geometry, options, kb, table))
     else:  # kinesthetic teaching: the robot was led by hand
         models = _robot_models(cell)
         features = timer.run("perception", lambda: _robot_features(demo, recording, cell, models))
-        segments = timer.run("segmentation", lambda: _segment_taught(features, geometry, cell, models))
+        segments = timer.run("segmentation", lambda: _segment_taught(features, geometry, cell, models, table))
 
     def populate_and_classify() -> ClassifiedActions:
-        _populate(kb, recording, cell)
-        kb.add_capabilities(cell, specs, {o.id: o for o in recording.objects})
+        _populate(kb, recording, cell, table, table_class)
+        kb.add_capabilities(cell, specs, {o.id: o for o in recording.objects}, table)
         kb.add_actions(segments)
         try:
             return classify_actions(kb, segments, options.reasoner)
@@ -212,23 +213,23 @@ def _robot_features(demo: str, recording: Recording, cell: Cell, models: dict) -
     )
 
 
-def _segment_taught(features: Features, geometry: dict[str, ObjectGeometry], cell: Cell, models: dict) -> Segments:
+def _segment_taught(features: Features, geometry: dict[str, ObjectGeometry], cell: Cell, models: dict, table: TableTop) -> Segments:
     from demo2prog.segmentation.kinesthetic import segment_taught
 
     robot = cell.robot(features.tcp.robot)
     tool = cell.end_effector(robot.tools[0]).tcp if robot.tools else Pose()
-    return segment_taught(features, geometry, models[robot.id], robot.base, tool)
+    return segment_taught(features, geometry, models[robot.id], robot.base, tool, table=table)
 
 
-def _segment(features: Features, geometry: dict[str, ObjectGeometry], options: CompileOptions, kb: KnowledgeBase) -> Segments:
+def _segment(features: Features, geometry: dict[str, ObjectGeometry], options: CompileOptions, kb: KnowledgeBase, table: TableTop) -> Segments:
     """The FSM, and the learned segmenter unless switched off (--no-learned-segmenter)."""
     if not options.learned_segmentation:
-        return segment(features, geometry, options.segmentation)
+        return segment(features, geometry, options.segmentation, table=table)
     from demo2prog.segmentation.learned import object_kind, shipped_segmenter
 
     segmenter = shipped_segmenter()
     kinds = {o.id: object_kind(kb.ancestors(o.owl_class), segmenter.object_kinds) for o in features.objects}
-    return segment(features, geometry, options.segmentation, segmenter, kinds)
+    return segment(features, geometry, options.segmentation, segmenter, kinds, table=table)
 
 
 def _targets(requested: tuple[str, ...] | None, cell: Cell) -> list[str]:
@@ -289,9 +290,34 @@ def _resolve_objects(demo: str, recording: Recording, cell: Cell, kb: KnowledgeB
             )
 
 
-def _populate(kb: KnowledgeBase, recording: Recording, cell: Cell) -> None:
+TABLE_CLASS = NS["wc"] + "Table"
+DEFAULT_TABLE = "table"
+
+
+def _work_surface(recording: Recording, cell: Cell, kb: KnowledgeBase) -> tuple[TableTop, str]:
+    """The table objects rest on when nothing known is under them, and its class: the
+    object the cell's `table` names, else the cell's or the recording's one object of
+    class Table, else an individual `table` of class wc:Table (docs/knowledge-base.md)."""
+    classes = {o.id: o.owl_class for o in cell.objects} | {t.id: t.owl_class for t in recording.objects}
+    where = Location(line=cell.table.line) if cell.table.line else None
+    table_id = cell.table.id
+    if table_id is None:
+        tables = sorted(i for i, c in classes.items() if kb.is_subclass(c, TABLE_CLASS))
+        if len(tables) > 1:
+            raise DemoError(cell.path, f"objects {', '.join(tables)} are all tables; name the work surface with 'table: {{id: ...}}'")
+        table_id = tables[0] if tables else DEFAULT_TABLE
+    owl_class = classes.get(table_id, TABLE_CLASS)
+    if not kb.is_subclass(owl_class, TABLE_CLASS):
+        fix = "" if cell.table.id else "; name the work surface with 'table: {id: ...}'"
+        raise DemoError(cell.path, f"the table '{table_id}' is a {owl_class}, not a Table{fix}", where)
+    return TableTop(table_id, cell.table.height), owl_class
+
+
+def _populate(kb: KnowledgeBase, recording: Recording, cell: Cell, table: TableTop, table_class: str) -> None:
     for track in recording.objects:
         kb.add_object(track.id, track.owl_class)
+    if table.id not in kb.object_ids():
+        kb.add_object(table.id, table_class)
     for robot in cell.robots:
         try:
             kb.add_device(robot.id, "Robot", robot.skills, None)

@@ -98,3 +98,42 @@ def test_skill_nobody_offers_falls_back_to_pick_and_place(tmp_path):
     inserts = [t for t in result.tasks.tasks if t.action_class == "InsertTerminalBlock"]
     assert inserts and all(t.task_type == "PickAndPlaceTask" for t in inserts)
     assert any("no device of the cell offers InsertTerminalBlockSkill" in w for w in result.warnings)
+
+
+def _classified(*actions):
+    from demo2prog.ir.actions import ClassifiedAction, ClassifiedActions
+
+    return ClassifiedActions("x", 0, "hermit", [], [ClassifiedAction(a, "PickAndPlace", [], a.id) for a in actions])
+
+
+def _moved(action_id: str, part: str, support: str | None, place: str | None):
+    from demo2prog.ir.geometry import Pose
+    from demo2prog.ir.segments import CompositeAction
+
+    return CompositeAction(action_id, "right", 0, 1, [], "Tripod", part, support, place, [], Pose(), Pose(), Pose())
+
+
+def test_world_states_with_objects_on_the_table():
+    """An object picked from the table starts on it, one put down on it ends there, and an
+    object moved twice keeps its first support and its last place."""
+    from demo2prog.lowering.tasks import _unsupported_starts, world_states
+
+    classified = _classified(
+        _moved("a1", "spoon", "table", "tray"),
+        _moved("a2", "cup", "tray", "table"),
+        _moved("a3", "cup", "table", "mug"),
+    )
+    initial, final = world_states(classified, [])
+    as_set = lambda facts: {(f.predicate, *f.arguments) for f in facts}  # noqa: E731
+    assert as_set(initial) == {("on", "spoon", "table"), ("on", "cup", "tray")}
+    assert as_set(final) == {("on", "spoon", "tray"), ("on", "cup", "mug")}
+    assert _unsupported_starts(initial, final) == []
+
+
+def test_an_object_picked_from_nothing_known_is_warned_about():
+    from demo2prog.lowering.tasks import _unsupported_starts, world_states
+
+    initial, final = world_states(_classified(_moved("a1", "lamp", None, "shelf")), [])
+    assert initial == [] and [f.arguments for f in final] == [["lamp", "shelf"]]
+    (warning,) = _unsupported_starts(initial, final)
+    assert warning.startswith("lamp: picked up from nothing known") and "shelf" in warning

@@ -93,16 +93,7 @@ def test_split_programs_read_back_with_their_routines(tmp_path):
     assert "  def part_2():" in result.artifacts["urscript/control_cabinet_ur5e.script"]
 
 
-UNREACHABLE_GOAL = pytest.mark.xfail(
-    strict=True,
-    reason="an object picked from a support perception does not know (spoon1, holder1) has a goal but no initial isOn "
-    "(lowering/tasks.py world_states): the goal is unreachable",
-)
-
-
-@pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=UNREACHABLE_GOAL) if n in ("kitchen", "control_cabinet_rgbd", "lid_box") else n for n in GOLDEN_EXAMPLES]
-)
+@pytest.mark.parametrize("name", GOLDEN_EXAMPLES)
 def test_golden_pddl_solves(name, tmp_path):
     """Standard tools take every example's PDDL: unified-planning parses, Fast Downward solves
     (in at most one step per task: the planner does not repeat what the demonstration did twice)."""
@@ -117,6 +108,7 @@ def test_golden_pddl_solves(name, tmp_path):
     assert result.plan is not None, result.status
     tasks = loads(Tasks, (ROOT / "golden" / name / "ir" / "tasks.json").read_text(encoding="utf-8"))
     assert 1 <= len(result.plan.actions) <= len(tasks.tasks)
+    assert not [w for w in tasks.warnings if "picked up from nothing known" in w]
 
 
 @pytest.mark.parametrize("name", GOLDEN_EXAMPLES)

@@ -90,3 +90,42 @@ def test_bundled_example_actions_match_labels(compiled, scenario):
         assert action.grasp_type == scenario.object(step.obj).grasp_shape
         if step.tool_target:
             assert action.acts_on == [step.tool_target]
+
+
+def test_objects_on_nothing_tracked_rest_on_the_table():
+    """The table is the support of last resort: at its height, under the whole cell."""
+    from demo2prog.ir.geometry import Pose
+    from demo2prog.ir.segments import CompositeAction
+    from demo2prog.segmentation import TableTop, rest_on_table
+
+    def action(part, support, place, z_pick, z_place):
+        return CompositeAction("", "right", 0, 1, [], "Tripod", part, support, place, [], Pose((0.3, 0.0, z_pick)), Pose((0.5, 0.0, z_place)), Pose())
+
+    geometry = {"cube": ObjectGeometry((0.04, 0.04, 0.04), None)}
+    actions = [
+        action("cube", None, None, 0.02, 0.021),  # from the table to the table
+        action("cube", "tray", "rail", 0.04, 0.05),  # tracked supports stay
+        action("cube", None, None, 0.30, 0.02),  # held up high on nothing tracked: no support; put on the table
+        action("cube", None, None, 0.12, -0.05),  # bottom 3 cm above a table at 0.07 m (more than the gap): none; below it: none
+    ]
+    rest_on_table(actions, geometry, TableTop("bench", 0.0), SegmentationOptions())
+    assert [(a.pick_support, a.place_object) for a in actions[:3]] == [("bench", "bench"), ("tray", "rail"), (None, "bench")]
+    rest_on_table(actions[3:], geometry, TableTop("bench", 0.07), SegmentationOptions())
+    assert (actions[3].pick_support, actions[3].place_object) == (None, None)
+
+
+def test_segment_puts_a_part_lifted_off_the_table_on_it():
+    n = 60
+    grasp = np.array([0] * 10 + [1] * 35 + [0] * 15)
+    x = np.concatenate([np.zeros(12), np.linspace(0, 0.5, 20), np.full(28, 0.5)])
+    position = np.stack([x, np.zeros(n), np.full(n, 0.76)], axis=1)  # a table top at 0.75 m
+    hand = _hand(grasp, np.abs(np.gradient(x, 1 / FPS)), position)
+    part = ObjectTrack("p1", "Part", hand.t_ns, position, np.tile([0, 0, 0, 1.0], (n, 1)))
+    features = Features("x", 0, int(hand.t_ns[-1]), ["NoGrasp", "Tripod"], [False, True], ["p1"], [hand], [part])
+    from demo2prog.segmentation import TableTop
+
+    geometry = {"p1": ObjectGeometry((0.02, 0.02, 0.02), None)}
+    (action,) = segment(features, geometry, table=TableTop("table", 0.75)).actions
+    assert (action.pick_support, action.place_object) == ("table", "table")
+    (alone,) = segment(features, geometry).actions
+    assert (alone.pick_support, alone.place_object) == (None, None)

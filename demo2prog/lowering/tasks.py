@@ -140,6 +140,7 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
             )
         )
     result.initial_state, result.final_state = world_states(classified, result.tasks)
+    result.warnings += _unsupported_starts(result.initial_state, result.final_state)
     mentioned = sorted({a for f in result.initial_state + result.final_state for a in f.arguments if a in kb.object_ids()})
     result.objects = [Typed(o, kb.object_class(o), kb.ancestors(kb.object_class(o))) for o in mentioned]
     used = sorted({t.template for t in result.tasks})
@@ -258,10 +259,22 @@ def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings,
     return None
 
 
+def _unsupported_starts(initial: list[WorldFact], final: list[WorldFact]) -> list[str]:
+    """Objects with a place in the goal and none at the start: picked from nothing known,
+    not even the table (it was higher up); no plan can move them."""
+    placed = {f.arguments[0] for f in initial if f.predicate == "on"}
+    return [
+        f"{f.arguments[0]}: picked up from nothing known (not the table either); the planning goal puts it on {f.arguments[1]}, "
+        "but the initial state has it nowhere, so no plan reaches the goal"
+        for f in final
+        if f.predicate == "on" and f.arguments[0] not in placed
+    ]
+
+
 def world_states(classified: ClassifiedActions, tasks: list[Task]) -> tuple[list[WorldFact], list[WorldFact]]:
-    """The symbolic state before and after the demonstration: what stands on what, and
-    which skills were applied to which objects (tasks with a `target` parameter: a screw
-    tightened, a switch flipped)."""
+    """The symbolic state before and after the demonstration: what stands on what (the
+    supports segmentation found, the table among them), and which skills were applied to
+    which objects (tasks with a `target` parameter: a screw tightened, a switch flipped)."""
     initial: dict[str, str] = {}
     final: dict[str, str] = {}
     for item in classified.actions:

@@ -38,6 +38,14 @@ class ObjectGeometry:
 
 
 @dataclass(frozen=True)
+class TableTop:
+    """The cell's work surface: what an object rests on when no tracked object is under it."""
+
+    id: str
+    height: float  # m, world-frame z of the top
+
+
+@dataclass(frozen=True)
 class SegmentationOptions:
     velocity_threshold: float = 0.3  # m/s (the paper's epsilon): faster is Move
     velocity_band: float = 0.05  # m/s below the threshold before a Move ends (hysteresis)
@@ -59,8 +67,11 @@ def segment(
     options: SegmentationOptions | None = None,
     segmenter=None,
     object_kinds: dict[str, str] | None = None,
+    table: TableTop | None = None,
 ) -> Segments:
-    """FSM grasp episodes and, with a learned `segmenter`, the motions it finds (merged)."""
+    """FSM grasp episodes and, with a learned `segmenter`, the motions it finds (merged).
+    Objects picked from or put down on no tracked object rest on the `table` if it is
+    just under them."""
     options = options or SegmentationOptions()
     result = Segments(source=features.source, start_ns=features.start_ns, velocity_threshold=options.velocity_threshold)
     for hand in sorted(features.hands, key=lambda h: h.side):
@@ -88,8 +99,31 @@ def segment(
         result.actions += hand_actions
         result.primitives += primitives
     result.actions = join_bimanual(result.actions, options)
+    rest_on_table(result.actions, geometry, table, options)
     _number(result)
     return result
+
+
+def rest_on_table(actions: list[CompositeAction], geometry: dict[str, ObjectGeometry], table: TableTop | None, options: SegmentationOptions) -> None:
+    """Where `_support` found nothing under a picked or placed object, the table is its
+    support if its top lies between the object's bottom (less the support gap) and its
+    centre: the table top reaches under the whole cell, so any object lying at its height
+    lies on it. An object resting higher up on nothing tracked keeps no support."""
+    if table is None:
+        return
+    for action in actions:
+        if action.pick_object is None:
+            continue
+        size = _geometry(geometry, action.pick_object).size
+        if action.pick_support is None and _on_table(action.pick_pose, size, table, options):
+            action.pick_support = table.id
+        if action.place_object is None and _on_table(action.place_pose, size, table, options):
+            action.place_object = table.id
+
+
+def _on_table(pose: Pose, size: tuple[float, float, float] | None, table: TableTop, options: SegmentationOptions) -> bool:
+    bottom = pose.p[2] - (size[2] / 2 if size else 0.0)
+    return bool(bottom - options.support_gap <= table.height <= pose.p[2])
 
 
 def join_bimanual(actions: list[CompositeAction], options: SegmentationOptions) -> list[CompositeAction]:

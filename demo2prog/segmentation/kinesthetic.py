@@ -21,7 +21,7 @@ from demo2prog.ir.recording import ObjectTrack
 from demo2prog.ir.segments import CompositeAction, Primitive, PrimitiveKind, Segments, ViaPoint
 from demo2prog.perception.interaction import box_distance
 from demo2prog.robots import RobotModel
-from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, _number, _support
+from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, TableTop, _number, _support, rest_on_table
 from demo2prog.paths import MovementPrimitive, distance_to_segment, simplify
 
 GRIPPER_GRASP = "RobotGripper"
@@ -38,13 +38,24 @@ class TeachingOptions:
     grasp_distance: float = 0.03  # m from the TCP to the box of the object the gripper closes on
 
 
-def segment_taught(features: Features, geometry: dict[str, ObjectGeometry], model: RobotModel, base: Pose, tool: Pose, options: TeachingOptions | None = None) -> Segments:
+def segment_taught(
+    features: Features,
+    geometry: dict[str, ObjectGeometry],
+    model: RobotModel,
+    base: Pose,
+    tool: Pose,
+    options: TeachingOptions | None = None,
+    table: TableTop | None = None,
+) -> Segments:
+    """Via points and PickAndPlace actions; objects picked from or put down on no tracked
+    object rest on the `table` if it is just under them."""
     options = options or TeachingOptions()
     track = features.tcp
     result = Segments(source=features.source, start_ns=features.start_ns, velocity_threshold=options.stop_speed)
     via = via_points(track, features, geometry, model, base, tool, options)
     result.primitives = _primitives(track)
     result.actions = _actions(track, via, features, geometry, options)
+    rest_on_table(result.actions, geometry, table, SegmentationOptions())
     _number(result)
     return result
 

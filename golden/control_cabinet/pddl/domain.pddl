@@ -29,6 +29,7 @@
     Robot - Device
     Screwdriver - HandTool
     ScrewdriverSpindle - PoweredTool
+    Table - Fixture
     Tool - EndEffector
     ToolHolder - Fixture
     Tray - Fixture

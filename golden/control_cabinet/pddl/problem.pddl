@@ -24,6 +24,7 @@
     s3 - Screw
     s4 - Screw
     sd1 - Screwdriver
+    table_2 - Table
     tb1 - FeedThroughTerminalBlock
     tb2 - FeedThroughTerminalBlock
     tb3 - FeedThroughTerminalBlock
@@ -69,6 +70,7 @@
     (canReach irb120 s2)
     (canReach irb120 s3)
     (canReach irb120 s4)
+    (canReach irb120 table_2)
     (canReach ur5e cv1)
     (canReach ur5e duct1)
     (canReach ur5e eb1)
@@ -82,6 +84,7 @@
     (canReach ur5e s3)
     (canReach ur5e s4)
     (canReach ur5e sd1)
+    (canReach ur5e table_2)
     (canReach ur5e tb1)
     (canReach ur5e tb2)
     (canReach ur5e tb3)

@@ -21,6 +21,7 @@
     Part - PhysicalObject
     PhysicalObject - object
     Robot - Device
+    Table - Fixture
     ToolHolder - Fixture
     Tray - Fixture
   )

@@ -14,6 +14,7 @@
     holder1 - ToolHolder
     plate1 - MountingPlate
     rail1 - DinRail
+    table_2 - Table
     tb1 - FeedThroughTerminalBlock
     tray_blocks - Tray
     tray_parts - Tray
@@ -31,11 +32,13 @@
     (canReach ur5e holder1)
     (canReach ur5e plate1)
     (canReach ur5e rail1)
+    (canReach ur5e table_2)
     (canReach ur5e tb1)
     (canReach ur5e tray_blocks)
     (canReach ur5e tray_parts)
     (isSubDeviceOf gripper_2 ur5e)
     (isOn cv1 tray_parts)
+    (isOn holder1 table_2)
     (isOn tb1 tray_blocks)
   )
   (:goal (and

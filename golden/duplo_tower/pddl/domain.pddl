@@ -18,6 +18,7 @@
     ParallelGripper - Gripper
     PhysicalObject - object
     Robot - Device
+    Table - Fixture
     Tray - Fixture
   )
   (:constants

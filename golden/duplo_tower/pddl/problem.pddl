@@ -13,6 +13,7 @@
     b2 - Duplo2x4
     b3 - Duplo2x2
     plate1 - DuploBasePlate
+    table_2 - Table
     tray1 - Tray
   )
   (:init
@@ -27,6 +28,7 @@
     (canReach ur5e b2)
     (canReach ur5e b3)
     (canReach ur5e plate1)
+    (canReach ur5e table_2)
     (canReach ur5e tray1)
     (isSubDeviceOf gripper_2 ur5e)
     (isOn b1 tray1)

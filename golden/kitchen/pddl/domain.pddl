@@ -14,6 +14,7 @@
     Part - PhysicalObject
     PhysicalObject - object
     Robot - Device
+    Table - Fixture
     Tray - Fixture
     Basin - Fixture
     MilkBottle - Fixture

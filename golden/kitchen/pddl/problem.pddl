@@ -14,6 +14,7 @@
     pan1 - Pan
     sponge1 - Sponge
     spoon1 - Spoon
+    table_2 - Table
     teabag1 - Teabag
     tray1 - Tray
   )
@@ -34,11 +35,13 @@
     (canReach ur5e pan1)
     (canReach ur5e sponge1)
     (canReach ur5e spoon1)
+    (canReach ur5e table_2)
     (canReach ur5e teabag1)
     (canReach ur5e tray1)
     (isSubDeviceOf gripper_2 ur5e)
     (isOn lid1 tray1)
     (isOn sponge1 basin1)
+    (isOn spoon1 table_2)
     (isOn teabag1 tray1)
   )
   (:goal (and

@@ -20,6 +20,7 @@
     Part - PhysicalObject
     PhysicalObject - object
     Robot - Device
+    Table - Fixture
   )
   (:constants
     PlaceLidSkill - CompositeSkill

@@ -18,6 +18,7 @@
     cup_left - ToyCup
     cup_right - ToyCup
     lid1 - BoxLid
+    table_2 - Table
   )
   (:init
     (offersSkill gripper_l PlaceLidSkill)
@@ -46,13 +47,19 @@
     (canReach rob_l box1)
     (canReach rob_l cup_left)
     (canReach rob_l lid1)
+    (canReach rob_l table_2)
     (canReach rob_r block_right)
     (canReach rob_r box1)
     (canReach rob_r cup_right)
     (canReach rob_r lid1)
+    (canReach rob_r table_2)
     (isSubDeviceOf gripper_l rob_l)
     (isSubDeviceOf gripper_r rob_r)
-; (none)
+    (isOn block_left table_2)
+    (isOn block_right table_2)
+    (isOn cup_left table_2)
+    (isOn cup_right table_2)
+    (isOn lid1 table_2)
   )
   (:goal (and
     (isOn block_left box1)
