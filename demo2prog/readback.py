@@ -218,7 +218,10 @@ class _RapidModule:
             raise _Located(f"wobjdata {d['name']}: not [robhold, ufprog, ufmec, uframe, oframe]", d["line"]) from None
         pose = _pose_rapid(uframe, d["line"]).compose(_pose_rapid(oframe, d["line"]))
         moved_by = ufmec if (ufprog is False and ufmec) else None
-        return WorkObject(d["name"], d["comment"] or d["name"], pose, moved_by)
+        object_id = d["comment"] or d["name"]
+        if moved_by:  # the backend's comment: "lid1, carried by rob_l"
+            object_id = object_id.split(", carried by ")[0]
+        return WorkObject(d["name"], object_id, pose, moved_by)
 
     def _target(self, d: dict) -> Target:
         try:

@@ -112,12 +112,12 @@ class _Expected:
         return Program(name, quote_comment(p.robot), p.controller, p.base, home, tools, wobjs, targets, signals, instructions, routines)
 
     def _wobj(self, w):
-        """RAPID names the mechanical unit that carries a frame and says so in the comment."""
+        """RAPID names the mechanical unit that carries a frame (the readback takes the
+        object from the comment "lid1, carried by rob_l")."""
         from demo2prog.backends import rapid
 
         if self.rapid and w.moved_by:
-            comment = quote_comment(f"{w.object_id}, carried by {w.moved_by}")
-            return dataclasses.replace(w, name=self.names(w.name), object_id=comment, moved_by=rapid.mechanical_unit(w.moved_by))
+            return dataclasses.replace(w, name=self.names(w.name), object_id=quote_comment(w.object_id), moved_by=rapid.mechanical_unit(w.moved_by))
         return dataclasses.replace(w, name=self.names(w.name), object_id=quote_comment(w.object_id), moved_by=None)
 
     def _instructions(self, instructions: list[Instruction]) -> list[Instruction]:

@@ -13,6 +13,12 @@ gripper can handle it; opening releases it and lets it settle under gravity.
 
 Several programs run side by side on one simulated clock: a program waiting for its
 turn (cell interlock) or at a synchronisation point blocks until the partner gets there.
+Between SyncMoveOn and SyncMoveOff the motions with the same \\ID start together and end
+together (the slower sets the duration) and are stepped side by side, so collisions
+between the arms and with what they carry are checked at the same instants. A slave
+target in a work object moved by the master's flange is solved at every sample from the
+master's flange there. A part both arms hold is carried by the master; the other
+gripper must keep its hold on it (HOLD_TOLERANCE).
 """
 
 from __future__ import annotations
@@ -45,6 +51,8 @@ SAMPLED_SLACK = 0.01  # relative: speeds estimated along a sampled path (a joint
 SUCTION_REACH = 0.005  # m from the TCP a suction cup takes a part
 MAX_KEYFRAMES = 12
 MAX_FAILURE_FRAMES = 4
+HOLD_TOLERANCE = 0.003  # m the second gripper on a part both arms carry may drift from its hold
+MOTIONS = (AbsJointMove, JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove)
 Locator = Callable[[Program, int], "str | None"]
 
 
@@ -53,6 +61,7 @@ class _Held:
     object_id: str
     grip: Pose  # the object in the flange frame
     result: InstructionResult  # of the grasp
+    carries: bool = True  # False: a second gripper on a part another arm carries
 
 
 @dataclass
@@ -72,6 +81,8 @@ class _Arm:
     handovers: list[float] = field(default_factory=list)
     fingers: float = 0.0
     contact: str | None = None  # the collision the arm is in after its last motion
+    sync: tuple[str, ...] = ()  # between SyncMoveOn and SyncMoveOff: the robots it moves with
+    in_hole: str | None = None  # the two-arm part just released: the next motion backs the fingers out of its grip hole
 
     @property
     def done(self) -> bool:
@@ -130,7 +141,10 @@ class Executor:
                 break
             arm = min(runnable, key=lambda a: a.clock)
             task = arm.current.source.task
-            self._step(arm)
+            if self._sync_motion(arm):
+                self._step_together([arm] + self._move_partners(arm))
+            else:
+                self._step(arm)
             if task and (arm.done or arm.current.source.task != task):
                 self._keyframe(f"{arm.program.robot} after {task} ({arm.clock:.1f} s)")
         for arm in self.arms:
@@ -157,10 +171,24 @@ class Executor:
             return partner is None or len(partner.handovers) < instruction.count
         if isinstance(instruction, (SyncPoint, SyncMoveOn, SyncMoveOff)):
             return not all(self._at_sync(a, instruction.name) for a in self._sync_partners(arm, instruction))
+        if self._sync_motion(arm):
+            return not all(self._sync_motion(a) and a.current.sync_id == instruction.sync_id for a in self._move_partners(arm))
         return False
 
+    @staticmethod
+    def _sync_motion(arm: _Arm) -> bool:
+        """A motion with an \\ID inside a SyncMoveOn block: it waits for the partners' motion of the same id."""
+        return bool(arm.sync) and not arm.done and isinstance(arm.current, MOTIONS) and getattr(arm.current, "sync_id", None) is not None
+
+    def _move_partners(self, arm: _Arm) -> list[_Arm]:
+        return [a for a in self.arms if a is not arm and a.program.robot in arm.sync]
+
     def _sync_partners(self, arm: _Arm, instruction) -> list[_Arm]:
-        return [a for a in self.arms if a is not arm and a.program.robot in instruction.arms]
+        """The arms a synchronisation names (robot ids, or RAPID motion tasks T_<ROBOT> as
+        read back); a SyncMoveOff without a task list: the arms of the block it ends."""
+        if isinstance(instruction, SyncMoveOff) and not instruction.arms:
+            return self._move_partners(arm)
+        return [a for a in self.arms if a is not arm and _named(a.program.robot, instruction.arms)]
 
     @staticmethod
     def _at_sync(arm: _Arm, name: str) -> bool:
@@ -170,6 +198,8 @@ class Executor:
         instruction = arm.current
         if isinstance(instruction, AwaitTurn):
             return f"turn {instruction.count} from '{instruction.partner}', which hands over {len((self._partner(arm, instruction.partner) or arm).handovers)} time(s)"
+        if self._sync_motion(arm):
+            return f"the synchronised motion \\ID:={instruction.sync_id} that a partner never reaches"
         return f"{instruction.OP} '{getattr(instruction, 'name', '')}' that a partner never reaches"
 
     # -- one instruction
@@ -218,8 +248,88 @@ class Executor:
             self.results.append(result)
             partner.pc += 1
         arm.clock = meet
-        if isinstance(instruction, SyncMoveOn) and not any("move together" in n for n in self.notes):
-            self.notes.append("synchronised moves run one arm after the other here (each at its own speed data)")
+        if isinstance(instruction, (SyncMoveOn, SyncMoveOff)):
+            group = [arm] + partners
+            for member in group:
+                member.sync = tuple(a.program.robot for a in group if a is not member) if isinstance(instruction, SyncMoveOn) else ()
+
+    def _step_together(self, group: list[_Arm]) -> None:
+        """The motions of one \\ID in every arm of a SyncMoveOn block: they start together,
+        are stepped side by side (a slave following its master's flange) and end together,
+        when the slower is done."""
+        start = max(a.clock for a in group)
+        leaders: dict[str, tuple[_Arm, np.ndarray | None]] = {}
+        planned = []
+        for arm in sorted(group, key=self._follows):  # masters first: the slaves' frames move with them
+            instruction = arm.current
+            result = self._result(arm, instruction)
+            result.start_s = start
+            if hasattr(instruction, "tool"):
+                self._use_tool(arm, instruction.tool)
+            path, allowed = self._path(arm, instruction, result, leaders)
+            if path is not None:
+                self._check_limits(arm, path, result)
+            leaders[arm.program.robot] = (arm, path)
+            planned.append((arm, instruction, result, path, allowed))
+        moving = [m for m in planned if m[3] is not None]
+        if moving:
+            count = max(len(m[3]) for m in moving)
+            members = [(arm, _resample(path, count), allowed, result) for arm, _, result, path, allowed in moving]
+            positions, _ = self._sweep_group(members)
+            for (arm, path, _, result), (_, instruction, *_), tcp in zip(members, moving, positions):
+                self._time(arm, instruction, path, tcp, result)
+                arm.q = path[-1]
+        duration = max(result.duration_s for _, _, result, _, _ in planned)
+        for arm, _, result, _, _ in planned:
+            result.duration_s = duration
+            arm.clock = start + duration
+            self.scene.set_joints(arm.robot, arm.q)
+            self.results.append(result)
+            arm.pc += 1
+        for arm, *_ in planned:
+            self._carry(arm)
+
+    def _follows(self, arm: _Arm) -> int:
+        """1 for a motion to a target in a frame another arm moves, else 0."""
+        target = getattr(arm.current, "target", None)
+        if target is None or isinstance(arm.current, AbsJointMove):
+            return 0
+        return int(bool(arm.program.wobj(_target(arm.program, target).wobj).moved_by))
+
+    def _follow(self, arm: _Arm, instruction, target: Target, wobj, leader: tuple[_Arm, np.ndarray], result: InstructionResult) -> np.ndarray | None:
+        """Joint samples of a slave's motion to a target in a frame on the master's flange:
+        at each sample of the master's motion the frame is where the master's flange is,
+        the TCP on the straight line (in that frame) from where it started to the target."""
+        from demo2prog.robots.ik import _slerp, configuration, solve_path
+
+        master, master_path = leader
+        def frame(q: np.ndarray) -> Pose:
+            return master.program.base.compose(master.model.flange_pose(q)).compose(wobj.pose)
+
+        start = arm.program.base.compose(arm.model.flange_pose(arm.q)).compose(arm.tcp).relative_to(frame(master_path[0]))
+        travel = max(float(np.linalg.norm(target.pose.p - start.p)) / LINEAR_STEP, _angle(start, target.pose) / ANGLE_STEP)
+        count = max(len(master_path), math.ceil(travel) + 1)
+        s = np.linspace(0.0, 1.0, count)
+        positions = start.p + s[:, None] * (target.pose.p - start.p)
+        orientations = _slerp(start.q, target.pose.q, s)
+        base = arm.program.base.inverse()
+        flanges = [base.compose(frame(q)).compose(Pose.from_arrays(p, o)).compose(arm.tcp.inverse()) for q, p, o in zip(_resample(master_path, count), positions, orientations)]
+        solved = solve_path(arm.model, flanges, arm.q, configuration=configuration(arm.model, arm.q), lower=arm.lower, upper=arm.upper)
+        name = f"following '{master.program.robot}' to {target.name}"
+        if solved.unreachable:
+            k, reason = next(iter(sorted(solved.unreachable.items())))
+            where = _xyz(arm.program.base.compose(flanges[k].compose(arm.tcp)).p)
+            result.failures.append(Failure("reachability", f"{name}, the TCP cannot be at ({where}) m ({k / max(1, count - 1):.0%} along the move): {reason}"))
+            return None
+        path = solved.array()
+        if solved.configuration_changes:
+            k = solved.configuration_changes[0]
+            result.failures.append(Failure("reachability", f"{name}, the arm has to change its configuration {k / max(1, count - 1):.0%} along the move"))
+        if target.config is not None and arm.program.controller == "abb" and not _config_matches(arm.model, path[-1], target.config):
+            from demo2prog.robots.ik import abb_confdata
+
+            result.failures.append(Failure("reachability", f"{name}, the arm ends in configuration {list(abb_confdata(arm.model, path[-1]))}, not the target's {list(target.config)}"))
+        return path
 
     # -- motions
 
@@ -237,13 +347,7 @@ class Executor:
         path, allowed = self._path(arm, instruction, result)
         if path is None:
             return
-        bad = np.flatnonzero(np.any((path < arm.lower - 1e-6) | (path > arm.upper + 1e-6), axis=0))
-        if len(bad):
-            j = int(bad[0])
-            extreme = float(path[:, j].max() if path[:, j].max() > arm.upper[j] else path[:, j].min())
-            result.failures.append(
-                Failure("joint-limits", f"axis {j + 1} reaches {math.degrees(extreme):.1f} deg, outside its limits [{math.degrees(arm.lower[j]):.1f}, {math.degrees(arm.upper[j]):.1f}] deg")
-            )
+        self._check_limits(arm, path, result)
         positions, stop = self._sweep(arm, path, allowed, isinstance(instruction, GuardedSearch), result)
         path, positions = path[: stop + 1], positions[: stop + 1]
         if isinstance(instruction, GuardedSearch) and stop == len(path) - 1 and not self._in_contact(arm, allowed):
@@ -253,8 +357,25 @@ class Executor:
         self.scene.set_joints(arm.robot, arm.q)
         self._carry(arm)
 
-    def _path(self, arm: _Arm, instruction, result: InstructionResult) -> tuple[np.ndarray | None, set[str]]:
-        """Joint samples of the motion and the objects its tool may touch (the work object)."""
+    def _check_limits(self, arm: _Arm, path: np.ndarray, result: InstructionResult) -> None:
+        bad = np.flatnonzero(np.any((path < arm.lower - 1e-6) | (path > arm.upper + 1e-6), axis=0))
+        if len(bad):
+            j = int(bad[0])
+            extreme = float(path[:, j].max() if path[:, j].max() > arm.upper[j] else path[:, j].min())
+            result.failures.append(
+                Failure("joint-limits", f"axis {j + 1} reaches {math.degrees(extreme):.1f} deg, outside its limits [{math.degrees(arm.lower[j]):.1f}, {math.degrees(arm.upper[j]):.1f}] deg")
+            )
+
+    def _path(self, arm: _Arm, instruction, result: InstructionResult, leaders: dict | None = None) -> tuple[np.ndarray | None, set[str]]:
+        """Joint samples of the motion and the objects its tool may touch (the work object;
+        after releasing a two-arm part, that too). `leaders`: robot id -> (arm, joint
+        samples) of the motions it is synchronised with."""
+        path, allowed = self._plan(arm, instruction, result, leaders)
+        if arm.in_hole is not None:
+            allowed, arm.in_hole = allowed | {arm.in_hole}, None
+        return path, allowed
+
+    def _plan(self, arm: _Arm, instruction, result: InstructionResult, leaders: dict | None) -> tuple[np.ndarray | None, set[str]]:
         from demo2prog.robots.ik import CartesianMoveError, OUTSIDE_LIMITS
 
         if isinstance(instruction, AbsJointMove):
@@ -263,8 +384,13 @@ class Executor:
         wobj = arm.program.wobj(target.wobj)
         allowed = {wobj.object_id}
         if wobj.moved_by:
-            result.failures.append(Failure("unsupported", f"target {target.name} moves with robot '{wobj.moved_by}' (master-slave) and is not simulated"))
-            return None, allowed
+            leader = next((v for robot, v in (leaders or {}).items() if robot.upper() == wobj.moved_by.upper()), None)
+            if leader is None:
+                result.failures.append(Failure("interlock", f"target {target.name} is in a frame moved by '{wobj.moved_by}', which makes no synchronised motion with this one"))
+                return None, allowed
+            if leader[1] is None:
+                return None, allowed  # the master's motion failed: reported there
+            return self._follow(arm, instruction, target, wobj, leader, result), allowed
         goal = self._flange_goal(arm, target, result)
         if goal is None:
             return None, allowed
@@ -334,27 +460,64 @@ class Executor:
 
     def _sweep(self, arm: _Arm, path: np.ndarray, allowed: set[str], stop_on_contact: bool, result: InstructionResult) -> tuple[np.ndarray, int]:
         """Move through the samples; TCP positions (K, 3) in the world and the last index reached."""
-        positions = np.zeros((len(path), 3))
-        collided = False
-        for k, q in enumerate(path):
-            self.scene.set_joints(arm.robot, q)
-            flange = self.scene.flange_pose(arm.robot)
-            positions[k] = flange.compose(arm.tcp).p
-            self._carry(arm, flange)
-            if stop_on_contact and k and self._in_contact(arm, allowed):
-                arm.contact = None
-                return positions, k
-            if not collided:
+        positions, stop = self._sweep_group([(arm, path, allowed, result)], stop_on_contact)
+        return positions[0], stop
+
+    def _sweep_group(self, members: list[tuple[_Arm, np.ndarray, set[str], InstructionResult]], stop_on_contact: bool = False) -> tuple[list[np.ndarray], int]:
+        """Move the arms through their samples (as many each) at the same instants: the
+        TCP positions (K, 3) of each in the world and the last index reached (a guarded
+        search, one arm, stops at contact)."""
+        count = len(members[0][1])
+        positions = [np.zeros((count, 3)) for _ in members]
+        collided = [False] * len(members)
+        drift: dict[str, float] = {}
+        stop = count - 1
+        for k in range(count):
+            for arm, path, _, _ in members:
+                self.scene.set_joints(arm.robot, path[k])
+            for m, (arm, _, _, _) in enumerate(members):
+                flange = self.scene.flange_pose(arm.robot)
+                positions[m][k] = flange.compose(arm.tcp).p
+                self._carry(arm, flange)
+            self._measure_holds(drift)
+            if stop_on_contact and k and self._in_contact(members[0][0], members[0][2]):
+                stop = k
+                break
+            for m, (arm, _, allowed, result) in enumerate(members):
+                if collided[m]:
+                    continue
                 hit = self._collision(arm, allowed)
                 if hit and not (k == 0 and _contact(hit) == arm.contact):  # a contact the previous motion ended in is reported there
-                    result.failures.append(Failure("collision", f"{hit} at ({_xyz(positions[k])}) m, {k / max(1, len(path) - 1):.0%} along the move"))
+                    result.failures.append(Failure("collision", f"{hit} at ({_xyz(positions[m][k])}) m, {k / max(1, count - 1):.0%} along the move"))
                     self._keyframe(f"FAIL {result.source.task} {result.what}: collision", failure=True)
-                collided = bool(hit)
-        arm.contact = _contact(self._collision(arm, allowed)) if collided else None
-        return positions, len(path) - 1
+                collided[m] = bool(hit)
+        for m, (arm, _, allowed, _) in enumerate(members):
+            arm.contact = None if stop < count - 1 or not collided[m] else _contact(self._collision(arm, allowed))
+        self._report_holds(drift, members)
+        return positions, stop
+
+    def _measure_holds(self, drift: dict[str, float]) -> None:
+        """How far each second gripper on a part both arms carry is from its hold on it."""
+        for arm in self.arms:
+            if arm.held is None or arm.held.carries:
+                continue
+            expected = self.scene.object_pose(arm.held.object_id).compose(arm.held.grip.inverse()).compose(arm.tcp)
+            actual = self.scene.flange_pose(arm.robot).compose(arm.tcp)
+            robot = arm.program.robot
+            drift[robot] = max(drift.get(robot, 0.0), float(np.linalg.norm(actual.p - expected.p)))
+
+    def _report_holds(self, drift: dict[str, float], members: list) -> None:
+        for robot, distance in drift.items():
+            if distance <= HOLD_TOLERANCE:
+                continue
+            arm = next(a for a in self.arms if a.program.robot == robot)
+            result = next((r for a, _, _, r in members if a is arm), members[0][3])
+            result.failures.append(
+                Failure("grasp", f"the TCP of '{robot}' drifts {distance * 1000:.1f} mm from its hold on '{arm.held.object_id}' (tolerance {HOLD_TOLERANCE * 1000:g} mm): the two grippers do not keep their offset on the part")
+            )
 
     def _carry(self, arm: _Arm, flange: Pose | None = None) -> None:
-        if arm.held is not None:
+        if arm.held is not None and arm.held.carries:
             flange = flange or self.scene.flange_pose(arm.robot)
             self.scene.place_object(arm.held.object_id, flange.compose(arm.held.grip))
 
@@ -367,10 +530,11 @@ class Executor:
             tool = robot.tools[robot.mounted]
             gripping |= set(tool.bodies)
             movers += [(b, -1, f"tool '{tool.device.id}'") for b in tool.bodies]
-        if arm.held is not None:
+        if arm.held is not None:  # a part another arm carries is that arm's to check
             body = scene.objects[arm.held.object_id].body
             gripping.add(body)
-            movers.append((body, -1, f"held '{arm.held.object_id}'"))
+            if arm.held.carries:
+                movers.append((body, -1, f"held '{arm.held.object_id}'"))
         parent = scene.p.getJointInfo(robot.body, robot.flange, physicsClientId=scene.client)[16]
         return movers, gripping, {robot.flange, parent}
 
@@ -379,6 +543,7 @@ class Executor:
         anything else, or of the arm with itself (`tool_only`: the tool's bodies only)."""
         scene, robot = self.scene, arm.robot
         movers, gripping, flange_links = self._movers(arm)
+        shared = self._co_holders(arm)
         if tool_only:
             movers = [m for m in movers if m[0] in gripping]
         for body, link, label in movers:
@@ -386,6 +551,8 @@ class Executor:
                 if other == body and body == robot.body:
                     continue  # self-collision below
                 if self._exempt(body, link, other, other_link, gripping, flange_links, allowed, robot.body):
+                    continue
+                if (body, other) in shared or (other, body) in shared:
                     continue
                 if body == robot.body and link in robot.standing and other == scene.table:
                     continue
@@ -399,6 +566,17 @@ class Executor:
             if depth is not None:
                 return f"self-collision: {scene.link_name(robot, a)} hits {scene.link_name(robot, b)} ({depth * 1000:.1f} mm deep)"
         return None
+
+    def _co_holders(self, arm: _Arm) -> set[tuple[int, int]]:
+        """(part, tool body) of the other grippers holding the part this arm holds."""
+        if arm.held is None:
+            return set()
+        part = self.scene.objects[arm.held.object_id].body
+        out = set()
+        for other in self.arms:
+            if other is not arm and other.held is not None and other.held.object_id == arm.held.object_id and other.robot.mounted is not None:
+                out |= {(part, b) for b in other.robot.tools[other.robot.mounted].bodies}
+        return out
 
     def _exempt(self, body, link, other, other_link, gripping, flange_links, allowed, arm_body) -> bool:
         """Contacts that are part of the job: the tool with its flange and with what it holds,
@@ -485,11 +663,17 @@ class Executor:
         flange = scene.flange_pose(arm.robot)
         tcp = flange.compose(device.tcp)
         found = self._under_suction(tcp) if suction else self._between_fingers(arm, tcp)
+        holder = None
+        if found is None and not suction:  # the second gripper on a part both arms carry
+            found = self._between_fingers(arm, tcp, shared=True)
+            holder = next((a for a in self.arms if found and a.held is not None and a.held.object_id == found[0]), None)
         if found is None:
             self._set_fingers(arm, device_id, width or 0.0)
             return
         object_id, across = found
         spec = self.specs.get(object_id)
+        if spec is not None and spec.two_arm_grasp is not None and spec.two_arm_grasp.width:
+            across = spec.two_arm_grasp.width  # each gripper closes on its grip hole (the box model has none)
         mass = spec.mass if spec and spec.mass else 0.0
         if not suction and across > device.max_width + 1e-4:
             result.failures.append(Failure("grasp", f"gripper '{device_id}' cannot handle '{object_id}': it opens {device.max_width * 1000:.1f} mm, the part is {across * 1000:.1f} mm across its fingers"))
@@ -501,15 +685,20 @@ class Executor:
             result.failures.append(Failure("grasp", f"expects a part {width * 1000:.1f} mm wide, '{object_id}' is {across * 1000:.1f} mm across the fingers"))
             return
         self._set_fingers(arm, device_id, across)
-        arm.held = _Held(object_id, flange.inverse().compose(scene.object_pose(object_id)), result)
+        carries = holder is None or (self.cell.dual_arm is not None and self.cell.dual_arm.master == arm.program.robot)
+        if holder is not None and carries:
+            holder.held.carries = False  # the master carries the part, the other gripper keeps its hold
+        arm.held = _Held(object_id, flange.inverse().compose(scene.object_pose(object_id)), result, carries)
         scene.colour(object_id, "moved")
 
-    def _between_fingers(self, arm: _Arm, tcp: Pose) -> tuple[str, float] | None:
-        """The part between the open fingers nearest the TCP, and its width along the closing axis."""
+    def _between_fingers(self, arm: _Arm, tcp: Pose, shared: bool = False) -> tuple[str, float] | None:
+        """The part between the open fingers nearest the TCP, and its width along the closing
+        axis: of the parts no arm holds, or (`shared`) of the two-arm parts another arm holds."""
         best, best_distance = None, math.inf
         held = {a.held.object_id for a in self.arms if a.held is not None}
         for object_id, item in self.scene.objects.items():
-            if object_id in held:
+            spec = self.specs.get(object_id)
+            if (object_id in held) != shared or (shared and (spec is None or spec.two_arm_grasp is None)):
                 continue
             relative = tcp.inverse().compose(self.scene.object_pose(object_id))
             centre = relative.p
@@ -539,16 +728,24 @@ class Executor:
         far) and let go of the part; the opened fingers must not hit anything."""
         device = self.cell.end_effector(device_id)
         opening = min(width or device.max_width, device.max_width)
-        released = arm.held.object_id if arm.held is not None else None
-        arm.held = None
+        held, arm.held = arm.held, None
+        released = held.object_id if held is not None else None
+        spec = self.specs.get(released) if released else None
         self._set_fingers(arm, device_id, opening)
-        hit = self._collision(arm, set(), tool_only=True)
+        arm.in_hole = released if spec is not None and spec.two_arm_grasp is not None else None  # the fingers open in its grip hole
+        hit = self._collision(arm, {arm.in_hole}, tool_only=True)
         arm.contact = _contact(hit)
         if hit:
             result.failures.append(Failure("collision", f"opening the fingers to {opening * 1000:.1f} mm: {hit}"))
-        if released is not None:
+        if released is None:
+            return
+        others = [a for a in self.arms if a.held is not None and a.held.object_id == released]
+        if not others:  # the last gripper lets go
             self.scene.settle(released)
             self.moved[released] = result
+        elif held.carries:  # the other gripper takes the part over where it is
+            heir = others[0].held
+            heir.carries, heir.grip = True, self.scene.flange_pose(others[0].robot).inverse().compose(self.scene.object_pose(released))
 
     def _set_fingers(self, arm: _Arm, device_id: str, width: float) -> None:
         tool = arm.robot.tools.get(device_id)
@@ -597,6 +794,24 @@ def _config_matches(model, q: np.ndarray, config: tuple[int, ...]) -> bool:
         if tuple(abb_confdata(model, nudged)) == wanted:
             return True
     return False
+
+
+def _named(robot_id: str, names) -> bool:
+    """Whether `names` (robot ids or RAPID motion tasks) include the robot."""
+    return any(n.upper() in (robot_id.upper(), f"T_{robot_id.upper()}") for n in names)
+
+
+def _resample(path: np.ndarray, count: int) -> np.ndarray:
+    """`count` samples along a joint path, evenly in its parameter."""
+    if len(path) == count:
+        return path
+    old, new = np.linspace(0.0, 1.0, len(path)), np.linspace(0.0, 1.0, count)
+    return np.stack([np.interp(new, old, path[:, j]) for j in range(path.shape[1])], axis=1)
+
+
+def _angle(a: Pose, b: Pose) -> float:
+    cosine = abs(float(np.dot(a.q, b.q)))
+    return 2.0 * math.acos(min(1.0, cosine))
 
 
 def _joint_line(a: np.ndarray, b: np.ndarray) -> np.ndarray:

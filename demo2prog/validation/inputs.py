@@ -24,6 +24,9 @@ def read_programs(out: Path, cell: Cell) -> Programs:
     programs = read_artifacts(out)
     if not programs.programs:
         raise DemoError(str(out), "no RAPID (rapid/*.mod) or URScript (urscript/*.script) programs here")
+    compiled = _load(out / "ir" / "program.json", Programs)  # the compiler's cycle time estimate, with --emit-ir
+    if compiled is not None and programs.cycle_time is None:
+        programs.cycle_time = compiled.cycle_time
     robots = {r.id for r in cell.robots}
     for program in programs.programs:
         if program.robot not in robots:
