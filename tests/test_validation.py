@@ -221,7 +221,6 @@ KNOWN_FAILURES = {
         "sweeps the fingers through its wall (t02, t05), likewise the sponge through the basin wall (t04); fully opened "
         "fingers (140 mm) hit the basin walls (t03); the demonstrated teabag rests 20 mm above the mug's floor"
     ),
-    "lid_box": "the simulator runs synchronised MultiMove motions one arm after the other, so the master-slave carry cannot be followed",
 }
 VALIDATED = [e[0] for e in __import__("conftest").EXAMPLES] + ["control_cabinet_rgbd"]
 
@@ -319,3 +318,90 @@ def test_guarded_search_stops_at_contact(inputs):
     lifted, index = _as_search(lifted, lambda program: index)
     report = _validate(lifted, cell, expected)
     assert any("without contact" in f.message for _, f in _failures(report, index)), _failures(report, index)
+
+
+LID_BOX = ROOT / "examples" / "lid_box"
+
+
+@pytest.fixture(scope="module")
+def lid_out(tmp_path_factory):
+    """The dual-arm example compiled (RAPID MultiMove, with its IR) into a directory."""
+    return _compile_into(LID_BOX, tmp_path_factory.mktemp("validation") / "lid_box")
+
+
+def _validate_dir(out, example=LID_BOX):
+    from demo2prog.cell import load_cell
+    from demo2prog.validation import validate
+    from demo2prog.validation.inputs import read_expectation, read_programs
+    from demo2prog.validation.locate import Locator
+
+    cell = load_cell(str(example / "cell.yaml"))
+    return validate(read_programs(out, cell), cell, read_expectation(out, cell, None), Locator(out), keyframes=False)
+
+
+def _edited(out, tmp_path, module, edit):
+    """A copy of `out` whose RAPID module `module` went through `edit(text)`."""
+    import shutil
+
+    copy_dir = tmp_path / "edited"
+    shutil.copytree(out, copy_dir)
+    path = copy_dir / "rapid" / module
+    text = path.read_text()
+    edited = edit(text)
+    assert edited != text
+    path.write_text(edited)
+    return copy_dir
+
+
+def test_dual_arm_moves_together(lid_out):
+    """The synchronised motions of one \\ID start and end together; the slave follows the
+    master's flange holding the lid; the lid ends on the box; the simulated cycle time is
+    the compiler's estimate within 10 %."""
+    report = _validate_dir(lid_out)
+    assert report.ok, report.text()
+    together: dict[str, list] = {}
+    for result in report.instructions:
+        if result.op == "LinearMove" and result.source.task == "t05":
+            together.setdefault(result.what, []).append(result)
+    assert len(together) == 5 and all(len(pair) == 2 for pair in together.values()), together
+    for pair in together.values():
+        assert {r.program for r in pair} == {"lid_box_rob_l", "lid_box_rob_r"}
+        assert pair[0].start_s == pair[1].start_s and pair[0].duration_s == pair[1].duration_s > 0
+    lid = next(o for o in report.objects if o.object_id == "lid1")
+    assert lid.ok and lid.task == "t05"
+    assert abs(report.cycle_time - report.estimated_cycle_time) <= 0.1 * report.estimated_cycle_time, report.text()
+
+
+def test_dual_arm_wrong_carried_frame(lid_out, tmp_path):
+    """The slave's frame on the master's flange 20 mm off (edited in the RAPID text): the
+    slave's TCP leaves its hold on the lid at its first move in that frame."""
+    def shift(text):
+        line = next(t for t in text.splitlines() if "wobj_lid1_on_rob_l :=" in t)
+        return text.replace(line, line.replace("[[-115, 0, 174]", "[[-95, 0, 174]"))
+
+    report = _validate_dir(_edited(lid_out, tmp_path, "lid_box_rob_r.mod", shift))
+    assert not report.ok
+    drifts = [(r, f) for r in report.instructions for f in r.failures if f.check == "grasp" and "drifts" in f.message]
+    assert drifts, report.text()
+    first, failure = drifts[0]
+    assert first.program == "lid_box_rob_r" and first.what == "LinearMove t05_lift"
+    assert first.location.startswith("rapid/lid_box_rob_r.mod:") and first.source.task == "t05" and first.source.segment
+    assert "'rob_r'" in failure.message and "'lid1'" in failure.message and "20.0 mm" in failure.message
+    lines = (lid_out / "rapid" / "lid_box_rob_r.mod").read_text().splitlines()
+    assert lines[int(first.location.rsplit(":", 1)[1]) - 1].lstrip().startswith("MoveL t05_lift")
+
+
+def test_dual_arm_deadlock(lid_out, tmp_path):
+    """One arm waits at a syncident the other never reaches: both wait forever, a
+    diagnostic at each arm's waiting instruction, not a hang."""
+    def wait(text):
+        text = text.replace("  VAR syncident t05_carry_on;", "  VAR syncident t05_never;\n  VAR syncident t05_carry_on;")
+        return text.replace("    SyncMoveOn t05_carry_on, tasks;", "    WaitSyncTask t05_never, tasks;\n    SyncMoveOn t05_carry_on, tasks;")
+
+    report = _validate_dir(_edited(lid_out, tmp_path, "lid_box_rob_l.mod", wait))
+    stuck = {r.program: (r, f) for r in report.instructions for f in r.failures if f.check == "interlock"}
+    assert set(stuck) == {"lid_box_rob_l", "lid_box_rob_r"}, report.text()
+    waiting, failure = stuck["lid_box_rob_l"]
+    assert waiting.op == "SyncPoint" and "waits forever" in failure.message and "t05_never" in failure.message
+    assert stuck["lid_box_rob_r"][0].op == "SyncMoveOn" and "t05_carry_on" in stuck["lid_box_rob_r"][1].message
+    assert not report.ok
