@@ -672,9 +672,9 @@ class Executor:
             return
         object_id, across = found
         spec = self.specs.get(object_id)
-        if spec is not None and spec.two_arm_grasp is not None and spec.two_arm_grasp.width:
-            across = spec.two_arm_grasp.width  # each gripper closes on its grip hole (the box model has none)
         mass = spec.mass if spec and spec.mass else 0.0
+        if spec is not None and spec.two_arm_grasp is not None:  # each gripper closes on its grip hole (the box model has none), carrying half
+            across, mass = spec.two_arm_grasp.width or across, mass / 2
         if not suction and across > device.max_width + 1e-4:
             result.failures.append(Failure("grasp", f"gripper '{device_id}' cannot handle '{object_id}': it opens {device.max_width * 1000:.1f} mm, the part is {across * 1000:.1f} mm across its fingers"))
             return
