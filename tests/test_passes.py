@@ -55,11 +55,11 @@ def test_merge_moves_drops_a_second_opening_of_an_open_gripper(raw, context):
 
 
 def _redundant_opens(instructions) -> int:
-    """Openings of a gripper already open at least that wide."""
+    """Openings of a gripper already open to that width (a narrower one is kept)."""
     count, opening = 0, None
     for instruction in instructions:
         if isinstance(instruction, GripperOpen):
-            if opening is not None and opening >= instruction.width:
+            if opening is not None and abs(opening - instruction.width) < 1e-9:
                 count += 1
             else:
                 opening = instruction.width

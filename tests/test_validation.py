@@ -209,18 +209,6 @@ def test_cli_validate_failure_and_bad_input(switch_out, tmp_path):
 # Examples whose emitted programs do not pass validation, and why (the compiler's and
 # the backends' findings, not the simulator's; see docs/validation.md).
 KNOWN_FAILURES = {
-    "control_cabinet": (
-        "blocks go onto the rail 8.5 mm apart, 2.3 mm gaps: the fingers (modelled 8 mm thick) closed on a block hit the "
-        "one inserted before, and opening on release (fully, 85 mm, as the URScript gripper idiom says no width; even "
-        "the 26 mm the IR asks for) sweeps through the neighbours; fully open, the fingers also graze the blocks 40 mm "
-        "apart in the tray (t07, t14); the UR5e's upper arm hits the screwdriver "
-        "standing in its holder on the way to the duct (t11)"
-    ),
-    "kitchen": (
-        "the approach above a place inside the mug (0.09 m) is below its rim (0.10 m), so the joint move from there "
-        "sweeps the fingers through its wall (t02, t05), likewise the sponge through the basin wall (t04); fully opened "
-        "fingers (140 mm) hit the basin walls (t03); the demonstrated teabag rests 20 mm above the mug's floor"
-    ),
     "lid_box": "the simulator runs synchronised MultiMove motions one arm after the other, so the master-slave carry cannot be followed",
 }
 VALIDATED = [e[0] for e in __import__("conftest").EXAMPLES] + ["control_cabinet_rgbd"]

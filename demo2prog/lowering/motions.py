@@ -48,6 +48,7 @@ from demo2prog.ir.program import (
     WorkObject,
 )
 from demo2prog.ir.recording import ObjectTrack
+from demo2prog.lowering.clearance import FINGER_THICKNESS, Box, opening_limits, stand_off, transfer_height
 from demo2prog.paths import simplify
 from demo2prog.ir.tasks import Task, Tasks
 
@@ -66,6 +67,8 @@ class _Builder:
     turns_given: int = 0
     turns_awaited: int = 0
     last_position: np.ndarray | None = None  # world position of the last Cartesian target
+    objects: dict[str, ObjectTrack] = field(default_factory=dict)  # the recording's, for free space
+    specs: dict[str, ObjectSpec] = field(default_factory=dict)
 
     def wobj(self, object_id: str, recorded: Pose) -> str:
         """The work object of an object as the recording saw it; its frame is where the
@@ -101,6 +104,20 @@ class _Builder:
             target = self.program.target(instruction.target)
             self.last_position = self.robot.base.compose(self.program.wobj(target.wobj).pose).compose(target.pose).p
 
+    def world_pose(self, target_name: str) -> Pose:
+        """A target of the program in the world frame."""
+        target = self.program.target(target_name)
+        return self.robot.base.compose(self.program.wobj(target.wobj).pose).compose(target.pose)
+
+    def boxes(self, t_ns: int, exclude: set[str]) -> list[Box]:
+        """The boxes of the objects with a size (but `exclude`) where they are at `t_ns`."""
+        out = []
+        for object_id, track in sorted(self.objects.items()):
+            spec = self.specs.get(object_id)
+            if object_id not in exclude and spec is not None and spec.size is not None:
+                out.append(Box(object_id, self.production_pose(object_id, track.pose_at(t_ns)), spec.size))
+        return out
+
     def production_pose(self, object_id: str | None, recorded: Pose) -> Pose:
         """Where the object is in the cell: the cell's pose for it if it gives one (the production
         layout may differ from the demonstration's), else where the recording saw it."""
@@ -111,6 +128,8 @@ class _Builder:
 def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dict[str, ObjectSpec], demo: str) -> Programs:
     used = {t.robot for t in tasks.tasks} | {t.partner for t in tasks.tasks if t.partner}
     builders = {r.id: _new_builder(r, cell) for r in cell.robots if r.id in used}
+    for builder in builders.values():
+        builder.objects, builder.specs = objects, specs
     if cell.dual_arm is not None and set(builders) <= {cell.dual_arm.left, cell.dual_arm.right}:
         _expand_dual_arm(builders, tasks, objects, specs, demo)
     else:
@@ -267,13 +286,19 @@ def _gripper_for(builder: _Builder, task: Task, object_id: str, specs, source: S
 
 
 def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, source: SourceRef, payload: float | None) -> str:
-    """Approach, open, go down, close (and set the load to `payload` kg): returns the stand-off target."""
+    """Approach, open, go down, close (and set the load to `payload` kg): returns the stand-off target.
+    The fingers open as far as the part needs and its neighbours allow; the stand-off clears
+    the rim of what the part lies in."""
     gripper, spec = _gripper_for(builder, task, object_id, specs, source)
     grasp, speeds, tool = spec.grasp, builder.robot.speeds, f"tool_{gripper.id}"
-    above = builder.target(f"{task.id}_pick_above", wobj, grasp.offset.compose(Pose((0.0, 0.0, -grasp.approach))))
+    frame = builder.production_pose(object_id, task.pick_pose)
+    boxes = builder.boxes(task.start_ns, {object_id})
+    part = Box(object_id, frame, spec.size) if spec.size else None
+    opening, approach = _clearances(builder, gripper, spec, frame.compose(grasp.offset), part, boxes, source, f"taking '{object_id}'")
+    above = builder.target(f"{task.id}_pick_above", wobj, grasp.offset.compose(Pose((0.0, 0.0, -approach))))
     on = builder.target(f"{task.id}_pick", wobj, grasp.offset)
-    builder.emit(JointMove(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
-    builder.emit(GripperOpen(gripper.id, _opening(gripper, grasp.width), gripper.actuation_time, source))
+    _transfer(builder, above, tool, source, boxes, 0.0, opening / 2 + FINGER_THICKNESS)
+    builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     builder.emit(LinearMove(on, tool, speeds.approach, 0.0, source))
     builder.emit(GripperClose(gripper.id, grasp.width, gripper.force, gripper.actuation_time, source))
     if payload is not None:
@@ -281,19 +306,76 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     return above
 
 
-def _let_go(builder: _Builder, task: Task, object_id: str, wobj: str, tcp: Pose, specs, source: SourceRef, payload: float | None) -> None:
-    """Open at the current target, set the load to what is still carried (`payload` kg), back off along the TCP z axis."""
+def _let_go(
+    builder: _Builder, task: Task, object_id: str, wobj: str, tcp: Pose, specs, source: SourceRef, payload: float | None,
+    opening: float | None = None, approach: float | None = None,
+) -> None:  # fmt: skip
+    """Open at the current target (to `opening` m, else the part's width and the clearance),
+    set the load to what is still carried (`payload` kg), back off along the TCP z axis
+    (by `approach` m, else the grasp's stand-off)."""
     gripper, spec = _gripper_for(builder, task, object_id, specs, source)
     tool = f"tool_{gripper.id}"
-    builder.emit(GripperOpen(gripper.id, _opening(gripper, spec.grasp.width), gripper.actuation_time, source))
+    opening = _opening(gripper, spec.grasp.width) if opening is None else opening
+    builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     if payload is not None:
         builder.emit(SetPayload(tool, payload, (0.0, 0.0, 0.0) if payload == 0 else gripper.tcp.position, source))
-    away = builder.target(f"{task.id}_place_above", wobj, tcp.compose(Pose((0.0, 0.0, -spec.grasp.approach))))
+    away = builder.target(f"{task.id}_place_above", wobj, tcp.compose(Pose((0.0, 0.0, -(approach or spec.grasp.approach)))))
     builder.emit(LinearMove(away, tool, builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
 
 
 def _opening(gripper: EndEffector, width: float) -> float:
     return min(gripper.max_width or width + GRIPPER_CLEARANCE, width + GRIPPER_CLEARANCE)
+
+
+def _clearances(builder: _Builder, gripper: EndEffector, spec: ObjectSpec, tcp: Pose, part: Box | None, boxes: list[Box], source: SourceRef, doing: str) -> tuple[float, float]:
+    """(opening m, stand-off m) at a grasp or release at `tcp` (world): the part's width and
+    the clearance, narrowed to what the neighbours leave; the grasp's stand-off, raised to
+    clear the rims of what is under the fingers and the part."""
+    grasp = spec.grasp
+    wanted = _opening(gripper, grasp.width) / 2
+    limits = opening_limits(tcp, grasp.width, boxes, grasp.approach)
+    approach = stand_off(tcp, part, min(wanted, max(limits.low, limits.high)), boxes, grasp.approach)
+    limits = opening_limits(tcp, grasp.width, boxes, approach)
+    most = min(limits.high, gripper.max_width / 2) if gripper.max_width else limits.high
+    if limits.low > most + 1e-9:
+        why = f"'{limits.blocking}' leaves {max(0.0, 2 * limits.high) * 1000:.1f} mm" if limits.high < limits.low else f"it opens {gripper.max_width * 1000:.0f} mm"
+        raise DemoError(
+            builder.cell.path,
+            f"gripper '{gripper.id}' {doing}: {why} for the fingers to open, the part needs {2 * limits.low * 1000:.1f} mm "
+            "(its width across the fingers, the clearance on either side, past the neighbours)",
+            Location(detail=source.describe()),
+        )
+    return round(2 * max(limits.low, min(wanted, most)), 4), round(approach, 4)
+
+
+def _transfer(builder: _Builder, target: str, tool: str, source: SourceRef, boxes: list[Box], hang: float, reach: float) -> None:
+    """A joint move to the stand-off `target`; over a raised via point when the way from the
+    last Cartesian target passes over an object (the tool `hang` m below the TCP, `reach` m
+    wide): up from there, across at the height that clears it, down onto the target."""
+    speeds = builder.robot.speeds
+    motions = [i for i in builder.program.instructions if isinstance(i, (AbsJointMove, JointMove, LinearMove, CircularMove))]
+    previous = motions[-1].target if motions and isinstance(motions[-1], (JointMove, LinearMove)) else None
+    goal = builder.world_pose(target)
+    height = transfer_height(builder.world_pose(previous).p, goal.p, hang, reach, boxes) if previous else None
+    if height is None:
+        builder.emit(JointMove(target, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+        return
+    up = _lifted(builder, previous, height, f"{target}_lift")
+    over = _lifted(builder, target, height, f"{target}_over")
+    builder.emit(LinearMove(up, tool, speeds.transfer, speeds.blend, source))
+    builder.emit(JointMove(over, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+    builder.emit(LinearMove(target, tool, speeds.transfer, speeds.blend, source))
+
+
+def _lifted(builder: _Builder, name: str, height: float, new_name: str) -> str:
+    """A target like `name` with its TCP at `height` m (world z), in the same work object."""
+    target = builder.program.target(name)
+    frame = builder.robot.base.compose(builder.program.wobj(target.wobj).pose)
+    world = frame.compose(target.pose)
+    if world.position[2] >= height:
+        return name
+    raised = Pose((world.position[0], world.position[1], height), world.orientation)
+    return builder.target(new_name, target.wobj, raised.relative_to(frame))
 
 
 def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
@@ -320,15 +402,21 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
     place_wobj = builder.wobj(destination, place_frame_pose) if destination in objects else builder.wobj("world", Pose())
     place_tcp = task.place_pose.compose(spec.grasp.offset).relative_to(place_frame_pose)
     name = task.id
+    world_tcp = builder.production_pose(destination if destination in objects else None, place_frame_pose).compose(place_tcp)
+    boxes = builder.boxes(task.end_ns, {part})
+    part_box = Box(part, world_tcp.compose(spec.grasp.offset.inverse()), spec.size) if spec.size else None
+    opening, approach = _clearances(builder, gripper, spec, world_tcp, part_box, boxes, source, f"letting go of '{part}'")
     if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
         builder.emit(LinearMove(place, tool, speeds.approach * 2, 0.0, source))
     else:
-        retreat = Pose((0.0, 0.0, -spec.grasp.approach))
+        retreat = Pose((0.0, 0.0, -approach))
         if pick_above is not None:
             builder.emit(LinearMove(pick_above, tool, speeds.approach, speeds.blend / 2, source))
         place_above = builder.target(f"{name}_place_above", place_wobj, place_tcp.compose(retreat))
-        builder.emit(JointMove(place_above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
+        hang = max(0.0, world_tcp.position[2] - part_box.bottom()) if part_box else 0.0
+        reach = max(opening / 2 + FINGER_THICKNESS, float(np.linalg.norm(spec.size[:2])) / 2 if spec.size else 0.0)
+        _transfer(builder, place_above, tool, source, builder.boxes(task.start_ns, {part}), hang, reach)
         if task.motion_pattern == "PickInsert":
             near = builder.target(f"{name}_place_near", place_wobj, place_tcp.compose(Pose((0.0, 0.0, -INSERT_STRETCH))))
             builder.emit(LinearMove(near, tool, speeds.approach, 0.0, source))
@@ -337,7 +425,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
         else:
             place = builder.target(f"{name}_place", place_wobj, place_tcp)
             builder.emit(LinearMove(place, tool, speeds.approach, 0.0, source))
-    _let_go(builder, task, part, place_wobj, place_tcp, specs, source, payload=remaining_payload)
+    _let_go(builder, task, part, place_wobj, place_tcp, specs, source, remaining_payload, opening, approach)
 
 
 def _batches(tasks: list[Task]) -> list[list[Task]]:

@@ -1,8 +1,8 @@
 """merge-moves and simplify-paths: the same motion with fewer instructions.
 
 merge-moves drops what changes nothing on the robot: a motion to where the arm already
-is, a gripper opened again that is already open at least as wide, a payload set to what
-it is, and adds up waits that follow each other. simplify-paths removes intermediate
+is, a gripper opened again to the width it is already open to (a narrower opening is
+kept: the fingers may have to close in between neighbours), a payload set to what it is, and adds up waits that follow each other. simplify-paths removes intermediate
 targets of blended linear moves (a taught free-form path) that the path keeps within
 `tolerance` without.
 """
@@ -61,7 +61,7 @@ class MergeRedundantMoves:
                 at = where
             elif isinstance(instruction, GripperOpen):
                 opening = grippers.get(instruction.device)
-                if opening is not None and opening >= instruction.width - 1e-9:
+                if opening is not None and abs(opening - instruction.width) < 1e-9:
                     continue
                 grippers[instruction.device] = instruction.width
             elif isinstance(instruction, (GripperClose, GripperAction)):  # closed, or not known to be open

@@ -30,7 +30,7 @@ def kitchen() -> Scenario:
         SceneObject("spoon1", "Spoon", _pose(0.42, -0.06, 0.005, 20.0), (0.14, 0.025, 0.01), grasp_shape="TipPinch", grasp_point=(0.0, 0.0, 0.0)),
     ]
     steps = [
-        Step("teabag1", _pose(0.50, 0.05, 0.03), "PutTeabag"),
+        Step("teabag1", _pose(0.50, 0.05, 0.010), "PutTeabag"),
         Step("lid1", _pose(0.56, -0.20, 0.23), "CloseMilk", rest_after=True),
         Step("sponge1", _pose(0.36, 0.31, 0.02), "SqueezeSponge", grasp_shape="SmallDiameter"),
         Step("sponge1", _pose(0.60, 0.26, 0.02), "ScratchSponge", grasp_shape="AdductedThumb", scrub=(0.03, 0.0, 0.0), rest_after=True),

@@ -70,14 +70,14 @@ object_classes:
   TerminalBlock:
     size: [0.045, 0.0062, 0.040]
     mass: 0.012
-    grasp: {offset: {position: [0, 0, 0.008], rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.0062}
+    grasp: {offset: {position: [0, 0, 0.008], rpy_deg: [180, 0, 0]}, approach: 0.06, width: 0.045}
   GroundTerminalBlock:
     size: [0.045, 0.0082, 0.040]
-    grasp: {offset: {position: [0, 0, 0.008], rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.0082}
+    grasp: {offset: {position: [0, 0, 0.008], rpy_deg: [180, 0, 0]}, approach: 0.06, width: 0.045}
   EndBracket:
     size: [0.045, 0.009, 0.035]
     mass: 0.008
-    grasp: {offset: {position: [0, 0, 0.008], rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.009}
+    grasp: {offset: {position: [0, 0, 0.008], rpy_deg: [180, 0, 0]}, approach: 0.06, width: 0.045}
   MarkerStrip:
     size: [0.006, 0.05, 0.004]
     mass: 0.002
@@ -102,3 +102,7 @@ object_classes:
 objects:
   tray_blocks: {class: Tray, size: [0.14, 0.16, 0.02]}
   tray_parts: {class: Tray, size: [0.16, 0.22, 0.02]}
+  # The screwdriver stands in its holder out of the UR5e's way in production: where the
+  # operator had it (0.18, 0.14), the upper arm reaching the duct passes through it.
+  holder1: {class: ToolHolder, pose: {position: [0.0, 0.45, 0.045]}}
+  sd1: {class: Screwdriver, pose: {position: [0.0, 0.45, 0.16]}}

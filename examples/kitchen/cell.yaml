@@ -34,7 +34,7 @@ object_classes:
   Teabag:
     size: [0.05, 0.04, 0.01]
     mass: 0.003
-    grasp: {offset: {position: [0, 0, 0.0], rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.005}
+    grasp: {offset: {position: [0, 0, 0.0], rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.04}
   MilkLid:
     size: [0.04, 0.04, 0.02]
     mass: 0.004
@@ -42,11 +42,11 @@ object_classes:
   Sponge:
     size: [0.09, 0.06, 0.03]
     mass: 0.01
-    grasp: {offset: {position: [0, 0, 0.0], rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.05}
+    grasp: {offset: {position: [0, 0, 0.0], rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.06}
   Spoon:
     size: [0.14, 0.025, 0.01]
     mass: 0.02
-    grasp: {offset: {position: [0, 0, 0.0], rpy_deg: [180, 0, 90]}, approach: 0.05, width: 0.02}
+    grasp: {offset: {position: [0, 0, 0.0], rpy_deg: [180, 0, 90]}, approach: 0.05, width: 0.025}
   Mug: {size: [0.08, 0.08, 0.10]}
   MilkBottle: {size: [0.08, 0.08, 0.22]}
   Basin: {size: [0.25, 0.20, 0.10]}
