@@ -55,7 +55,7 @@ def test_merge_moves_drops_a_second_opening_of_an_open_gripper(raw, context):
 
 
 def _redundant_opens(instructions) -> int:
-    """Openings of a gripper already open to that width (a narrower one is kept)."""
+    """Openings of a gripper already open to that width (the Robotiq of the example: another width is kept)."""
     count, opening = 0, None
     for instruction in instructions:
         if isinstance(instruction, GripperOpen):

@@ -142,8 +142,8 @@ def test_missing_release(inputs):
     instructions = program.instructions
     task = expected.placed_by["stage1"]
     grasp = next(k for k, i in enumerate(instructions) if isinstance(i, GripperClose) and i.source.task == task)
-    release = next(k for k, i in enumerate(instructions) if k > grasp and isinstance(i, GripperOpen))
-    del instructions[release]
+    regrasp = next(k for k, i in enumerate(instructions) if k > grasp and isinstance(i, GripperClose))
+    instructions[grasp + 1 : regrasp] = [i for i in instructions[grasp + 1 : regrasp] if not isinstance(i, GripperOpen)]  # no release before the next grasp
     report = _validate(programs, cell, expected)
     releases = [(k, f) for k, f in _failures(report) if f.check == "release"]
     assert releases and all("'stage1'" in f.message for _, f in releases), _failures(report)

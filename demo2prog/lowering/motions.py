@@ -69,6 +69,7 @@ class _Builder:
     last_position: np.ndarray | None = None  # world position of the last Cartesian target
     objects: dict[str, ObjectTrack] = field(default_factory=dict)  # the recording's, for free space
     specs: dict[str, ObjectSpec] = field(default_factory=dict)
+    near: dict[str, str] = field(default_factory=dict)  # raised stand-off -> the grasp's own stand-off below it
 
     def wobj(self, object_id: str, recorded: Pose) -> str:
         """The work object of an object as the recording saw it; its frame is where the
@@ -295,10 +296,11 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     boxes = builder.boxes(task.start_ns, {object_id})
     part = Box(object_id, frame, spec.size) if spec.size else None
     opening, approach = _clearances(builder, gripper, spec, frame.compose(grasp.offset), part, boxes, source, f"taking '{object_id}'")
-    above = builder.target(f"{task.id}_pick_above", wobj, grasp.offset.compose(Pose((0.0, 0.0, -approach))))
+    above = _stand_off(builder, f"{task.id}_pick_above", wobj, grasp.offset, approach, grasp.approach)
     on = builder.target(f"{task.id}_pick", wobj, grasp.offset)
     _transfer(builder, above, tool, source, boxes, 0.0, opening / 2 + FINGER_THICKNESS)
     builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
+    _descend(builder, above, tool, source)
     builder.emit(LinearMove(on, tool, speeds.approach, 0.0, source))
     builder.emit(GripperClose(gripper.id, grasp.width, gripper.force, gripper.actuation_time, source))
     if payload is not None:
@@ -319,8 +321,34 @@ def _let_go(
     builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     if payload is not None:
         builder.emit(SetPayload(tool, payload, (0.0, 0.0, 0.0) if payload == 0 else gripper.tcp.position, source))
-    away = builder.target(f"{task.id}_place_above", wobj, tcp.compose(Pose((0.0, 0.0, -(approach or spec.grasp.approach)))))
-    builder.emit(LinearMove(away, tool, builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
+    away = _stand_off(builder, f"{task.id}_place_above", wobj, tcp, approach or spec.grasp.approach, spec.grasp.approach)
+    _retreat(builder, away, tool, source)
+
+
+def _stand_off(builder: _Builder, name: str, wobj: str, tcp: Pose, approach: float, own: float) -> str:
+    """The stand-off `approach` m back from `tcp` along its z axis; when that is higher than
+    the grasp's `own` stand-off, the latter is remembered below it (builder.near)."""
+    above = builder.target(name, wobj, tcp.compose(Pose((0.0, 0.0, -approach))))
+    if approach > own + 1e-6:
+        builder.near[above] = builder.target(f"{name}_near", wobj, tcp.compose(Pose((0.0, 0.0, -own))))
+    return above
+
+
+def _descend(builder: _Builder, above: str, tool: str, source: SourceRef) -> None:
+    """From a raised stand-off down to the grasp's own at the transfer speed (the slow
+    approach is for the last stretch only)."""
+    if above in builder.near:
+        builder.emit(LinearMove(builder.near[above], tool, builder.robot.speeds.transfer, builder.robot.speeds.blend, source))
+
+
+def _retreat(builder: _Builder, above: str, tool: str, source: SourceRef) -> None:
+    """Back off to the stand-off `above`: slowly to the grasp's own stand-off, faster on from there."""
+    speeds = builder.robot.speeds
+    if above in builder.near:
+        builder.emit(LinearMove(builder.near[above], tool, speeds.approach, speeds.blend / 2, source))
+        builder.emit(LinearMove(above, tool, speeds.transfer, speeds.blend, source))
+    else:
+        builder.emit(LinearMove(above, tool, speeds.approach, speeds.blend / 2, source))
 
 
 def _opening(gripper: EndEffector, width: float) -> float:
@@ -410,13 +438,13 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
         builder.emit(LinearMove(place, tool, speeds.approach * 2, 0.0, source))
     else:
-        retreat = Pose((0.0, 0.0, -approach))
         if pick_above is not None:
-            builder.emit(LinearMove(pick_above, tool, speeds.approach, speeds.blend / 2, source))
-        place_above = builder.target(f"{name}_place_above", place_wobj, place_tcp.compose(retreat))
+            _retreat(builder, pick_above, tool, source)
+        place_above = _stand_off(builder, f"{name}_place_above", place_wobj, place_tcp, approach, spec.grasp.approach)
         hang = max(0.0, world_tcp.position[2] - part_box.bottom()) if part_box else 0.0
         reach = max(opening / 2 + FINGER_THICKNESS, float(np.linalg.norm(spec.size[:2])) / 2 if spec.size else 0.0)
         _transfer(builder, place_above, tool, source, builder.boxes(task.start_ns, {part}), hang, reach)
+        _descend(builder, place_above, tool, source)
         if task.motion_pattern == "PickInsert":
             near = builder.target(f"{name}_place_near", place_wobj, place_tcp.compose(Pose((0.0, 0.0, -INSERT_STRETCH))))
             builder.emit(LinearMove(near, tool, speeds.approach, 0.0, source))
@@ -446,7 +474,7 @@ def _pick_batch(builder: _Builder, group: list[Task], objects, specs, start_ns: 
     for k, task in enumerate(group):
         source = _source(task, start_ns)
         aboves.append(_pick(builder, task, specs, source, payload=sum(masses[: k + 1])))
-        builder.emit(LinearMove(aboves[-1], f"tool_{task.device}", builder.robot.speeds.approach, builder.robot.speeds.blend / 2, source))
+        _retreat(builder, aboves[-1], f"tool_{task.device}", source)
     for k, task in enumerate(group):
         _place(builder, task, objects, specs, _source(task, start_ns), None, remaining_payload=sum(masses[k + 1 :]))
 

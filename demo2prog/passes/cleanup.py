@@ -1,8 +1,9 @@
 """merge-moves and simplify-paths: the same motion with fewer instructions.
 
 merge-moves drops what changes nothing on the robot: a motion to where the arm already
-is, a gripper opened again to the width it is already open to (a narrower opening is
-kept: the fingers may have to close in between neighbours), a payload set to what it is, and adds up waits that follow each other. simplify-paths removes intermediate
+is, a gripper opened again that is already open (a Robotiq, whose width the programs
+set, to another width is kept: the fingers may have to close in between neighbours), a
+payload set to what it is, and adds up waits that follow each other. simplify-paths removes intermediate
 targets of blended linear moves (a taught free-form path) that the path keeps within
 `tolerance` without.
 """
@@ -39,14 +40,18 @@ class MergeRedundantMoves:
     position_tolerance: float = 1e-6  # m: a target closer than this to the arm is where it is
 
     def run(self, programs: Programs, context: PassContext) -> Programs:
+        from demo2prog.backends.urscript import is_robotiq
+
+        widths = {e.id for e in context.cell.end_effectors if is_robotiq(e)} if context.cell is not None else set()
         for program in programs.programs:
-            program.instructions = self._merged(program)
+            program.instructions = self._merged(program, widths)
             for routine in program.routines:
-                routine.instructions = self._merged(program, routine.instructions)
+                routine.instructions = self._merged(program, widths, routine.instructions)
             prune_targets(program)
         return programs
 
-    def _merged(self, program: Program, instructions=None) -> list:
+    def _merged(self, program: Program, widths: set[str], instructions=None) -> list:
+        """`widths`: the grippers whose opening width the programs set."""
         out: list = []
         at: tuple | None = None  # where the arm is: ("joints", q) or ("pose", position, orientation)
         grippers: dict[str, float | None] = {}  # device -> opening when known to be open, None when closed
@@ -61,7 +66,7 @@ class MergeRedundantMoves:
                 at = where
             elif isinstance(instruction, GripperOpen):
                 opening = grippers.get(instruction.device)
-                if opening is not None and abs(opening - instruction.width) < 1e-9:
+                if opening is not None and (abs(opening - instruction.width) < 1e-9 or instruction.device not in widths):
                     continue
                 grippers[instruction.device] = instruction.width
             elif isinstance(instruction, (GripperClose, GripperAction)):  # closed, or not known to be open
