@@ -87,8 +87,8 @@
         <Z>0.10797</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -121,8 +121,8 @@
         <Z>0.04797</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -135,7 +135,7 @@
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>12</CommandID>
-    <Setting>0.0729</Setting>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 21.6-23.93s t03</Name>
@@ -153,8 +153,8 @@
         <Z>0.10797</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -168,22 +168,22 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>15</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
+      <Setting>0.991</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>16</CommandID>
-    <MoveStraight>false</MoveStraight>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.1</Y>
-        <Z>0.1055</Z>
+        <X>0.270062</X>
+        <Y>-0.359925</Y>
+        <Z>0.118</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -197,22 +197,44 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>17</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>18</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.1</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 21.6-23.93s t03</Name>
+    <CommandID>19</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.1</Y>
-        <Z>0.0505</Z>
+        <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -224,14 +246,43 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>19</CommandID>
+    <CommandID>20</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 21.6-23.93s t03</Name>
+    <CommandID>21</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.1</Y>
+        <Z>0.0505</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 21.6-23.93s t03</Name>
+    <CommandID>22</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>20</CommandID>
+    <CommandID>23</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -240,8 +291,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -253,24 +304,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>21</CommandID>
+    <CommandID>24</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>22</CommandID>
+    <CommandID>25</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>23</CommandID>
+    <CommandID>26</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>24</CommandID>
+    <CommandID>27</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -279,8 +330,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -292,14 +343,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>25</CommandID>
+    <CommandID>28</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>26</CommandID>
+    <CommandID>29</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -308,37 +359,8 @@
         <Z>0.108068</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
+        <I>1</I>
         <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>27</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>28</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.270057</X>
-        <Y>-0.319835</Y>
-        <Z>0.048068</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -350,17 +372,51 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>29</CommandID>
-    <Setting>0.0729</Setting>
+    <CommandID>30</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>31</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>32</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.270057</X>
+        <Y>-0.319835</Y>
+        <Z>0.048068</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>33</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>30</CommandID>
+    <CommandID>34</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>31</CommandID>
+    <CommandID>35</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -369,66 +425,8 @@
         <Z>0.108068</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
+        <I>1</I>
         <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>32</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>33</CommandID>
-    <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>34</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>35</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.0505</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -442,7 +440,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>36</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
+      <Setting>0.932</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -451,13 +449,13 @@
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.0455</Z>
+        <X>0.270057</X>
+        <Y>-0.319835</Y>
+        <Z>0.118</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -467,22 +465,56 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>38</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>39</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>40</CommandID>
+    <CommandID>38</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>39</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>40</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
@@ -495,8 +527,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -507,15 +539,134 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 30.43-32.73s t05</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>42</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>43</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.0505</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>44</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>45</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>46</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>47</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>48</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>49</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.1055</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>50</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>51</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>43</CommandID>
+    <CommandID>52</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -524,8 +675,8 @@
         <Z>0.107828</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -535,16 +686,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>53</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>44</CommandID>
+    <CommandID>54</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>45</CommandID>
+    <CommandID>55</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -553,8 +709,8 @@
         <Z>0.047828</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -566,17 +722,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>46</CommandID>
-    <Setting>0.0729</Setting>
+    <CommandID>56</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>47</CommandID>
+    <CommandID>57</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>48</CommandID>
+    <CommandID>58</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -585,8 +741,8 @@
         <Z>0.107828</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -598,150 +754,46 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>49</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>50</CommandID>
-    <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.083</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>51</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>52</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.083</Y>
-        <Z>0.0505</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>53</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>54</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.083</Y>
-        <Z>0.0455</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>55</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>56</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>57</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>58</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.083</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
     <CommandID>59</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
+    <Name>a05 30.43-32.73s t05</Name>
     <CommandID>60</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.270187</X>
-        <Y>-0.240307</Y>
-        <Z>0.107795</Z>
+        <X>0.5</X>
+        <Y>-0.083</Y>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>61</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.083</Y>
+        <Z>0.1055</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -752,25 +804,54 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>61</CommandID>
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>62</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>62</CommandID>
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>63</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.270187</X>
-        <Y>-0.240307</Y>
-        <Z>0.047795</Z>
+        <X>0.5</X>
+        <Y>-0.083</Y>
+        <Z>0.0505</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>64</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>65</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.083</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -781,86 +862,35 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>63</CommandID>
-    <Setting>0.0729</Setting>
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>66</CommandID>
+    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>64</CommandID>
-    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>65</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.270187</X>
-        <Y>-0.240307</Y>
-        <Z>0.107795</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>66</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
+    <Name>a05 30.43-32.73s t05</Name>
     <CommandID>67</CommandID>
-    <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
+    <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
+    <Name>a05 30.43-32.73s t05</Name>
     <CommandID>68</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
+    <Name>a05 30.43-32.73s t05</Name>
     <CommandID>69</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.0505</Z>
+        <Y>-0.083</Y>
+        <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -871,25 +901,47 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
+    <Name>a05 30.43-32.73s t05</Name>
     <CommandID>70</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
+    <Name>a05 30.43-32.73s t05</Name>
     <CommandID>71</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.0455</Z>
+        <Y>-0.083</Y>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>72</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.270187</X>
+        <Y>-0.240307</Y>
+        <Z>0.107795</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -901,13 +953,8 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>72</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a06 36.17-38.4s t06</Name>
     <CommandID>73</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
+    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
@@ -922,13 +969,45 @@
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.1055</Z>
+        <X>0.270187</X>
+        <Y>-0.240307</Y>
+        <Z>0.047795</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>76</CommandID>
+    <Setting>0.5294</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>77</CommandID>
+    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>78</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.270187</X>
+        <Y>-0.240307</Y>
+        <Z>0.107795</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -939,15 +1018,185 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>76</CommandID>
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>79</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>80</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>81</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.1055</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>82</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>83</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.0505</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>84</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>85</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>86</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>87</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>88</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>89</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.1055</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>90</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>91</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>77</CommandID>
+    <CommandID>92</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -956,8 +1205,8 @@
         <Z>0.10803</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -969,14 +1218,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>78</CommandID>
+    <CommandID>93</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>79</CommandID>
+    <CommandID>94</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -985,8 +1234,8 @@
         <Z>0.04803</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -998,17 +1247,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>80</CommandID>
-    <Setting>0.0729</Setting>
+    <CommandID>95</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>81</CommandID>
+    <CommandID>96</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>82</CommandID>
+    <CommandID>97</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1017,8 +1266,8 @@
         <Z>0.10803</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1030,15 +1279,81 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>83</CommandID>
+    <CommandID>98</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>84</CommandID>
+    <CommandID>99</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>100</CommandID>
     <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>101</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>102</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -1046,8 +1361,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1059,14 +1374,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>85</CommandID>
+    <CommandID>103</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>86</CommandID>
+    <CommandID>104</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1075,8 +1390,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1088,14 +1403,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>87</CommandID>
+    <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>88</CommandID>
+    <CommandID>106</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1104,8 +1419,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1117,24 +1432,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>89</CommandID>
+    <CommandID>107</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>90</CommandID>
+    <CommandID>108</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>91</CommandID>
+    <CommandID>109</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>92</CommandID>
+    <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1143,8 +1458,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1155,15 +1470,37 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>93</CommandID>
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>111</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>112</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>94</CommandID>
+    <CommandID>113</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1172,8 +1509,8 @@
         <Z>0.108146</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1183,21 +1520,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>95</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>96</CommandID>
+    <CommandID>114</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>97</CommandID>
+    <CommandID>115</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1206,8 +1538,8 @@
         <Z>0.048146</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1219,17 +1551,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>98</CommandID>
-    <Setting>0.0965</Setting>
+    <CommandID>116</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>99</CommandID>
+    <CommandID>117</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>100</CommandID>
+    <CommandID>118</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1238,8 +1570,8 @@
         <Z>0.108146</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1251,15 +1583,81 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>101</CommandID>
+    <CommandID>119</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>102</CommandID>
+    <CommandID>120</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.329824</X>
+        <Y>-0.32022</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>121</CommandID>
     <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0575</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>122</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0575</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>123</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -1267,8 +1665,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1280,14 +1678,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>103</CommandID>
+    <CommandID>124</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>104</CommandID>
+    <CommandID>125</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1296,8 +1694,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1309,14 +1707,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>105</CommandID>
+    <CommandID>126</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>106</CommandID>
+    <CommandID>127</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1325,8 +1723,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1338,24 +1736,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>107</CommandID>
+    <CommandID>128</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>108</CommandID>
+    <CommandID>129</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>109</CommandID>
+    <CommandID>130</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>110</CommandID>
+    <CommandID>131</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1364,8 +1762,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1376,15 +1774,37 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>111</CommandID>
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>132</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>133</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0575</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>112</CommandID>
+    <CommandID>134</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1393,8 +1813,8 @@
         <Z>0.105443</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1404,21 +1824,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>113</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>114</CommandID>
+    <CommandID>135</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>115</CommandID>
+    <CommandID>136</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1427,8 +1842,8 @@
         <Z>0.045443</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1440,17 +1855,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>116</CommandID>
-    <Setting>0.1059</Setting>
+    <CommandID>137</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>117</CommandID>
+    <CommandID>138</CommandID>
     <Message>payload: 0.008 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>118</CommandID>
+    <CommandID>139</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1459,8 +1874,8 @@
         <Z>0.105443</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1472,15 +1887,37 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>119</CommandID>
+    <CommandID>140</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>120</CommandID>
+    <CommandID>141</CommandID>
     <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.049</Y>
+        <Z>0.108</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a09 49.8-52.13s t09</Name>
+    <CommandID>142</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -1488,8 +1925,8 @@
         <Z>0.103</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1501,14 +1938,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>121</CommandID>
+    <CommandID>143</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>122</CommandID>
+    <CommandID>144</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1517,8 +1954,8 @@
         <Z>0.043</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1530,17 +1967,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>123</CommandID>
+    <CommandID>145</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>124</CommandID>
+    <CommandID>146</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>125</CommandID>
+    <CommandID>147</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1549,8 +1986,8 @@
         <Z>0.103</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1561,15 +1998,37 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>126</CommandID>
+    <Name>a09 49.8-52.13s t09</Name>
+    <CommandID>148</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
+    <Name>a09 49.8-52.13s t09</Name>
+    <CommandID>149</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.049</Y>
+        <Z>0.108</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>127</CommandID>
+    <CommandID>150</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1589,16 +2048,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a10 54.5-57.3s t10</Name>
+    <CommandID>151</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>128</CommandID>
+    <CommandID>152</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>129</CommandID>
+    <CommandID>153</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1620,17 +2084,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>130</CommandID>
+    <CommandID>154</CommandID>
     <Setting>0.0706</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>131</CommandID>
+    <CommandID>155</CommandID>
     <Message>payload: 0.002 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>132</CommandID>
+    <CommandID>156</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1652,14 +2116,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>133</CommandID>
+    <CommandID>157</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>134</CommandID>
+    <CommandID>158</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1681,14 +2145,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>135</CommandID>
+    <CommandID>159</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>136</CommandID>
+    <CommandID>160</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1710,17 +2174,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>137</CommandID>
+    <CommandID>161</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>138</CommandID>
+    <CommandID>162</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>139</CommandID>
+    <CommandID>163</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1742,14 +2206,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>140</CommandID>
+    <CommandID>164</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>141</CommandID>
+    <CommandID>165</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1771,19 +2235,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>142</CommandID>
+    <CommandID>166</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>143</CommandID>
+    <CommandID>167</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>144</CommandID>
+    <CommandID>168</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1805,17 +2269,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>145</CommandID>
+    <CommandID>169</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>146</CommandID>
+    <CommandID>170</CommandID>
     <Message>payload: 0.03 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>147</CommandID>
+    <CommandID>171</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1837,14 +2301,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>148</CommandID>
+    <CommandID>172</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>149</CommandID>
+    <CommandID>173</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1866,14 +2330,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>150</CommandID>
+    <CommandID>174</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>151</CommandID>
+    <CommandID>175</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1895,17 +2359,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>152</CommandID>
+    <CommandID>176</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>153</CommandID>
+    <CommandID>177</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>154</CommandID>
+    <CommandID>178</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1927,70 +2391,70 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>155</CommandID>
+    <CommandID>179</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>156</CommandID>
+    <CommandID>180</CommandID>
     <Message>hand over turn 1 to irb120: digital output turn_out on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>157</CommandID>
+    <CommandID>181</CommandID>
     <Message>await turn 2 from irb120: wait until digital input turn_in is off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>158</CommandID>
+    <CommandID>182</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>159</CommandID>
+    <CommandID>183</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1999,8 +2463,8 @@
         <Z>0.107962</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2012,14 +2476,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>160</CommandID>
+    <CommandID>184</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>161</CommandID>
+    <CommandID>185</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2028,8 +2492,8 @@
         <Z>0.047962</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2041,17 +2505,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>162</CommandID>
-    <Setting>0.0729</Setting>
+    <CommandID>186</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>163</CommandID>
+    <CommandID>187</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>164</CommandID>
+    <CommandID>188</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2060,8 +2524,8 @@
         <Z>0.107962</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2073,15 +2537,66 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>165</CommandID>
+    <CommandID>189</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.958</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a14 85.4-87.67s t14</Name>
+    <CommandID>190</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.330112</X>
+        <Y>-0.280282</Y>
+        <Z>0.1155</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a14 85.4-87.67s t14</Name>
+    <CommandID>191</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>166</CommandID>
+    <CommandID>192</CommandID>
     <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.62</X>
+        <Y>-0.1</Y>
+        <Z>0.1155</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a14 85.4-87.67s t14</Name>
+    <CommandID>193</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.62</X>
@@ -2089,8 +2604,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2102,14 +2617,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>167</CommandID>
+    <CommandID>194</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>168</CommandID>
+    <CommandID>195</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2118,8 +2633,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2131,14 +2646,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>169</CommandID>
+    <CommandID>196</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>170</CommandID>
+    <CommandID>197</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2147,8 +2662,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2160,24 +2675,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>171</CommandID>
+    <CommandID>198</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>172</CommandID>
+    <CommandID>199</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>173</CommandID>
+    <CommandID>200</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>174</CommandID>
+    <CommandID>201</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2186,8 +2701,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2199,14 +2714,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>175</CommandID>
+    <CommandID>202</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>176</CommandID>
+    <CommandID>203</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2215,8 +2730,8 @@
         <Z>0.10816</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2226,21 +2741,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>177</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>178</CommandID>
+    <CommandID>204</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>179</CommandID>
+    <CommandID>205</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2249,8 +2759,8 @@
         <Z>0.04816</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2262,17 +2772,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>180</CommandID>
-    <Setting>0.0965</Setting>
+    <CommandID>206</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>181</CommandID>
+    <CommandID>207</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>182</CommandID>
+    <CommandID>208</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2281,8 +2791,8 @@
         <Z>0.10816</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2294,15 +2804,88 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>183</CommandID>
+    <CommandID>209</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.911</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>210</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.330164</X>
+        <Y>-0.24001</Y>
+        <Z>0.1195</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>211</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>184</CommandID>
+    <CommandID>212</CommandID>
     <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.62</X>
+        <Y>-0.0915</Y>
+        <Z>0.1195</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>213</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.62</X>
+        <Y>-0.0915</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>214</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.62</X>
@@ -2310,8 +2893,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2323,14 +2906,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>185</CommandID>
+    <CommandID>215</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>186</CommandID>
+    <CommandID>216</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2339,8 +2922,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2352,14 +2935,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>187</CommandID>
+    <CommandID>217</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>188</CommandID>
+    <CommandID>218</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2368,8 +2951,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2381,24 +2964,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>189</CommandID>
+    <CommandID>219</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>190</CommandID>
+    <CommandID>220</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>191</CommandID>
+    <CommandID>221</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>192</CommandID>
+    <CommandID>222</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2407,8 +2990,37 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>223</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>224</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.62</X>
+        <Y>-0.0915</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2420,51 +3032,51 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>193</CommandID>
+    <CommandID>225</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>194</CommandID>
+    <CommandID>226</CommandID>
   </EndCanon>
 </CRCLProgram>

@@ -273,16 +273,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 8.6-11.1s t02</Name>
     <CommandID>22</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a02 8.6-11.1s t02</Name>
+    <CommandID>23</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>23</CommandID>
+    <CommandID>24</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -304,17 +309,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>24</CommandID>
+    <CommandID>25</CommandID>
     <Setting>0.0729</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>25</CommandID>
+    <CommandID>26</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>26</CommandID>
+    <CommandID>27</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -336,14 +341,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>27</CommandID>
+    <CommandID>28</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>28</CommandID>
+    <CommandID>29</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -365,14 +370,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>29</CommandID>
+    <CommandID>30</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>30</CommandID>
+    <CommandID>31</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -394,14 +399,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>31</CommandID>
+    <CommandID>32</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>32</CommandID>
+    <CommandID>33</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -423,24 +428,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>33</CommandID>
+    <CommandID>34</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>34</CommandID>
+    <CommandID>35</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>35</CommandID>
+    <CommandID>36</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>36</CommandID>
+    <CommandID>37</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -462,14 +467,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>37</CommandID>
+    <CommandID>38</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>38</CommandID>
+    <CommandID>39</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -491,19 +496,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>39</CommandID>
+    <CommandID>40</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>40</CommandID>
+    <CommandID>41</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>41</CommandID>
+    <CommandID>42</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -525,17 +530,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>42</CommandID>
+    <CommandID>43</CommandID>
     <Setting>0.5882</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>43</CommandID>
+    <CommandID>44</CommandID>
     <Message>payload: 0.2 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>44</CommandID>
+    <CommandID>45</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -557,14 +562,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>45</CommandID>
+    <CommandID>46</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>46</CommandID>
+    <CommandID>47</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -586,14 +591,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>47</CommandID>
+    <CommandID>48</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>48</CommandID>
+    <CommandID>49</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -615,17 +620,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>49</CommandID>
+    <CommandID>50</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>50</CommandID>
+    <CommandID>51</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>51</CommandID>
+    <CommandID>52</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -647,7 +652,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a03 14.3-17s t03</Name>
-    <CommandID>52</CommandID>
+    <CommandID>53</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -692,6 +697,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>53</CommandID>
+    <CommandID>54</CommandID>
   </EndCanon>
 </CRCLProgram>

@@ -125,7 +125,7 @@
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>10</CommandID>
-    <Setting>0.0357</Setting>
+    <Setting>0.2857</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a01 2.37-4.87s t01</Name>
@@ -169,7 +169,29 @@
       <Point>
         <X>0.5</X>
         <Y>0.05</Y>
-        <Z>0.09</Z>
+        <Z>0.13</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a01 2.37-4.87s t01</Name>
+    <CommandID>15</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>0.05</Y>
+        <Z>0.07</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -185,20 +207,20 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a01 2.37-4.87s t01</Name>
-    <CommandID>15</CommandID>
+    <CommandID>16</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 2.37-4.87s t01</Name>
-    <CommandID>16</CommandID>
+    <CommandID>17</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>0.05</Y>
-        <Z>0.03</Z>
+        <Z>0.01</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -214,23 +236,23 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a01 2.37-4.87s t01</Name>
-    <CommandID>17</CommandID>
+    <CommandID>18</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a01 2.37-4.87s t01</Name>
-    <CommandID>18</CommandID>
+    <CommandID>19</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 2.37-4.87s t01</Name>
-    <CommandID>19</CommandID>
+    <CommandID>20</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>0.05</Y>
-        <Z>0.09</Z>
+        <Z>0.07</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -245,15 +267,37 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>20</CommandID>
+    <Name>a01 2.37-4.87s t01</Name>
+    <CommandID>21</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
+    <Name>a01 2.37-4.87s t01</Name>
+    <CommandID>22</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>0.05</Y>
+        <Z>0.13</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>21</CommandID>
+    <CommandID>23</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -275,19 +319,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>22</CommandID>
+    <CommandID>24</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>23</CommandID>
+    <CommandID>25</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>24</CommandID>
+    <CommandID>26</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -309,17 +353,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>25</CommandID>
+    <CommandID>27</CommandID>
     <Setting>0.2857</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>26</CommandID>
+    <CommandID>28</CommandID>
     <Message>payload: 0.004 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>27</CommandID>
+    <CommandID>29</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -341,14 +385,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>28</CommandID>
+    <CommandID>30</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>29</CommandID>
+    <CommandID>31</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -370,14 +414,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>30</CommandID>
+    <CommandID>32</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>31</CommandID>
+    <CommandID>33</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -399,14 +443,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>32</CommandID>
+    <CommandID>34</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>33</CommandID>
+    <CommandID>35</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -428,24 +472,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>34</CommandID>
+    <CommandID>36</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>35</CommandID>
+    <CommandID>37</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>36</CommandID>
+    <CommandID>38</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 7.1-9.3s t02</Name>
-    <CommandID>37</CommandID>
+    <CommandID>39</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -467,20 +511,20 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>38</CommandID>
+    <CommandID>40</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>39</CommandID>
+    <CommandID>41</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.320076</X>
-        <Y>0.279954</Y>
-        <Z>0.080164</Z>
+        <X>0.320007</X>
+        <Y>0.279963</Y>
+        <Z>0.140042</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -496,25 +540,54 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>40</CommandID>
+    <CommandID>42</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>41</CommandID>
+    <CommandID>43</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.97</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>44</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.320007</X>
+        <Y>0.279963</Y>
+        <Z>0.080142</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>45</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>42</CommandID>
+    <CommandID>46</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.320076</X>
-        <Y>0.279954</Y>
-        <Z>0.020164</Z>
+        <X>0.320007</X>
+        <Y>0.279963</Y>
+        <Z>0.020142</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -530,71 +603,13 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>43</CommandID>
-    <Setting>0.3571</Setting>
+    <CommandID>47</CommandID>
+    <Setting>0.4286</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>44</CommandID>
-    <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>45</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.320076</X>
-        <Y>0.279954</Y>
-        <Z>0.080164</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>46</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>47</CommandID>
-    <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.36</X>
-        <Y>0.31</Y>
-        <Z>0.08</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 12.7-14.9s t03</Name>
     <CommandID>48</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
-    </TransSpeed>
+    <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
@@ -602,6 +617,115 @@
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
+        <X>0.320007</X>
+        <Y>0.279963</Y>
+        <Z>0.080142</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>50</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.97</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>51</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.320007</X>
+        <Y>0.279963</Y>
+        <Z>0.140042</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>52</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>53</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.36</X>
+        <Y>0.31</Y>
+        <Z>0.14</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>54</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.36</X>
+        <Y>0.31</Y>
+        <Z>0.08</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>55</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>56</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
         <X>0.36</X>
         <Y>0.31</Y>
         <Z>0.02</Z>
@@ -620,17 +744,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>50</CommandID>
+    <CommandID>57</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>51</CommandID>
+    <CommandID>58</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>52</CommandID>
+    <CommandID>59</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -651,111 +775,21 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>53</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>54</CommandID>
-    <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.36002</X>
-        <Y>0.309901</Y>
-        <Z>0.079837</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>55</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>56</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.36002</X>
-        <Y>0.309901</Y>
-        <Z>0.019837</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>57</CommandID>
-    <Setting>0.3571</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>58</CommandID>
-    <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>59</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.36002</X>
-        <Y>0.309901</Y>
-        <Z>0.079837</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.93-21.63s t04</Name>
+    <Name>a03 12.7-14.9s t03</Name>
     <CommandID>60</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.93-21.63s t04</Name>
+    <Name>a03 12.7-14.9s t03</Name>
     <CommandID>61</CommandID>
-    <MoveStraight>false</MoveStraight>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.6</X>
-        <Y>0.26</Y>
-        <Z>0.08</Z>
+        <X>0.36</X>
+        <Y>0.31</Y>
+        <Z>0.14</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -769,12 +803,27 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
     <CommandID>62</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
-    </TransSpeed>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.35996</X>
+        <Y>0.309923</Y>
+        <Z>0.14002</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
@@ -782,9 +831,38 @@
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.6</X>
-        <Y>0.26</Y>
-        <Z>0.02</Z>
+        <X>0.35996</X>
+        <Y>0.309923</Y>
+        <Z>0.07982</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>64</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>65</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.35996</X>
+        <Y>0.309923</Y>
+        <Z>0.01982</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -800,17 +878,90 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>64</CommandID>
-    <Setting>1</Setting>
+    <CommandID>66</CommandID>
+    <Setting>0.4286</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>65</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
+    <CommandID>67</CommandID>
+    <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>66</CommandID>
+    <CommandID>68</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.35996</X>
+        <Y>0.309923</Y>
+        <Z>0.07982</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>69</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>70</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.35996</X>
+        <Y>0.309923</Y>
+        <Z>0.14002</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>71</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.6</X>
+        <Y>0.26</Y>
+        <Z>0.09</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>72</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -831,16 +982,150 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 25-27.27s t05</Name>
-    <CommandID>67</CommandID>
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>73</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>74</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.6</X>
+        <Y>0.26</Y>
+        <Z>0.02</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>75</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>76</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>77</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.6</X>
+        <Y>0.26</Y>
+        <Z>0.08</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>78</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 16.93-21.63s t04</Name>
+    <CommandID>79</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.6</X>
+        <Y>0.26</Y>
+        <Z>0.09</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>68</CommandID>
+    <CommandID>80</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.6</X>
+        <Y>0.26</Y>
+        <Z>0.13</Z>
+      </Point>
+      <XAxis>
+        <I>0</I>
+        <J>1</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a05 25-27.27s t05</Name>
+    <CommandID>81</CommandID>
     <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.42005</X>
+        <Y>-0.05986</Y>
+        <Z>0.13</Z>
+      </Point>
+      <XAxis>
+        <I>-0.342024</I>
+        <J>0.939691</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a05 25-27.27s t05</Name>
+    <CommandID>82</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.945</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a05 25-27.27s t05</Name>
+    <CommandID>83</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.42005</X>
@@ -859,16 +1144,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a05 25-27.27s t05</Name>
+    <CommandID>84</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>69</CommandID>
+    <CommandID>85</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>70</CommandID>
+    <CommandID>86</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -890,17 +1180,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>71</CommandID>
-    <Setting>0.1429</Setting>
+    <CommandID>87</CommandID>
+    <Setting>0.1786</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>72</CommandID>
+    <CommandID>88</CommandID>
     <Message>payload: 0.02 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>73</CommandID>
+    <CommandID>89</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -922,14 +1212,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>74</CommandID>
+    <CommandID>90</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>75</CommandID>
+    <CommandID>91</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -951,14 +1241,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>76</CommandID>
+    <CommandID>92</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>77</CommandID>
+    <CommandID>93</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -980,17 +1270,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>78</CommandID>
+    <CommandID>94</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>79</CommandID>
+    <CommandID>95</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>80</CommandID>
+    <CommandID>96</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1012,7 +1302,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>81</CommandID>
+    <CommandID>97</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -1057,6 +1347,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>82</CommandID>
+    <CommandID>98</CommandID>
   </EndCanon>
 </CRCLProgram>

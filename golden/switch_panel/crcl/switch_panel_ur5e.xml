@@ -1557,16 +1557,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 29.83-32.27s t08</Name>
     <CommandID>83</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a08 29.83-32.27s t08</Name>
+    <CommandID>84</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>84</CommandID>
+    <CommandID>85</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1588,19 +1593,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>85</CommandID>
+    <CommandID>86</CommandID>
     <Setting>0.2353</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>86</CommandID>
+    <CommandID>87</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.2</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>87</CommandID>
+    <CommandID>88</CommandID>
     <MoveStraight>true</MoveStraight>
     <Waypoint>
       <Point>
@@ -1742,7 +1747,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>88</CommandID>
+    <CommandID>89</CommandID>
     <MoveStraight>true</MoveStraight>
     <Waypoint>
       <Point>
@@ -1884,7 +1889,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveThroughToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>89</CommandID>
+    <CommandID>90</CommandID>
     <MoveStraight>true</MoveStraight>
     <Waypoint>
       <Point>
@@ -2026,19 +2031,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>90</CommandID>
+    <CommandID>91</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>91</CommandID>
+    <CommandID>92</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>92</CommandID>
+    <CommandID>93</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2060,19 +2065,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>93</CommandID>
+    <CommandID>94</CommandID>
     <Setting>0</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>94</CommandID>
+    <CommandID>95</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>95</CommandID>
+    <CommandID>96</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2094,14 +2099,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>96</CommandID>
+    <CommandID>97</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>97</CommandID>
+    <CommandID>98</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2123,14 +2128,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>98</CommandID>
+    <CommandID>99</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.05</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>99</CommandID>
+    <CommandID>100</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2152,12 +2157,12 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="DwellType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>100</CommandID>
+    <CommandID>101</CommandID>
     <DwellTime>0.2</DwellTime>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>101</CommandID>
+    <CommandID>102</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2179,14 +2184,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>102</CommandID>
+    <CommandID>103</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 34.4-35.87s t09</Name>
-    <CommandID>103</CommandID>
+    <CommandID>104</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2208,19 +2213,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>104</CommandID>
+    <CommandID>105</CommandID>
     <Setting>0</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>105</CommandID>
+    <CommandID>106</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>106</CommandID>
+    <CommandID>107</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2242,14 +2247,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>107</CommandID>
+    <CommandID>108</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>108</CommandID>
+    <CommandID>109</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2271,7 +2276,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>109</CommandID>
+    <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2293,7 +2298,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>110</CommandID>
+    <CommandID>111</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2315,7 +2320,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a10 37.63-38.43s t10</Name>
-    <CommandID>111</CommandID>
+    <CommandID>112</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -2360,6 +2365,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>112</CommandID>
+    <CommandID>113</CommandID>
   </EndCanon>
 </CRCLProgram>
