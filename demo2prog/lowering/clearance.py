@@ -47,6 +47,11 @@ class Box:
     def bottom(self) -> float:
         return float(self.corners()[:, 2].min())
 
+    def holds(self, point: np.ndarray) -> bool:
+        """Whether the world point is over or under the box (inside its x-y bounds)."""
+        low, high = self.footprint()
+        return bool(np.all(low < point[:2]) and np.all(point[:2] < high))
+
     def footprint(self) -> tuple[np.ndarray, np.ndarray]:
         """World x-y bounds (low, high) of the box."""
         xy = self.corners()[:, :2]

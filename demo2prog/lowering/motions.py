@@ -54,6 +54,7 @@ from demo2prog.ir.tasks import Task, Tasks
 
 INSERT_STRETCH = 0.005  # m of the final approach of PickInsert taken at half the approach speed
 GRIPPER_CLEARANCE = 0.02  # m the fingers open beyond the part's width
+SPLIT_STAND_OFF = 0.03  # m a stand-off raised over a rim by more than this is reached in two moves
 
 
 @dataclass
@@ -295,12 +296,15 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     frame = builder.production_pose(object_id, task.pick_pose)
     boxes = builder.boxes(task.start_ns, {object_id})
     part = Box(object_id, frame, spec.size) if spec.size else None
-    opening, approach = _clearances(builder, gripper, spec, frame.compose(grasp.offset), part, boxes, source, f"taking '{object_id}'")
+    opening, approach = _clearances(builder, gripper, spec, frame.compose(grasp.offset), part, boxes, source, f"taking '{object_id}'", task.place_pose.p)
     above = _stand_off(builder, f"{task.id}_pick_above", wobj, grasp.offset, approach, grasp.approach)
     on = builder.target(f"{task.id}_pick", wobj, grasp.offset)
-    _transfer(builder, above, tool, source, boxes, 0.0, opening / 2 + FINGER_THICKNESS)
+    tcp = frame.compose(grasp.offset)
+    inside = above in builder.near and _previous_inside(builder, tcp.p, boxes)
+    _transfer(builder, builder.near[above] if inside else above, tool, source, boxes, 0.0, opening / 2 + FINGER_THICKNESS)
     builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
-    _descend(builder, above, tool, source)
+    if not inside:
+        _descend(builder, above, tool, source)
     builder.emit(LinearMove(on, tool, speeds.approach, 0.0, source))
     builder.emit(GripperClose(gripper.id, grasp.width, gripper.force, gripper.actuation_time, source))
     if payload is not None:
@@ -327,18 +331,30 @@ def _let_go(
 
 def _stand_off(builder: _Builder, name: str, wobj: str, tcp: Pose, approach: float, own: float) -> str:
     """The stand-off `approach` m back from `tcp` along its z axis; when that is higher than
-    the grasp's `own` stand-off, the latter is remembered below it (builder.near)."""
+    the grasp's `own` stand-off by more than SPLIT_STAND_OFF, the latter is remembered below
+    it (builder.near): the way between them goes faster than the slow approach."""
     above = builder.target(name, wobj, tcp.compose(Pose((0.0, 0.0, -approach))))
-    if approach > own + 1e-6:
+    if approach > own + SPLIT_STAND_OFF:
         builder.near[above] = builder.target(f"{name}_near", wobj, tcp.compose(Pose((0.0, 0.0, -own))))
     return above
+
+
+def _previous_inside(builder: _Builder, point: np.ndarray, boxes: list[Box]) -> bool:
+    """Whether the last Cartesian target and `point` are over the same object (the arm is
+    already in the container it is to pick from: no need to come over its rim)."""
+    motions = [i for i in builder.program.instructions if isinstance(i, (AbsJointMove, JointMove, LinearMove, CircularMove))]
+    if not motions or not isinstance(motions[-1], (JointMove, LinearMove)):
+        return False
+    previous = builder.world_pose(motions[-1].target).p
+    return any(b.holds(previous) and b.holds(point) and b.top() > point[2] for b in boxes)
 
 
 def _descend(builder: _Builder, above: str, tool: str, source: SourceRef) -> None:
     """From a raised stand-off down to the grasp's own at the transfer speed (the slow
     approach is for the last stretch only)."""
     if above in builder.near:
-        builder.emit(LinearMove(builder.near[above], tool, builder.robot.speeds.transfer, builder.robot.speeds.blend, source))
+        speeds = builder.robot.speeds
+        builder.emit(JointMove(builder.near[above], tool, speeds.transfer, speeds.joint, speeds.blend, source))
 
 
 def _retreat(builder: _Builder, above: str, tool: str, source: SourceRef) -> None:
@@ -346,7 +362,7 @@ def _retreat(builder: _Builder, above: str, tool: str, source: SourceRef) -> Non
     speeds = builder.robot.speeds
     if above in builder.near:
         builder.emit(LinearMove(builder.near[above], tool, speeds.approach, speeds.blend / 2, source))
-        builder.emit(LinearMove(above, tool, speeds.transfer, speeds.blend, source))
+        builder.emit(JointMove(above, tool, speeds.transfer, speeds.joint, speeds.blend, source))
     else:
         builder.emit(LinearMove(above, tool, speeds.approach, speeds.blend / 2, source))
 
@@ -355,14 +371,19 @@ def _opening(gripper: EndEffector, width: float) -> float:
     return min(gripper.max_width or width + GRIPPER_CLEARANCE, width + GRIPPER_CLEARANCE)
 
 
-def _clearances(builder: _Builder, gripper: EndEffector, spec: ObjectSpec, tcp: Pose, part: Box | None, boxes: list[Box], source: SourceRef, doing: str) -> tuple[float, float]:
+def _clearances(
+    builder: _Builder, gripper: EndEffector, spec: ObjectSpec, tcp: Pose, part: Box | None, boxes: list[Box], source: SourceRef, doing: str,
+    other_end: np.ndarray,
+) -> tuple[float, float]:  # fmt: skip
     """(opening m, stand-off m) at a grasp or release at `tcp` (world): the part's width and
     the clearance, narrowed to what the neighbours leave; the grasp's stand-off, raised to
-    clear the rims of what is under the fingers and the part."""
+    clear the rims of what is under the fingers and the part, but for a container the part
+    stays in (under `other_end` too, the world position of the carry's other end)."""
     grasp = spec.grasp
     wanted = _opening(gripper, grasp.width) / 2
     limits = opening_limits(tcp, grasp.width, boxes, grasp.approach)
-    approach = stand_off(tcp, part, min(wanted, max(limits.low, limits.high)), boxes, grasp.approach)
+    left = [b for b in boxes if not (b.holds(tcp.p) and b.holds(other_end))]
+    approach = stand_off(tcp, part, min(wanted, max(limits.low, limits.high)), left, grasp.approach)
     limits = opening_limits(tcp, grasp.width, boxes, approach)
     most = min(limits.high, gripper.max_width / 2) if gripper.max_width else limits.high
     if limits.low > most + 1e-9:
@@ -433,7 +454,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
     world_tcp = builder.production_pose(destination if destination in objects else None, place_frame_pose).compose(place_tcp)
     boxes = builder.boxes(task.end_ns, {part})
     part_box = Box(part, world_tcp.compose(spec.grasp.offset.inverse()), spec.size) if spec.size else None
-    opening, approach = _clearances(builder, gripper, spec, world_tcp, part_box, boxes, source, f"letting go of '{part}'")
+    opening, approach = _clearances(builder, gripper, spec, world_tcp, part_box, boxes, source, f"letting go of '{part}'", task.pick_pose.p)
     if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
         builder.emit(LinearMove(place, tool, speeds.approach * 2, 0.0, source))
