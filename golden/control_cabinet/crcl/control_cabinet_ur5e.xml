@@ -516,38 +516,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>41</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>42</CommandID>
+    <CommandID>41</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>43</CommandID>
+    <CommandID>42</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -569,14 +547,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>44</CommandID>
+    <CommandID>43</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>45</CommandID>
+    <CommandID>44</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -598,53 +576,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>46</CommandID>
+    <CommandID>45</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>47</CommandID>
+    <CommandID>46</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>48</CommandID>
+    <CommandID>47</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>49</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>50</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>51</CommandID>
+    <CommandID>48</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -664,9 +613,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>49</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>52</CommandID>
+    <CommandID>50</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -688,19 +644,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>53</CommandID>
+    <CommandID>51</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>54</CommandID>
+    <CommandID>52</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>55</CommandID>
+    <CommandID>53</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -722,17 +678,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>56</CommandID>
+    <CommandID>54</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>57</CommandID>
+    <CommandID>55</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>58</CommandID>
+    <CommandID>56</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -754,14 +710,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>59</CommandID>
+    <CommandID>57</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>60</CommandID>
+    <CommandID>58</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -781,38 +737,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>61</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.083</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>62</CommandID>
+    <CommandID>59</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>63</CommandID>
+    <CommandID>60</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -834,14 +768,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>64</CommandID>
+    <CommandID>61</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>65</CommandID>
+    <CommandID>62</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -863,53 +797,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>66</CommandID>
+    <CommandID>63</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>67</CommandID>
+    <CommandID>64</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>68</CommandID>
+    <CommandID>65</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>69</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.083</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>70</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>71</CommandID>
+    <CommandID>66</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -929,9 +834,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>67</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>72</CommandID>
+    <CommandID>68</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -953,19 +865,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>73</CommandID>
+    <CommandID>69</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>74</CommandID>
+    <CommandID>70</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>75</CommandID>
+    <CommandID>71</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -987,17 +899,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>76</CommandID>
+    <CommandID>72</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>77</CommandID>
+    <CommandID>73</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>78</CommandID>
+    <CommandID>74</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1019,14 +931,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>79</CommandID>
+    <CommandID>75</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>80</CommandID>
+    <CommandID>76</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1046,38 +958,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>81</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>82</CommandID>
+    <CommandID>77</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>83</CommandID>
+    <CommandID>78</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1099,14 +989,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>84</CommandID>
+    <CommandID>79</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>85</CommandID>
+    <CommandID>80</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1128,53 +1018,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>86</CommandID>
+    <CommandID>81</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>87</CommandID>
+    <CommandID>82</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>88</CommandID>
+    <CommandID>83</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>89</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>90</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>91</CommandID>
+    <CommandID>84</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1194,9 +1055,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>85</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>92</CommandID>
+    <CommandID>86</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1218,14 +1086,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>93</CommandID>
+    <CommandID>87</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>94</CommandID>
+    <CommandID>88</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1247,17 +1115,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>95</CommandID>
+    <CommandID>89</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>96</CommandID>
+    <CommandID>90</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>97</CommandID>
+    <CommandID>91</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1279,14 +1147,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>98</CommandID>
+    <CommandID>92</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>99</CommandID>
+    <CommandID>93</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1308,7 +1176,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>100</CommandID>
+    <CommandID>94</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1330,7 +1198,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>101</CommandID>
+    <CommandID>95</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1350,38 +1218,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>102</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>103</CommandID>
+    <CommandID>96</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>104</CommandID>
+    <CommandID>97</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1403,14 +1249,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>105</CommandID>
+    <CommandID>98</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>106</CommandID>
+    <CommandID>99</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1432,53 +1278,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>107</CommandID>
+    <CommandID>100</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>108</CommandID>
+    <CommandID>101</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>109</CommandID>
+    <CommandID>102</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>110</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>111</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>112</CommandID>
+    <CommandID>103</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1498,9 +1315,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>104</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>113</CommandID>
+    <CommandID>105</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1522,14 +1346,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>114</CommandID>
+    <CommandID>106</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>115</CommandID>
+    <CommandID>107</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1551,17 +1375,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>116</CommandID>
+    <CommandID>108</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>117</CommandID>
+    <CommandID>109</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>118</CommandID>
+    <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1583,14 +1407,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>119</CommandID>
+    <CommandID>111</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>120</CommandID>
+    <CommandID>112</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1612,7 +1436,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>121</CommandID>
+    <CommandID>113</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1631,6 +1455,103 @@
         <K>-1</K>
       </ZAxis>
     </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>114</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0575</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>115</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>116</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0575</Y>
+        <Z>0.0505</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>117</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>118</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0575</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>119</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>120</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>121</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
@@ -1654,157 +1575,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a09 49.8-52.13s t09</Name>
     <CommandID>123</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0575</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>124</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>125</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0575</Y>
-        <Z>0.0505</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>126</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>127</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0575</Y>
-        <Z>0.0455</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>128</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>129</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>130</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>131</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0575</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>132</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>133</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0575</Y>
-        <Z>0.1105</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>134</CommandID>
+    <CommandID>124</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1826,14 +1606,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>135</CommandID>
+    <CommandID>125</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>136</CommandID>
+    <CommandID>126</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1855,17 +1635,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>137</CommandID>
+    <CommandID>127</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>138</CommandID>
+    <CommandID>128</CommandID>
     <Message>payload: 0.008 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>139</CommandID>
+    <CommandID>129</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1887,14 +1667,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>140</CommandID>
+    <CommandID>130</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>141</CommandID>
+    <CommandID>131</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1914,38 +1694,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>142</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.049</Y>
-        <Z>0.103</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>143</CommandID>
+    <CommandID>132</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>144</CommandID>
+    <CommandID>133</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1967,46 +1725,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>145</CommandID>
+    <CommandID>134</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>146</CommandID>
+    <CommandID>135</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>147</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.049</Y>
-        <Z>0.103</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>148</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>149</CommandID>
+    <CommandID>136</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2026,9 +1755,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a10 54.5-57.3s t10</Name>
+    <CommandID>137</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>150</CommandID>
+    <CommandID>138</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2050,19 +1786,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>151</CommandID>
+    <CommandID>139</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>152</CommandID>
+    <CommandID>140</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>153</CommandID>
+    <CommandID>141</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2084,17 +1820,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>154</CommandID>
+    <CommandID>142</CommandID>
     <Setting>0.0706</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>155</CommandID>
+    <CommandID>143</CommandID>
     <Message>payload: 0.002 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>156</CommandID>
+    <CommandID>144</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2116,14 +1852,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>157</CommandID>
+    <CommandID>145</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>158</CommandID>
+    <CommandID>146</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2145,14 +1881,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>159</CommandID>
+    <CommandID>147</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>160</CommandID>
+    <CommandID>148</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2174,17 +1910,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>161</CommandID>
+    <CommandID>149</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>162</CommandID>
+    <CommandID>150</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>163</CommandID>
+    <CommandID>151</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2206,14 +1942,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>164</CommandID>
+    <CommandID>152</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>165</CommandID>
+    <CommandID>153</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2235,19 +1971,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>166</CommandID>
+    <CommandID>154</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>167</CommandID>
+    <CommandID>155</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>168</CommandID>
+    <CommandID>156</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2269,17 +2005,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>169</CommandID>
+    <CommandID>157</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>170</CommandID>
+    <CommandID>158</CommandID>
     <Message>payload: 0.03 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>171</CommandID>
+    <CommandID>159</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2301,14 +2037,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>172</CommandID>
+    <CommandID>160</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>173</CommandID>
+    <CommandID>161</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2330,14 +2066,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>174</CommandID>
+    <CommandID>162</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>175</CommandID>
+    <CommandID>163</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2359,17 +2095,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>176</CommandID>
+    <CommandID>164</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>177</CommandID>
+    <CommandID>165</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>178</CommandID>
+    <CommandID>166</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2391,7 +2127,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>179</CommandID>
+    <CommandID>167</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -2437,24 +2173,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>180</CommandID>
+    <CommandID>168</CommandID>
     <Message>hand over turn 1 to irb120: digital output turn_out on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>181</CommandID>
+    <CommandID>169</CommandID>
     <Message>await turn 2 from irb120: wait until digital input turn_in is off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>182</CommandID>
+    <CommandID>170</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>183</CommandID>
+    <CommandID>171</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2476,14 +2212,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>184</CommandID>
+    <CommandID>172</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>185</CommandID>
+    <CommandID>173</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2505,17 +2241,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>186</CommandID>
+    <CommandID>174</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>187</CommandID>
+    <CommandID>175</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>188</CommandID>
+    <CommandID>176</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2537,14 +2273,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>189</CommandID>
+    <CommandID>177</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.958</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>190</CommandID>
+    <CommandID>178</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2566,14 +2302,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>191</CommandID>
+    <CommandID>179</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>192</CommandID>
+    <CommandID>180</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2595,7 +2331,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>193</CommandID>
+    <CommandID>181</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2617,14 +2353,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>194</CommandID>
+    <CommandID>182</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>195</CommandID>
+    <CommandID>183</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2646,14 +2382,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>196</CommandID>
+    <CommandID>184</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>197</CommandID>
+    <CommandID>185</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2675,24 +2411,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>198</CommandID>
+    <CommandID>186</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>199</CommandID>
+    <CommandID>187</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>200</CommandID>
+    <CommandID>188</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>201</CommandID>
+    <CommandID>189</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2714,14 +2450,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>202</CommandID>
+    <CommandID>190</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>203</CommandID>
+    <CommandID>191</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2743,14 +2479,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>204</CommandID>
+    <CommandID>192</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>205</CommandID>
+    <CommandID>193</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2772,17 +2508,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>206</CommandID>
+    <CommandID>194</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>207</CommandID>
+    <CommandID>195</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>208</CommandID>
+    <CommandID>196</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2804,14 +2540,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>209</CommandID>
+    <CommandID>197</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.911</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>210</CommandID>
+    <CommandID>198</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2833,14 +2569,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>211</CommandID>
+    <CommandID>199</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>212</CommandID>
+    <CommandID>200</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2862,7 +2598,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>213</CommandID>
+    <CommandID>201</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2882,38 +2618,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>214</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.62</X>
-        <Y>-0.0915</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>215</CommandID>
+    <CommandID>202</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>216</CommandID>
+    <CommandID>203</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2935,14 +2649,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>217</CommandID>
+    <CommandID>204</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>218</CommandID>
+    <CommandID>205</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2964,53 +2678,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>219</CommandID>
+    <CommandID>206</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>220</CommandID>
+    <CommandID>207</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>221</CommandID>
+    <CommandID>208</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>222</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.62</X>
-        <Y>-0.0915</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>223</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>224</CommandID>
+    <CommandID>209</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -3032,7 +2717,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>225</CommandID>
+    <CommandID>210</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -3077,6 +2762,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>226</CommandID>
+    <CommandID>211</CommandID>
   </EndCanon>
 </CRCLProgram>

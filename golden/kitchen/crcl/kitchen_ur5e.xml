@@ -186,7 +186,7 @@
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>15</CommandID>
-    <MoveStraight>true</MoveStraight>
+    <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -276,7 +276,7 @@
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>22</CommandID>
-    <MoveStraight>true</MoveStraight>
+    <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -524,7 +524,7 @@
       <Point>
         <X>0.320007</X>
         <Y>0.279963</Y>
-        <Z>0.140042</Z>
+        <Z>0.080142</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -547,41 +547,12 @@
     <Name>a03 12.7-14.9s t03</Name>
     <CommandID>43</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.97</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>44</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.320007</X>
-        <Y>0.279963</Y>
-        <Z>0.080142</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>45</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>46</CommandID>
+    <CommandID>44</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -603,17 +574,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>47</CommandID>
+    <CommandID>45</CommandID>
     <Setting>0.4286</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>48</CommandID>
+    <CommandID>46</CommandID>
     <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>49</CommandID>
+    <CommandID>47</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -635,20 +606,20 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>50</CommandID>
+    <CommandID>48</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.97</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>51</CommandID>
-    <MoveStraight>true</MoveStraight>
+    <CommandID>49</CommandID>
+    <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.320007</X>
-        <Y>0.279963</Y>
-        <Z>0.140042</Z>
+        <X>0.36</X>
+        <Y>0.31</Y>
+        <Z>0.08</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -664,20 +635,20 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>52</CommandID>
+    <CommandID>50</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
+      <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>53</CommandID>
-    <MoveStraight>false</MoveStraight>
+    <CommandID>51</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.36</X>
         <Y>0.31</Y>
-        <Z>0.14</Z>
+        <Z>0.02</Z>
       </Point>
       <XAxis>
         <I>0</I>
@@ -690,6 +661,16 @@
         <K>-1</K>
       </ZAxis>
     </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>52</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a03 12.7-14.9s t03</Name>
+    <CommandID>53</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 12.7-14.9s t03</Name>
@@ -714,121 +695,16 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 12.7-14.9s t03</Name>
+    <Name>a04 16.93-21.63s t04</Name>
     <CommandID>55</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>56</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.36</X>
-        <Y>0.31</Y>
-        <Z>0.02</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>57</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>58</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>59</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.36</X>
-        <Y>0.31</Y>
-        <Z>0.08</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>60</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 12.7-14.9s t03</Name>
-    <CommandID>61</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.36</X>
-        <Y>0.31</Y>
-        <Z>0.14</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>62</CommandID>
+    <CommandID>56</CommandID>
     <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.35996</X>
-        <Y>0.309923</Y>
-        <Z>0.14002</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>63</CommandID>
-    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.35996</X>
@@ -849,14 +725,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>64</CommandID>
+    <CommandID>57</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>65</CommandID>
+    <CommandID>58</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -878,17 +754,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>66</CommandID>
+    <CommandID>59</CommandID>
     <Setting>0.4286</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>67</CommandID>
+    <CommandID>60</CommandID>
     <Message>payload: 0.01 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>68</CommandID>
+    <CommandID>61</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -910,15 +786,15 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>69</CommandID>
+    <CommandID>62</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>70</CommandID>
-    <MoveStraight>true</MoveStraight>
+    <CommandID>63</CommandID>
+    <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.35996</X>
@@ -939,7 +815,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>71</CommandID>
+    <CommandID>64</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -959,38 +835,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>72</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.6</X>
-        <Y>0.26</Y>
-        <Z>0.08</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>73</CommandID>
+    <CommandID>65</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>74</CommandID>
+    <CommandID>66</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1012,46 +866,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>75</CommandID>
+    <CommandID>67</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>76</CommandID>
+    <CommandID>68</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>77</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.6</X>
-        <Y>0.26</Y>
-        <Z>0.08</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>78</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 16.93-21.63s t04</Name>
-    <CommandID>79</CommandID>
+    <CommandID>69</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1071,9 +896,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a05 25-27.27s t05</Name>
+    <CommandID>70</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>80</CommandID>
+    <CommandID>71</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1095,7 +927,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>81</CommandID>
+    <CommandID>72</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1117,14 +949,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>82</CommandID>
+    <CommandID>73</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.945</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>83</CommandID>
+    <CommandID>74</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1146,19 +978,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>84</CommandID>
+    <CommandID>75</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>85</CommandID>
+    <CommandID>76</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>86</CommandID>
+    <CommandID>77</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1180,17 +1012,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>87</CommandID>
+    <CommandID>78</CommandID>
     <Setting>0.1786</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>88</CommandID>
+    <CommandID>79</CommandID>
     <Message>payload: 0.02 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>89</CommandID>
+    <CommandID>80</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1212,14 +1044,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>90</CommandID>
+    <CommandID>81</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>91</CommandID>
+    <CommandID>82</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1241,14 +1073,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>92</CommandID>
+    <CommandID>83</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>93</CommandID>
+    <CommandID>84</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1270,17 +1102,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>94</CommandID>
+    <CommandID>85</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>95</CommandID>
+    <CommandID>86</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>96</CommandID>
+    <CommandID>87</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1302,7 +1134,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>97</CommandID>
+    <CommandID>88</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -1347,6 +1179,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>98</CommandID>
+    <CommandID>89</CommandID>
   </EndCanon>
 </CRCLProgram>

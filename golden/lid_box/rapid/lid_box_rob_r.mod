@@ -3,7 +3,7 @@ MODULE lid_box_rob_r
   ! Robot: rob_r. Units: mm, degrees; orientations are quaternions [q1 (w), q2, q3, q4].
   ! Base: [[450, -550, 0], [0.707107, 0, 0, 0.707107]] (robot base in the cell frame).
   ! Each instruction's comment is its source: demonstration segment, time range, task.
-  ! Estimated cycle time: 14.9 s (moving 12.2 s, time-optimal bound 11.6 s; dwell 2.7 s; waiting 0 s).
+  ! Estimated cycle time: 15.7 s (moving 13 s, time-optimal bound 12.3 s; dwell 2.7 s; waiting 0 s).
   ! ConfJ/ConfL \On: every target carries the arm configuration (confdata) demo2prog solved
   ! for it, one configuration for the whole program; the controller keeps to it.
   ! MultiMove: this module runs in motion task T_ROB_R. The arms meet at WaitSyncTask
@@ -43,12 +43,10 @@ MODULE lid_box_rob_r
   CONST robtarget t01_pick_above := [[0, 0, 68], [0, 0.707107, 0.707107, 0], [0, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_block_right
   CONST robtarget t01_pick := [[0, 0, 8], [0, 0.707107, 0.707107, 0], [0, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_block_right
   CONST robtarget t01_place_above := [[-40, -60, 88], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
-  CONST robtarget t01_place_above_near := [[-40, -60, 58], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t01_place := [[-40, -60, -2], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t03_pick_above := [[0, 0, 75], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_cup_right
   CONST robtarget t03_pick := [[0, 0, 15], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_cup_right
   CONST robtarget t03_place_above := [[40, -60, 105], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
-  CONST robtarget t03_place_above_near := [[40, -60, 75], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t03_place := [[40, -60, 15], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t05_pick_above := [[0, -115, 50], [0, 0.707107, 0.707107, 0], [0, 0, 2, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
   CONST robtarget t05_pick := [[0, -115, 0], [0, 0.707107, 0.707107, 0], [0, 0, 2, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
@@ -72,14 +70,12 @@ MODULE lid_box_rob_r
     GripLoad load_20g;  ! a01 2.5-4.7s t01
     MoveL t01_pick_above, v_100, z_5, tool_gripper_r \WObj:=wobj_block_right;  ! a01 2.5-4.7s t01
     MoveJ t01_place_above, v_1000, z_10, tool_gripper_r \WObj:=wobj_box1;  ! a01 2.5-4.7s t01
-    MoveL t01_place_above_near, v_1000, z_10, tool_gripper_r \WObj:=wobj_box1;  ! a01 2.5-4.7s t01
     MoveL t01_place, v_100, fine, tool_gripper_r \WObj:=wobj_box1;  ! a01 2.5-4.7s t01
     SetDO do_grip_r_close, 0;  ! a01 2.5-4.7s t01
     SetDO do_grip_r_open, 1;  ! a01 2.5-4.7s t01
     WaitTime 0.3;  ! a01 2.5-4.7s t01
     GripLoad load0;  ! a01 2.5-4.7s t01
-    MoveL t01_place_above_near, v_100, z_5, tool_gripper_r \WObj:=wobj_box1;  ! a01 2.5-4.7s t01
-    MoveL t01_place_above, v_1000, z_10, tool_gripper_r \WObj:=wobj_box1;  ! a01 2.5-4.7s t01
+    MoveL t01_place_above, v_100, z_5, tool_gripper_r \WObj:=wobj_box1;  ! a01 2.5-4.7s t01
     MoveJ t03_pick_above, v_1000, z_10, tool_gripper_r \WObj:=wobj_cup_right;  ! a03 6.97-9.2s t03
     SetDO do_grip_r_close, 0;  ! a03 6.97-9.2s t03
     SetDO do_grip_r_open, 1;  ! a03 6.97-9.2s t03
@@ -91,14 +87,12 @@ MODULE lid_box_rob_r
     GripLoad load_20g;  ! a03 6.97-9.2s t03
     MoveL t03_pick_above, v_100, z_5, tool_gripper_r \WObj:=wobj_cup_right;  ! a03 6.97-9.2s t03
     MoveJ t03_place_above, v_1000, z_10, tool_gripper_r \WObj:=wobj_box1;  ! a03 6.97-9.2s t03
-    MoveL t03_place_above_near, v_1000, z_10, tool_gripper_r \WObj:=wobj_box1;  ! a03 6.97-9.2s t03
     MoveL t03_place, v_100, fine, tool_gripper_r \WObj:=wobj_box1;  ! a03 6.97-9.2s t03
     SetDO do_grip_r_close, 0;  ! a03 6.97-9.2s t03
     SetDO do_grip_r_open, 1;  ! a03 6.97-9.2s t03
     WaitTime 0.3;  ! a03 6.97-9.2s t03
     GripLoad load0;  ! a03 6.97-9.2s t03
-    MoveL t03_place_above_near, v_100, z_5, tool_gripper_r \WObj:=wobj_box1;  ! a03 6.97-9.2s t03
-    MoveL t03_place_above, v_1000, z_10, tool_gripper_r \WObj:=wobj_box1;  ! a03 6.97-9.2s t03
+    MoveL t03_place_above, v_100, z_5, tool_gripper_r \WObj:=wobj_box1;  ! a03 6.97-9.2s t03
     MoveJ t05_pick_above, v_1000, z_10, tool_gripper_r \WObj:=wobj_lid1;  ! a05 13.37-16.27s t05
     SetDO do_grip_r_close, 0;  ! a05 13.37-16.27s t05
     SetDO do_grip_r_open, 1;  ! a05 13.37-16.27s t05
