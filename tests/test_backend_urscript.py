@@ -290,9 +290,10 @@ def test_tool_is_set_before_the_first_cartesian_move_only(script):
 
 def test_gripper_payload_and_interlock(script, ur_program, synth_compiled):
     steps = [code(line) for line in body(script)]
-    # The Robotiq 2F-85 closes through the Robotiq functions, on the block's width with the cell's force
+    # The Robotiq 2F-85 closes through the Robotiq functions, on the block's grasp width with the cell's force
     gripper = load_cell(str(CELL)).end_effector("gripper")
-    close = steps.index(f"rq_close_and_wait(0.0062, {number(gripper.force, 3)})")
+    block = load_cell(str(CELL)).class_specs["TerminalBlock"].grasp.width
+    close = steps.index(f"rq_close_and_wait({number(block, 4)}, {number(gripper.force, 3)})")
     assert "def rq_close_and_wait(width, force):" in script and "rq_max_width = 0.085" in script
     # set_payload is the total on the flange: the gripper (0.925 kg, cog z 0.087) plus the block (0.012 kg at the TCP)
     assert steps[close + 1] == f"set_payload(0.937, [0, 0, {round((0.925 * 0.087 + 0.012 * 0.174) / 0.937, 6):g}])"
