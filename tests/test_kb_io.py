@@ -113,10 +113,10 @@ def test_a_demonstration_that_contradicts_the_ontologies_is_explained(tmp_path):
 def test_a_gripper_too_narrow_for_a_part_is_reported_at_the_action(tmp_path):
     cell = tmp_path / "cell.yaml"
     cell.write_text(CELL.read_text().replace("max_width: 0.085", "max_width: 0.040"))
-    cover = next(a for a in compile_demo(str(DEMO), str(CELL), CompileOptions(targets=PDDL_ONLY)).segments.actions if a.pick_object == "cv1")
-    with pytest.raises(DemoError) as error:
+    block = next(a for a in compile_demo(str(DEMO), str(CELL), CompileOptions(targets=PDDL_ONLY)).segments.actions if a.pick_object == "tb1")
+    with pytest.raises(DemoError) as error:  # the first part wider than 40 mm across the fingers: a 45 mm terminal block
         compile_demo(str(DEMO), str(cell), CompileOptions(targets=PDDL_ONLY))
-    assert re.fullmatch(rf".*demo\.mcap:{cover.id} [\d.]+-[\d.]+s: no device of the cell can reproduce this PickAndPlace \(gripper does not handle cv1\)", str(error.value))
+    assert re.fullmatch(rf".*demo\.mcap:{block.id} [\d.]+-[\d.]+s: no device of the cell can reproduce this InsertTerminalBlock \(gripper does not handle tb1\)", str(error.value))
 
 
 def test_a_robot_that_cannot_reach_the_rails_is_not_given_the_insertions(tmp_path):

@@ -54,6 +54,7 @@ from demo2prog.ir.tasks import Task, Tasks
 
 INSERT_STRETCH = 0.005  # m of the final approach of PickInsert taken at half the approach speed
 GRIPPER_CLEARANCE = 0.02  # m the fingers open beyond the part's width
+MOVED_TASK = 0.01  # m between a task's part pose and the recording's beyond which the task was moved
 SPLIT_STAND_OFF = 0.03  # m a stand-off raised over a rim by more than this is reached in two moves
 
 
@@ -111,8 +112,13 @@ class _Builder:
         target = self.program.target(target_name)
         return self.robot.base.compose(self.program.wobj(target.wobj).pose).compose(target.pose)
 
-    def boxes(self, t_ns: int, exclude: set[str]) -> list[Box]:
-        """The boxes of the objects with a size (but `exclude`) where they are at `t_ns`."""
+    def boxes(self, t_ns: int, exclude: set[str], part: str | None = None, pose: Pose | None = None) -> list[Box]:
+        """The boxes of the objects with a size (but `exclude`) where they are at `t_ns`; none
+        if the task has `part` at `pose` elsewhere than the recording (a pass moved the
+        task, mirror-tasks: the recorded neighbours are not the ones there)."""
+        track = self.objects.get(part) if part else None
+        if track is not None and pose is not None and np.linalg.norm(track.pose_at(t_ns).p - pose.p) > MOVED_TASK:
+            return []
         out = []
         for object_id, track in sorted(self.objects.items()):
             spec = self.specs.get(object_id)
@@ -294,7 +300,7 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     gripper, spec = _gripper_for(builder, task, object_id, specs, source)
     grasp, speeds, tool = spec.grasp, builder.robot.speeds, f"tool_{gripper.id}"
     frame = builder.production_pose(object_id, task.pick_pose)
-    boxes = builder.boxes(task.start_ns, {object_id})
+    boxes = builder.boxes(task.start_ns, {object_id}, object_id, task.pick_pose)
     part = Box(object_id, frame, spec.size) if spec.size else None
     opening, approach = _clearances(builder, gripper, spec, frame.compose(grasp.offset), part, boxes, source, f"taking '{object_id}'", task.place_pose.p)
     above = _stand_off(builder, f"{task.id}_pick_above", wobj, grasp.offset, approach, grasp.approach)
@@ -452,7 +458,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
     place_tcp = task.place_pose.compose(spec.grasp.offset).relative_to(place_frame_pose)
     name = task.id
     world_tcp = builder.production_pose(destination if destination in objects else None, place_frame_pose).compose(place_tcp)
-    boxes = builder.boxes(task.end_ns, {part})
+    boxes = builder.boxes(task.end_ns, {part}, part, task.place_pose)
     part_box = Box(part, world_tcp.compose(spec.grasp.offset.inverse()), spec.size) if spec.size else None
     opening, approach = _clearances(builder, gripper, spec, world_tcp, part_box, boxes, source, f"letting go of '{part}'", task.pick_pose.p)
     if task.motion_pattern == "GraspSlide":
@@ -464,7 +470,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
         place_above = _stand_off(builder, f"{name}_place_above", place_wobj, place_tcp, approach, spec.grasp.approach)
         hang = max(0.0, world_tcp.position[2] - part_box.bottom()) if part_box else 0.0
         reach = max(opening / 2 + FINGER_THICKNESS, float(np.linalg.norm(spec.size[:2])) / 2 if spec.size else 0.0)
-        _transfer(builder, place_above, tool, source, builder.boxes(task.start_ns, {part}), hang, reach)
+        _transfer(builder, place_above, tool, source, builder.boxes(task.start_ns, {part}, part, task.pick_pose), hang, reach)
         _descend(builder, place_above, tool, source)
         if task.motion_pattern == "PickInsert":
             near = builder.target(f"{name}_place_near", place_wobj, place_tcp.compose(Pose((0.0, 0.0, -INSERT_STRETCH))))
