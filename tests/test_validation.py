@@ -142,8 +142,8 @@ def test_missing_release(inputs):
     instructions = program.instructions
     task = expected.placed_by["stage1"]
     grasp = next(k for k, i in enumerate(instructions) if isinstance(i, GripperClose) and i.source.task == task)
-    release = next(k for k, i in enumerate(instructions) if k > grasp and isinstance(i, GripperOpen))
-    del instructions[release]
+    regrasp = next(k for k, i in enumerate(instructions) if k > grasp and isinstance(i, GripperClose))
+    instructions[grasp + 1 : regrasp] = [i for i in instructions[grasp + 1 : regrasp] if not isinstance(i, GripperOpen)]  # no release before the next grasp
     report = _validate(programs, cell, expected)
     releases = [(k, f) for k, f in _failures(report) if f.check == "release"]
     assert releases and all("'stage1'" in f.message for _, f in releases), _failures(report)
@@ -208,20 +208,7 @@ def test_cli_validate_failure_and_bad_input(switch_out, tmp_path):
 
 # Examples whose emitted programs do not pass validation, and why (the compiler's and
 # the backends' findings, not the simulator's; see docs/validation.md).
-KNOWN_FAILURES = {
-    "control_cabinet": (
-        "blocks go onto the rail 8.5 mm apart, 2.3 mm gaps: the fingers (modelled 8 mm thick) closed on a block hit the "
-        "one inserted before, and opening on release (fully, 85 mm, as the URScript gripper idiom says no width; even "
-        "the 26 mm the IR asks for) sweeps through the neighbours; fully open, the fingers also graze the blocks 40 mm "
-        "apart in the tray (t07, t14); the UR5e's upper arm hits the screwdriver "
-        "standing in its holder on the way to the duct (t11)"
-    ),
-    "kitchen": (
-        "the approach above a place inside the mug (0.09 m) is below its rim (0.10 m), so the joint move from there "
-        "sweeps the fingers through its wall (t02, t05), likewise the sponge through the basin wall (t04); fully opened "
-        "fingers (140 mm) hit the basin walls (t03); the demonstrated teabag rests 20 mm above the mug's floor"
-    ),
-}
+KNOWN_FAILURES: dict[str, str] = {}  # example -> why it cannot validate yet (strict xfail); none now
 VALIDATED = [e[0] for e in __import__("conftest").EXAMPLES] + ["control_cabinet_rgbd"]
 
 

@@ -87,8 +87,8 @@
         <Z>0.10797</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -121,8 +121,8 @@
         <Z>0.04797</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -135,7 +135,7 @@
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>12</CommandID>
-    <Setting>0.0729</Setting>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 21.6-23.93s t03</Name>
@@ -153,8 +153,8 @@
         <Z>0.10797</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -168,22 +168,22 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>15</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
+      <Setting>0.991</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>16</CommandID>
-    <MoveStraight>false</MoveStraight>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.1</Y>
-        <Z>0.1055</Z>
+        <X>0.270062</X>
+        <Y>-0.359925</Y>
+        <Z>0.118</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -197,22 +197,44 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>17</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>18</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.1</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 21.6-23.93s t03</Name>
+    <CommandID>19</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.1</Y>
-        <Z>0.0505</Z>
+        <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -224,14 +246,43 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>19</CommandID>
+    <CommandID>20</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a03 21.6-23.93s t03</Name>
+    <CommandID>21</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.1</Y>
+        <Z>0.0505</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 21.6-23.93s t03</Name>
+    <CommandID>22</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>20</CommandID>
+    <CommandID>23</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -240,8 +291,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -253,24 +304,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>21</CommandID>
+    <CommandID>24</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>22</CommandID>
+    <CommandID>25</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>23</CommandID>
+    <CommandID>26</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>24</CommandID>
+    <CommandID>27</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -279,8 +330,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -292,14 +343,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>25</CommandID>
+    <CommandID>28</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>26</CommandID>
+    <CommandID>29</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -308,37 +359,8 @@
         <Z>0.108068</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
+        <I>1</I>
         <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>27</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>28</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.270057</X>
-        <Y>-0.319835</Y>
-        <Z>0.048068</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -350,17 +372,51 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>29</CommandID>
-    <Setting>0.0729</Setting>
+    <CommandID>30</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>31</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>32</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.270057</X>
+        <Y>-0.319835</Y>
+        <Z>0.048068</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>33</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>30</CommandID>
+    <CommandID>34</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>31</CommandID>
+    <CommandID>35</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -369,66 +425,8 @@
         <Z>0.108068</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
+        <I>1</I>
         <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>32</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>33</CommandID>
-    <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>34</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>35</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.0505</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -442,7 +440,7 @@
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>36</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
+      <Setting>0.932</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -451,13 +449,13 @@
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.0455</Z>
+        <X>0.270057</X>
+        <Y>-0.319835</Y>
+        <Z>0.118</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -467,65 +465,48 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
+  <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
     <CommandID>38</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>39</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>40</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>41</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>42</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>43</CommandID>
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>39</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.269998</X>
-        <Y>-0.279825</Y>
-        <Z>0.107828</Z>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.118</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>40</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -536,25 +517,54 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>44</CommandID>
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>41</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>45</CommandID>
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>42</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.269998</X>
-        <Y>-0.279825</Y>
-        <Z>0.047828</Z>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.0505</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>43</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>44</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -565,28 +575,35 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>46</CommandID>
-    <Setting>0.0729</Setting>
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>45</CommandID>
+    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a05 30.43-32.73s t05</Name>
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>46</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>47</CommandID>
-    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 30.43-32.73s t05</Name>
+    <Name>a04 26.1-28.43s t04</Name>
     <CommandID>48</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.269998</X>
-        <Y>-0.279825</Y>
-        <Z>0.107828</Z>
+        <X>0.5</X>
+        <Y>-0.0915</Y>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -609,13 +626,79 @@
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.083</Y>
-        <Z>0.1055</Z>
+        <X>0.269998</X>
+        <Y>-0.279825</Y>
+        <Z>0.107828</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>51</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>52</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>53</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.269998</X>
+        <Y>-0.279825</Y>
+        <Z>0.047828</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>54</CommandID>
+    <Setting>0.5294</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>55</CommandID>
+    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>56</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.269998</X>
+        <Y>-0.279825</Y>
+        <Z>0.107828</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -627,14 +710,43 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>51</CommandID>
+    <CommandID>57</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>58</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.083</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>59</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>52</CommandID>
+    <CommandID>60</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -643,8 +755,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -656,14 +768,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>53</CommandID>
+    <CommandID>61</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>54</CommandID>
+    <CommandID>62</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -672,8 +784,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -685,34 +797,34 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>55</CommandID>
+    <CommandID>63</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>56</CommandID>
+    <CommandID>64</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>57</CommandID>
+    <CommandID>65</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>58</CommandID>
+    <CommandID>66</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.083</Y>
-        <Z>0.1055</Z>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -724,14 +836,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>59</CommandID>
+    <CommandID>67</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>60</CommandID>
+    <CommandID>68</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -740,37 +852,8 @@
         <Z>0.107795</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
+        <I>1</I>
         <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>61</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>62</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.270187</X>
-        <Y>-0.240307</Y>
-        <Z>0.047795</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -782,99 +865,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>63</CommandID>
-    <Setting>0.0729</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>64</CommandID>
-    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>65</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.270187</X>
-        <Y>-0.240307</Y>
-        <Z>0.107795</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>66</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>67</CommandID>
-    <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.1055</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>68</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a06 36.17-38.4s t06</Name>
     <CommandID>69</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.0505</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
+    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>70</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -883,13 +881,13 @@
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.0455</Z>
+        <X>0.270187</X>
+        <Y>-0.240307</Y>
+        <Z>0.047795</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -902,33 +900,26 @@
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>72</CommandID>
-    <Setting>1</Setting>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a06 36.17-38.4s t06</Name>
     <CommandID>73</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>74</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
+    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>75</CommandID>
+    <CommandID>74</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.0745</Y>
-        <Z>0.1055</Z>
+        <X>0.270187</X>
+        <Y>-0.240307</Y>
+        <Z>0.107795</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -939,25 +930,25 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>76</CommandID>
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>75</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>77</CommandID>
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>76</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.329983</X>
-        <Y>-0.359957</Y>
-        <Z>0.10803</Z>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -968,25 +959,54 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>78</CommandID>
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>77</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>79</CommandID>
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>78</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.329983</X>
-        <Y>-0.359957</Y>
-        <Z>0.04803</Z>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.0505</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>79</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>80</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0745</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -997,57 +1017,35 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>80</CommandID>
-    <Setting>0.0729</Setting>
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>81</CommandID>
+    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>81</CommandID>
-    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
+    <Name>a06 36.17-38.4s t06</Name>
     <CommandID>82</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.329983</X>
-        <Y>-0.359957</Y>
-        <Z>0.10803</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
+    <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
+    <Name>a06 36.17-38.4s t06</Name>
     <CommandID>83</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>1</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
+    <Name>a06 36.17-38.4s t06</Name>
     <CommandID>84</CommandID>
-    <MoveStraight>false</MoveStraight>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.1055</Z>
+        <Y>-0.0745</Y>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1061,22 +1059,22 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>85</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
+      <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>86</CommandID>
-    <MoveStraight>true</MoveStraight>
+    <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.0505</Z>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.10803</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1090,7 +1088,7 @@
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>87</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
+      <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
@@ -1099,13 +1097,13 @@
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.0455</Z>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.04803</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1118,33 +1116,26 @@
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>89</CommandID>
-    <Setting>1</Setting>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
     <CommandID>90</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>91</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
+    <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>92</CommandID>
+    <CommandID>91</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.1055</Z>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.10803</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1155,25 +1146,127 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>93</CommandID>
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>92</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>93</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.329983</X>
+        <Y>-0.359957</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
     <CommandID>94</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.329824</X>
-        <Y>-0.32022</Y>
-        <Z>0.108146</Z>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.118</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>95</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>96</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>97</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.0505</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>98</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>99</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1184,20 +1277,83 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>95</CommandID>
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>100</CommandID>
     <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>101</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>102</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>103</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>96</CommandID>
+    <CommandID>104</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>1</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>105</CommandID>
+    <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.329824</X>
+        <Y>-0.32022</Y>
+        <Z>0.108146</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>106</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>97</CommandID>
+    <CommandID>107</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1206,8 +1362,8 @@
         <Z>0.048146</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1219,17 +1375,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>98</CommandID>
-    <Setting>0.0965</Setting>
+    <CommandID>108</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>99</CommandID>
+    <CommandID>109</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>100</CommandID>
+    <CommandID>110</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1238,8 +1394,8 @@
         <Z>0.108146</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1251,24 +1407,68 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>101</CommandID>
+    <CommandID>111</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>102</CommandID>
+    <CommandID>112</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.329824</X>
+        <Y>-0.32022</Y>
+        <Z>0.118</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>113</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.0575</Y>
-        <Z>0.1055</Z>
+        <Z>0.118</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a08 45.33-47.63s t08</Name>
+    <CommandID>114</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.0575</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1280,14 +1480,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>103</CommandID>
+    <CommandID>115</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>104</CommandID>
+    <CommandID>116</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1296,8 +1496,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1309,14 +1509,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>105</CommandID>
+    <CommandID>117</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>106</CommandID>
+    <CommandID>118</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1325,8 +1525,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1338,34 +1538,34 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>107</CommandID>
+    <CommandID>119</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>108</CommandID>
+    <CommandID>120</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>109</CommandID>
+    <CommandID>121</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>110</CommandID>
+    <CommandID>122</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.0575</Y>
-        <Z>0.1055</Z>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1377,14 +1577,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>111</CommandID>
+    <CommandID>123</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>112</CommandID>
+    <CommandID>124</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1393,8 +1593,8 @@
         <Z>0.105443</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1404,21 +1604,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>113</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>114</CommandID>
+    <CommandID>125</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>115</CommandID>
+    <CommandID>126</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1427,8 +1622,8 @@
         <Z>0.045443</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1440,17 +1635,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>116</CommandID>
-    <Setting>0.1059</Setting>
+    <CommandID>127</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>117</CommandID>
+    <CommandID>128</CommandID>
     <Message>payload: 0.008 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>118</CommandID>
+    <CommandID>129</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1459,8 +1654,8 @@
         <Z>0.105443</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1472,24 +1667,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>119</CommandID>
+    <CommandID>130</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>120</CommandID>
+    <CommandID>131</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.049</Y>
-        <Z>0.103</Z>
+        <Z>0.108</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1501,14 +1696,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>121</CommandID>
+    <CommandID>132</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>122</CommandID>
+    <CommandID>133</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1517,8 +1712,8 @@
         <Z>0.043</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1530,27 +1725,27 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>123</CommandID>
+    <CommandID>134</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>124</CommandID>
+    <CommandID>135</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>125</CommandID>
+    <CommandID>136</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.049</Y>
-        <Z>0.103</Z>
+        <Z>0.108</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -1562,14 +1757,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>126</CommandID>
+    <CommandID>137</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>127</CommandID>
+    <CommandID>138</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1589,16 +1784,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a10 54.5-57.3s t10</Name>
+    <CommandID>139</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>128</CommandID>
+    <CommandID>140</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>129</CommandID>
+    <CommandID>141</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1620,17 +1820,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>130</CommandID>
+    <CommandID>142</CommandID>
     <Setting>0.0706</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>131</CommandID>
+    <CommandID>143</CommandID>
     <Message>payload: 0.002 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>132</CommandID>
+    <CommandID>144</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1652,14 +1852,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>133</CommandID>
+    <CommandID>145</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>134</CommandID>
+    <CommandID>146</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1681,14 +1881,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>135</CommandID>
+    <CommandID>147</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>136</CommandID>
+    <CommandID>148</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1710,17 +1910,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>137</CommandID>
+    <CommandID>149</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>138</CommandID>
+    <CommandID>150</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>139</CommandID>
+    <CommandID>151</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1742,14 +1942,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>140</CommandID>
+    <CommandID>152</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>141</CommandID>
+    <CommandID>153</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1771,19 +1971,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>142</CommandID>
+    <CommandID>154</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>143</CommandID>
+    <CommandID>155</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>144</CommandID>
+    <CommandID>156</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1805,17 +2005,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>145</CommandID>
+    <CommandID>157</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>146</CommandID>
+    <CommandID>158</CommandID>
     <Message>payload: 0.03 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>147</CommandID>
+    <CommandID>159</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1837,14 +2037,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>148</CommandID>
+    <CommandID>160</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>149</CommandID>
+    <CommandID>161</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1866,14 +2066,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>150</CommandID>
+    <CommandID>162</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>151</CommandID>
+    <CommandID>163</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1895,17 +2095,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>152</CommandID>
+    <CommandID>164</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>153</CommandID>
+    <CommandID>165</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>154</CommandID>
+    <CommandID>166</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1927,70 +2127,70 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>155</CommandID>
+    <CommandID>167</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2</JointSpeed>
+        <JointSpeed>1.349</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>156</CommandID>
+    <CommandID>168</CommandID>
     <Message>hand over turn 1 to irb120: digital output turn_out on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>157</CommandID>
+    <CommandID>169</CommandID>
     <Message>await turn 2 from irb120: wait until digital input turn_in is off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>158</CommandID>
+    <CommandID>170</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>159</CommandID>
+    <CommandID>171</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1999,8 +2199,8 @@
         <Z>0.107962</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2012,14 +2212,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>160</CommandID>
+    <CommandID>172</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>161</CommandID>
+    <CommandID>173</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2028,8 +2228,8 @@
         <Z>0.047962</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2041,17 +2241,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>162</CommandID>
-    <Setting>0.0729</Setting>
+    <CommandID>174</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>163</CommandID>
+    <CommandID>175</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>164</CommandID>
+    <CommandID>176</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2060,8 +2260,8 @@
         <Z>0.107962</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2073,15 +2273,66 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>165</CommandID>
+    <CommandID>177</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.958</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a14 85.4-87.67s t14</Name>
+    <CommandID>178</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.330112</X>
+        <Y>-0.280282</Y>
+        <Z>0.1155</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a14 85.4-87.67s t14</Name>
+    <CommandID>179</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>166</CommandID>
+    <CommandID>180</CommandID>
     <MoveStraight>false</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.62</X>
+        <Y>-0.1</Y>
+        <Z>0.1155</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a14 85.4-87.67s t14</Name>
+    <CommandID>181</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.62</X>
@@ -2089,8 +2340,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2102,14 +2353,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>167</CommandID>
+    <CommandID>182</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>168</CommandID>
+    <CommandID>183</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2118,8 +2369,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2131,14 +2382,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>169</CommandID>
+    <CommandID>184</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>170</CommandID>
+    <CommandID>185</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2147,8 +2398,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2160,24 +2411,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>171</CommandID>
+    <CommandID>186</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>172</CommandID>
+    <CommandID>187</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>173</CommandID>
+    <CommandID>188</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>174</CommandID>
+    <CommandID>189</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2186,8 +2437,8 @@
         <Z>0.1055</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2199,14 +2450,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>175</CommandID>
+    <CommandID>190</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>176</CommandID>
+    <CommandID>191</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2215,8 +2466,8 @@
         <Z>0.10816</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2226,21 +2477,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>177</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>178</CommandID>
+    <CommandID>192</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>179</CommandID>
+    <CommandID>193</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2249,8 +2495,8 @@
         <Z>0.04816</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2262,17 +2508,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>180</CommandID>
-    <Setting>0.0965</Setting>
+    <CommandID>194</CommandID>
+    <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>181</CommandID>
+    <CommandID>195</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>182</CommandID>
+    <CommandID>196</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2281,8 +2527,8 @@
         <Z>0.10816</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2294,24 +2540,75 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>183</CommandID>
+    <CommandID>197</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.911</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>198</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.330164</X>
+        <Y>-0.24001</Y>
+        <Z>0.1195</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>199</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>184</CommandID>
+    <CommandID>200</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.62</X>
         <Y>-0.0915</Y>
-        <Z>0.1055</Z>
+        <Z>0.1195</Z>
       </Point>
       <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
         <I>0</I>
-        <J>1</J>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a15 90-92.3s t15</Name>
+    <CommandID>201</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.62</X>
+        <Y>-0.0915</Y>
+        <Z>0.1105</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2323,14 +2620,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>185</CommandID>
+    <CommandID>202</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>186</CommandID>
+    <CommandID>203</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2339,8 +2636,8 @@
         <Z>0.0505</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2352,14 +2649,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>187</CommandID>
+    <CommandID>204</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>188</CommandID>
+    <CommandID>205</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2368,8 +2665,8 @@
         <Z>0.0455</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2381,34 +2678,34 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>189</CommandID>
+    <CommandID>206</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>190</CommandID>
+    <CommandID>207</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>191</CommandID>
+    <CommandID>208</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>192</CommandID>
+    <CommandID>209</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.62</X>
         <Y>-0.0915</Y>
-        <Z>0.1055</Z>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
-        <I>0</I>
-        <J>1</J>
+        <I>1</I>
+        <J>0</J>
         <K>0</K>
       </XAxis>
       <ZAxis>
@@ -2420,51 +2717,51 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>193</CommandID>
+    <CommandID>210</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.595</JointSpeed>
+        <JointSpeed>1.596</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>194</CommandID>
+    <CommandID>211</CommandID>
   </EndCanon>
 </CRCLProgram>
