@@ -125,10 +125,6 @@ class DualArm:
     def arm_for(self, hand: str) -> str | None:
         return {"left": self.left, "right": self.right}.get(hand)
 
-    @property
-    def slave(self) -> str:
-        return self.right if self.master == self.left else self.left
-
     def hand_of(self, robot_id: str) -> str:
         return "left" if robot_id == self.left else "right"
 

@@ -368,7 +368,10 @@ def _targets(requested: tuple[str, ...] | None, cell: Cell) -> list[str]:
     known = backends.available()
     controllers = {r.controller for r in cell.robots}
     if requested is None:  # a dual-arm cell: only targets that can synchronise the arms
-        return [t for t in known if t in TARGETS and _applies(t, controllers) and (cell.dual_arm is None or backends.load(t).synchronises_arms)]
+        chosen = [t for t in known if t in TARGETS and _applies(t, controllers) and (cell.dual_arm is None or backends.load(t).synchronises_arms)]
+        if not any(backends.load(t).controllers for t in chosen):
+            raise DemoError(cell.path, f"no target writes robot programs for this cell ({', '.join(sorted(controllers))} controllers{', two synchronised arms' if cell.dual_arm else ''})", Location(line=cell.dual_arm.line) if cell.dual_arm else None)
+        return chosen
     for target in requested:
         if target not in known:
             raise DemoError("--target", f"unknown target '{target}'; available: {', '.join(known)}")

@@ -189,3 +189,13 @@ def test_a_task_using_what_the_other_arm_moved_waits_for_it(result):
     meetings = {p.robot: [(i.name, i.source.task) for i in p.instructions if isinstance(i, SyncPoint)] for p in programs.programs}
     assert meetings["rob_l"] == meetings["rob_r"] == [("sync1", "t04")]
     assert programs.cycle_time > result.programs.cycle_time - 1e-9  # waiting can only cost time
+
+
+def test_a_dual_arm_cell_no_target_can_write_is_a_diagnostic(tmp_path):
+    """Two UR arms cannot be synchronised by any backend: a diagnostic at the cell's
+    dual_arm, not a compile that quietly writes only PDDL."""
+    cell = tmp_path / "cell.yaml"
+    text = (EXAMPLE / "cell.yaml").read_text().replace("controller: abb", "controller: ur").replace("ontologies: [lid_box]", f"ontologies: [{ROOT / 'ontology' / 'lid_box.owl'}]")
+    cell.write_text(text)
+    with pytest.raises(DemoError, match="no target writes robot programs for this cell \\(ur controllers, two synchronised arms\\)"):
+        compile_demo(DEMO, str(cell), CompileOptions())

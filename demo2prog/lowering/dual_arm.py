@@ -20,6 +20,7 @@ from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import GripperClose, GripperOpen, JointMove, LinearMove, SetPayload, SourceRef, SyncMoveOff, SyncMoveOn, SyncPoint, WorkObject
 from demo2prog.ir.tasks import Task
+from demo2prog.lowering.motions import finger_opening, place_frame
 from demo2prog.passes.reorder import moved, touched
 
 LIFT = 0.05  # m the carried part is raised above where it lay and where it goes
@@ -96,7 +97,7 @@ def carry_together(master, slave, task: Task, objects: dict, specs: dict, source
         speeds = builder.robot.speeds
         gripper = cell.end_effector(devices[arm])
         builder.emit(JointMove(above, tools[arm], speeds.transfer, speeds.joint, speeds.blend, source))
-        builder.emit(GripperOpen(gripper.id, min(gripper.max_width, grasp.width + 0.02), gripper.actuation_time, source))
+        builder.emit(GripperOpen(gripper.id, finger_opening(gripper, grasp.width), gripper.actuation_time, source))
         builder.emit(SyncMoveOn(block, ids, source))
 
     sync_id = 1
@@ -108,16 +109,15 @@ def carry_together(master, slave, task: Task, objects: dict, specs: dict, source
         builder.emit(SetPayload(tools[arm], round(mass, 6), gripper.tcp.position, source))
 
     # The master carries the part through object frames; the slave keeps its offset.
-    place_frame = destination_pose(master, objects, task, destination)
+    master_place_wobj, place_pose = place_frame(master, objects, task, destination)
     raised_pick = Pose((task.pick_pose.p[0], task.pick_pose.p[1], task.pick_pose.p[2] + LIFT), task.pick_pose.q)
     raised_place = Pose((task.place_pose.p[0], task.place_pose.p[1], task.place_pose.p[2] + LIFT), task.place_pose.q)
     master_pick_wobj = master.wobj(part, task.pick_pose)
-    master_place_wobj = master.wobj(destination, place_frame) if destination else master.wobj("world", Pose())
     carried = _carried_frame(slave, master, part, tools["master"], offsets["master"])
     steps = [
         ("lift", master_pick_wobj, raised_pick.compose(offsets["master"]).relative_to(task.pick_pose), "approach"),
-        ("above_place", master_place_wobj, raised_place.compose(offsets["master"]).relative_to(place_frame), "transfer"),
-        ("place", master_place_wobj, task.place_pose.compose(offsets["master"]).relative_to(place_frame), "approach"),
+        ("above_place", master_place_wobj, raised_place.compose(offsets["master"]).relative_to(place_pose), "transfer"),
+        ("place", master_place_wobj, task.place_pose.compose(offsets["master"]).relative_to(place_pose), "approach"),
     ]
     for step, wobj, pose, speed in steps:
         sync_id += 1
@@ -129,23 +129,13 @@ def carry_together(master, slave, task: Task, objects: dict, specs: dict, source
     sync_id += 1
     for arm, builder in arms.items():  # let go, and back off along each tool's axis
         gripper = cell.end_effector(devices[arm])
-        builder.emit(GripperOpen(gripper.id, min(gripper.max_width, grasp.width + 0.02), gripper.actuation_time, source))
+        builder.emit(GripperOpen(gripper.id, finger_opening(gripper, grasp.width), gripper.actuation_time, source))
         builder.emit(SetPayload(tools[arm], 0.0, (0.0, 0.0, 0.0), source))
-        frame = destination_pose(builder, objects, task, destination)
-        wobj = builder.wobj(destination, frame) if destination else builder.wobj("world", Pose())
+        wobj, frame = place_frame(builder, objects, task, destination)
         placed = task.place_pose.compose(offsets[arm]).relative_to(frame)
         away = builder.target(f"{task.id}_place_above", wobj, placed.compose(back_off))
         builder.emit(LinearMove(away, tools[arm], builder.robot.speeds.approach, 0.0, source, sync_id=sync_id))
         builder.emit(SyncMoveOff(block, ids, source))
-
-
-def destination_pose(builder, objects: dict, task: Task, object_id: str | None) -> Pose:
-    """Where the destination is when the task ends (the cell's pose for it if it has one)."""
-    if object_id is None:
-        return Pose()
-    track = objects.get(object_id)
-    recorded = track.pose_at(task.end_ns) if track is not None else Pose()
-    return builder.production_pose(object_id, recorded)
 
 
 def _carried_frame(slave, master, part: str, master_tool: str, master_offset: Pose) -> str:

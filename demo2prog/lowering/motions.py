@@ -327,7 +327,7 @@ def _let_go(
     (by `approach` m, else the grasp's stand-off)."""
     gripper, spec = _gripper_for(builder, task, object_id, specs, source)
     tool = f"tool_{gripper.id}"
-    opening = _opening(gripper, spec.grasp.width) if opening is None else opening
+    opening = finger_opening(gripper, spec.grasp.width) if opening is None else opening
     builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     if payload is not None:
         builder.emit(SetPayload(tool, payload, (0.0, 0.0, 0.0) if payload == 0 else gripper.tcp.position, source))
@@ -373,7 +373,16 @@ def _retreat(builder: _Builder, above: str, tool: str, source: SourceRef) -> Non
         builder.emit(LinearMove(above, tool, speeds.approach, speeds.blend / 2, source))
 
 
-def _opening(gripper: EndEffector, width: float) -> float:
+def place_frame(builder: _Builder, objects: dict[str, ObjectTrack], task: Task, destination: str | None) -> tuple[str, Pose]:
+    """The work object a task puts its part down in, and that object's pose as recorded
+    when the task ends (the world frame when the destination is not a tracked object)."""
+    if destination in objects:
+        pose = objects[destination].pose_at(task.end_ns)
+        return builder.wobj(destination, pose), pose
+    return builder.wobj("world", Pose()), Pose()
+
+
+def finger_opening(gripper: EndEffector, width: float) -> float:
     return min(gripper.max_width or width + GRIPPER_CLEARANCE, width + GRIPPER_CLEARANCE)
 
 
@@ -386,7 +395,7 @@ def _clearances(
     clear the rims of what is under the fingers and the part, but for a container the part
     stays in (under `other_end` too, the world position of the carry's other end)."""
     grasp = spec.grasp
-    wanted = _opening(gripper, grasp.width) / 2
+    wanted = finger_opening(gripper, grasp.width) / 2
     limits = opening_limits(tcp, grasp.width, boxes, grasp.approach)
     left = [b for b in boxes if not (b.holds(tcp.p) and b.holds(other_end))]
     approach = stand_off(tcp, part, min(wanted, max(limits.low, limits.high)), left, grasp.approach)
@@ -453,8 +462,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
     gripper, spec = _gripper_for(builder, task, part, specs, source)
     speeds = builder.robot.speeds
     tool = f"tool_{gripper.id}"
-    place_frame_pose = objects[destination].pose_at(task.end_ns) if destination in objects else Pose()
-    place_wobj = builder.wobj(destination, place_frame_pose) if destination in objects else builder.wobj("world", Pose())
+    place_wobj, place_frame_pose = place_frame(builder, objects, task, destination)
     place_tcp = task.place_pose.compose(spec.grasp.offset).relative_to(place_frame_pose)
     name = task.id
     world_tcp = builder.production_pose(destination if destination in objects else None, place_frame_pose).compose(place_tcp)
