@@ -6,12 +6,13 @@
   imports (a build of one other demonstration first), and their ratio (target: 2.0,
   linear);
 - the speed-up of -j 2 over -j 1 on a full build of 2N demonstrations, end to end in
-  fresh processes (target: close to 2 on 2 free cores).
+  fresh processes (target: close to 2 on 2 free cores), beside what two CPU-bound
+  processes gain over one on this machine (the most any -j 2 can give here).
 
 The demonstrations are synthetic (`demo2prog synth`, varying seeds of one scenario),
 written under a temporary directory that is removed afterwards.
 
-    python benchmarks/build.py [--count 100] [--n 8] [--scenario duplo-tower] [--keep DIR]
+    python benchmarks/build.py [--count 100] [--n 16] [--scenario duplo-tower] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -90,10 +91,25 @@ def in_process(file: Path) -> float:
     return time.perf_counter() - start
 
 
+SPIN = "import time; t = time.perf_counter(); sum(i * i for i in range(12_000_000)); print(time.perf_counter() - t)"
+
+
+def two_process_ceiling() -> float:
+    """How much faster two CPU-bound Python processes finish than one does twice, here (best of 3)."""
+    def spin(copies: int) -> float:
+        start = time.perf_counter()
+        running = [subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.DEVNULL) for _ in range(copies)]
+        for process in running:
+            process.wait()
+        return time.perf_counter() - start
+
+    return max(2 * spin(1) / spin(2) for _ in range(3))  # other tenants only ever lower it
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--count", type=int, default=100, help="demonstrations in the no-op rebuild")
-    parser.add_argument("--n", type=int, default=8, help="N for the full builds of N and 2N demonstrations")
+    parser.add_argument("--n", type=int, default=16, help="N for the full builds of N and 2N demonstrations")
     parser.add_argument("--scenario", default="duplo-tower", choices=sorted(CELLS))
     parser.add_argument("--keep", help="work in this directory and keep it (demonstrations are reused)")
     args = parser.parse_args()
@@ -120,8 +136,12 @@ def main() -> None:
         print(f"full build, -j 1, in a warm process: {args.n} demonstrations {t_n:.1f} s, {2 * args.n} demonstrations {t_2n:.1f} s; "
               f"ratio {t_2n / t_n:.2f} (linear: 2.00)")
         serial, both = build(double, 1, "--force"), build(parallel, 2)
+        ceiling = two_process_ceiling()
         print(f"full build of {2 * args.n} demonstrations, fresh process: -j 1 {serial:.1f} s, -j 2 {both:.1f} s; "
-              f"speed-up {serial / both:.2f}x (target close to 2x on 2 free cores; each worker imports torch, owlready2, pinocchio once)")
+              f"speed-up {serial / both:.2f}x (target close to 2x on 2 free cores; each worker imports torch, owlready2, "
+              f"pinocchio and starts a warm HermiT JVM once)")
+        print(f"for comparison, two CPU-bound processes here finish {ceiling:.2f}x as fast as one does twice "
+              f"(best of 3; this VM's second core varies with other tenants' load)")
         cores_serial, cores_both = CPU_SECONDS["2n"] / serial, CPU_SECONDS["2n-j2"] / both
         print(f"cores busy on average (CPU time / wall time): -j 1 {cores_serial:.2f}, -j 2 {cores_both:.2f}; "
               f"load average now {os.getloadavg()[0]:.1f} (other work on the machine takes from -j 2 first)")

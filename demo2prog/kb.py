@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from demo2prog import reasoner_jvm
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.actions import ClassifiedAction, ClassifiedActions
 from demo2prog.ir.segments import Segments
@@ -302,6 +303,7 @@ class KnowledgeBase:
 
     def classify(self, reasoner: str = "hermit") -> None:
         owl = self._owl
+        reasoner_jvm.route_if_warm()
         try:
             with self._without_skill_nominals():
                 if reasoner == "pellet":

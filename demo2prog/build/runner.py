@@ -17,6 +17,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable
 
+from demo2prog import reasoner_jvm
 from demo2prog.build.cache import Cache, FileDigests, fingerprint, sha256_text
 from demo2prog.build.graph import JobResult, JobSpec, Plan, build_job, plan, up_to_date_result
 from demo2prog.build.manifest import Job, Manifest
@@ -229,6 +230,11 @@ def _execute(specs: list[JobSpec], cache_root: str, options: BuildOptions, on_re
 
 
 def _sequential(specs: list[JobSpec], cache_root: str, options: BuildOptions, on_result: Callable | None) -> list[JobResult]:
+    with reasoner_jvm.keep_warm():
+        return _one_after_another(specs, cache_root, options, on_result)
+
+
+def _one_after_another(specs: list[JobSpec], cache_root: str, options: BuildOptions, on_result: Callable | None) -> list[JobResult]:
     results = []
     for index, spec in enumerate(specs):
         result = build_job(spec, cache_root, options.force)
@@ -242,7 +248,8 @@ def _sequential(specs: list[JobSpec], cache_root: str, options: BuildOptions, on
 
 
 def _worker_init() -> None:
-    """One compute thread per worker: the workers are the parallelism."""
+    """One compute thread per worker: the workers are the parallelism; and a warm HermiT JVM."""
+    reasoner_jvm.enable_for_process()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         import torch
