@@ -579,10 +579,11 @@ def report(demo, output, validation_dir, **params):
 @click.option("-k", "--keep-going", is_flag=True, help="Build the other jobs when one fails.")
 @click.option("--cache-dir", help="The stage cache (default: the manifest's [build] cache).")
 @click.option("--report", is_flag=True, help="Also write OUT/report.html for every job.")
+@click.option("--validate", is_flag=True, help="Also run every job's RAPID/URScript in simulation (OUT/validation/); a job that fails it fails.")
 @click.option("--scheduler", type=click.Choice(["local", "dask"]), default="local", show_default=True, help="Local worker processes, or Dask distributed.")
 @click.option("--dask-address", metavar="tcp://HOST:PORT", help="A running Dask scheduler (default: a LocalCluster on 127.0.0.1).")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary.")
-def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, scheduler, dask_address, as_json):
+def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, validate, scheduler, dask_address, as_json):
     """Build every job of a manifest (demonstrations x cells x targets), rebuilding only the
     stages whose inputs changed; exit non-zero if any job fails (docs/build.md)."""
     from demo2prog.build.manifest import load_manifest
@@ -590,7 +591,8 @@ def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, sc
 
     manifest = _guarded(lambda: load_manifest(manifest_file))
     options = BuildOptions(
-        jobs=jobs, force=force, keep_going=keep_going, dry_run=dry_run, cache_dir=cache_dir, scheduler=scheduler, dask_address=dask_address, report=report
+        jobs=jobs, force=force, keep_going=keep_going, dry_run=dry_run, cache_dir=cache_dir, scheduler=scheduler, dask_address=dask_address,
+        report=report, validate=validate,
     )
     summary = _run_build(manifest, options, as_json=as_json)
     if dry_run:

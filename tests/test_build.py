@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -245,3 +246,56 @@ def test_manifest_demonstrations_times_cells(tmp_path):
         ("tower1", "duplo", "tower1-duplo"), ("tower1", "other", "tower1-other"),
     ]
     assert all(j.targets == ("pddl",) for j in jobs)
+
+
+SWITCH = ROOT / "examples" / "switch_panel"
+# A post above the UR5e, where its forearm swings: the compiler's clearance model looks at
+# the TCP's path and fingers, not the arm's links, so only the simulation sees it.
+POST = "\nobjects:\n  post: {class: ToolHolder, size: [0.08, 0.08, 0.3], pose: {position: [0.0, 0.0, 0.72]}}\n"
+
+
+def _switch_project(folder: Path, cell_extra: str = "") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "cell.yaml").write_text((SWITCH / "cell.yaml").read_text() + cell_extra)
+    shutil.copy(SWITCH / "demo.mcap", folder / "panel.mcap")
+    manifest = folder / "demo2prog.toml"
+    manifest.write_text('[build]\noutput = "out/{demo}"\ncache = "cache"\n\n[[demo]]\nfile = "panel.mcap"\ncell = "cell.yaml"\n')
+    return manifest
+
+
+def test_the_validate_stage_writes_what_compile_validate_writes(tmp_path):
+    manifest = _project(tmp_path / "p")
+    summary = _build(manifest, validate=True, report=True)
+    (result,) = summary.results
+    assert result.status == "built" and result.built[-2:] == ["validate", "report"], result
+    out = Path(result.output)
+    done = subprocess.run(
+        [sys.executable, "-m", "demo2prog.cli", "compile", str(manifest.parent / "tower0.mcap"), "--cell", str(manifest.parent / "cell.yaml"),
+         "--ontology", str(manifest.parent / "extra.owl"), "--crcl-xml", "--validate", "-o", str(tmp_path / "compiled")],
+        capture_output=True, text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert _tree(out / "validation") == _tree(tmp_path / "compiled" / "validation")
+    assert json.loads((out / "validation" / "report.json").read_text())["ok"]
+    assert "validation of duplo_tower_ur5e in cell duplo-tower: PASS" in (out / "report.html").read_text()
+    again = _build(manifest, validate=True, report=True)
+    assert [r.status for r in again.results] == ["up-to-date"] and again.results[0].built == []
+
+
+def test_a_job_whose_programs_fail_validation_fails_with_its_files_written(tmp_path):
+    manifest = _switch_project(tmp_path / "p", POST)
+    first = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--validate", "--json"])
+    assert first.exit_code == 1, first.output
+    (job,) = json.loads(first.stdout)["jobs"]
+    assert job["status"] == "failed" and job["built"][-1] == "validate"
+    assert re.match(r"validation failed \(\d+ failure\(s\)\): urscript/switch_panel_ur5e\.script:\d+: .*collision: ur5e forearm_link hits 'post'", job["error"]), job["error"]
+    out = Path(job["output"])
+    assert not json.loads((out / "validation" / "report.json").read_text())["ok"]
+    assert (out / "urscript" / "switch_panel_ur5e.script").is_file()  # the programs, to look at
+    again = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--validate", "--json"])
+    (rerun,) = json.loads(again.stdout)["jobs"]
+    assert again.exit_code == 1 and rerun["built"] == [] and rerun["error"] == job["error"]  # from the cache, still failing
+    without_post = _switch_project(tmp_path / "p", "")
+    fixed = CliRunner().invoke(main, ["build", "--manifest", str(without_post), "--validate", "--json"])
+    assert fixed.exit_code == 0, fixed.output
+    assert json.loads((out / "validation" / "report.json").read_text())["ok"]

@@ -1,7 +1,7 @@
 """The stage graph of one job (a demonstration in a cell) and each stage's cache key.
 
     recording ─▶ taxonomy ─▶ perception ─▶ segmentation ─▶ kb ─▶ lowering ─▶ backend:<target>…
-                                                                         └─▶ ir, report
+                                                                         └─▶ ir ─▶ validate ─▶ report
 
 `recording` (the decoded MCAP) is not stored: it is cheap to decode again and large
 with images. Every other stage's output is stored in the cache under its key, a sha256
@@ -14,7 +14,9 @@ ontologies (docs/build.md lists them per stage).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import tempfile
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -35,7 +37,8 @@ DEPENDS: dict[str, tuple[str, ...]] = {
     "lowering": ("perception", "kb", "taxonomy"),
     "backend": ("kb", "lowering"),
     "ir": ("recording", "perception", "segmentation", "kb", "lowering"),
-    "report": ("perception", "segmentation", "kb", "lowering"),
+    "validate": ("recording", "perception", "kb", "backend", "ir"),
+    "report": ("perception", "segmentation", "kb", "lowering", "validate"),
 }
 # Stage -> the inputs it reads ("cell-front": the cell without the robots' limits,
 # speeds, home, signals and skills, nor its name and place tolerance).
@@ -48,6 +51,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "lowering": ("cell",),
     "backend": ("cell",),
     "ir": (),
+    "validate": ("cell",),
     "report": ("cell", "validation", "source-report"),
 }
 # Stage -> the options it reads.
@@ -60,9 +64,11 @@ OPTIONS: dict[str, tuple[str, ...]] = {
     "lowering": ("passes", "pass_options"),
     "backend": ("crcl_xml", "unsupported"),
     "ir": (),
+    "validate": (),
     "report": ("crcl_xml", "unsupported"),
 }
-PRODUCES_FILES = ("backend", "ir", "report")
+PRODUCES_FILES = ("backend", "ir", "validate", "report")
+VALIDATED_TARGETS = ("rapid", "urscript")  # what the simulator runs (docs/validation.md)
 
 
 @dataclass(frozen=True)
@@ -78,6 +84,8 @@ class JobSpec:
         stages = ["taxonomy", "perception", "segmentation", "kb", "lowering"] + [f"backend:{t}" for t in self.targets]
         if self.options.get("emit_ir"):
             stages.append("ir")
+        if self.options.get("validate") and set(self.targets) & set(VALIDATED_TARGETS):
+            stages.append("validate")
         if self.options.get("report"):
             stages.append("report")
         return stages
@@ -87,15 +95,17 @@ def kind(stage: str) -> str:
     return stage.split(":", 1)[0]
 
 
-def upstream(stage: str) -> tuple[str, ...]:
-    return DEPENDS[kind(stage)]
+def upstream(spec: JobSpec, stage: str) -> list[str]:
+    """The stages of the job whose output `stage` reads (every backend for "backend")."""
+    stages = ["recording", *spec.stages()]
+    return [s for d in DEPENDS.get(kind(stage), ()) for s in stages if kind(s) == d]
 
 
 def stage_key(spec: JobSpec, stage: str, digests: dict[str, str]) -> str:
     """The cache key of a stage, from the digests of the outputs it reads."""
     name = kind(stage)
     parts = [stage, __version__, spec.inputs["source"]]
-    parts += [f"{d}={digests[d]}" for d in DEPENDS.get(name, ())]
+    parts += [f"{d}={digests[d]}" for d in upstream(spec, stage)]
     parts += [f"{i}={spec.inputs[i]}" for i in INPUTS[name]]
     parts += [f"{o}={json.dumps(spec.options.get(o), sort_keys=True)}" for o in OPTIONS[name]]
     if name in ("recording", "backend"):
@@ -132,7 +142,7 @@ def plan(spec: JobSpec, cache: Cache, force: bool = False) -> Plan:
     result = Plan()
     digests = {"recording": recording_digest(spec)}
     for stage in spec.stages():
-        if force or any(d not in digests for d in upstream(stage)):
+        if force or any(d not in digests for d in upstream(spec, stage)):
             result.to_run.append(stage)
             continue
         digest = cache.lookup(stage_key(spec, stage, digests))
@@ -154,10 +164,10 @@ def output_current(spec: JobSpec, cache: Cache, key: str) -> bool:
     root = Path(spec.job.output)
     for relative, digest in stamp.get("files", {}).items():
         try:
-            text = (root / relative).read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError):
+            data = (root / relative).read_bytes()
+        except OSError:
             return False
-        if sha256_text(text) != digest:
+        if hashlib.sha256(data).hexdigest() != digest:
             return False
     return True
 
@@ -291,6 +301,8 @@ class JobGraph:
             return pipeline.backend_stage(stage.split(":", 1)[1], demo, cell, self.value("kb"), self.value("lowering"), options)
         if name == "ir":
             return self._ir_files()
+        if name == "validate":
+            return self._validation()
         if name == "report":
             return {"report.html": self._report()}
         raise ValueError(stage)
@@ -315,21 +327,43 @@ class JobGraph:
         }
         return {f"ir/{name}.json": ir.dumps(value) for name, value in stages.items()}
 
+    def _files(self, *kinds: str) -> dict[str, str | bytes]:
+        files: dict[str, str | bytes] = {}
+        for stage in self.spec.stages():
+            if kind(stage) in kinds:
+                files.update(self.value(stage))
+        return files
+
+    def _validation(self) -> dict[str, bytes]:
+        """OUT/validation/ as `compile --validate` writes it: the emitted files, written to
+        a scratch directory, read back and run in the simulator."""
+        from demo2prog.pipeline import write_tree
+        from demo2prog.validation import expectation, validate
+        from demo2prog.validation.inputs import read_programs
+        from demo2prog.validation.locate import Locator
+
+        with tempfile.TemporaryDirectory(prefix="demo2prog-validate-") as scratch:
+            out = Path(scratch) / "out"
+            write_tree(self._files("backend", "ir"), out)
+            expected = expectation(self._full_recording(), self.value("kb").tasks, self.cell)
+            report = validate(read_programs(out, self.cell), self.cell, expected, Locator(out))
+        return {f"validation/{name}": data for name, data in report.files().items()}
+
     def _report(self) -> str:
         from demo2prog.report import ReportData, render
 
-        artifacts: dict[str, str] = {}
-        written: dict[str, str] = {}
-        for stage in self.spec.stages():
-            if kind(stage) == "backend":
-                artifacts.update(self.value(stage))
-            if kind(stage) in ("backend", "ir"):
-                written.update(self.value(stage))
+        artifacts = self._files("backend")
         data = ReportData.from_stages(
             self.job.demo, self.cell, self.value("perception"), self.value("segmentation"), self.value("kb"), self.value("lowering"), artifacts
         )
-        validation = Path(self.job.output) / "validation" if _kept(written, self.job.output) else None
-        return render(data, validation)
+        validated = self._files("validate")
+        if not validated:
+            written = self._files("backend", "ir")
+            return render(data, Path(self.job.output) / "validation" if _kept(written, self.job.output) else None)
+        with tempfile.TemporaryDirectory(prefix="demo2prog-report-") as scratch:
+            for relative, content in validated.items():
+                (Path(scratch) / Path(relative).name).write_bytes(content)
+            return render(data, Path(scratch))
 
     def warnings(self) -> tuple[list[str], list[str]]:
         from demo2prog.pipeline import compile_warnings
@@ -340,25 +374,49 @@ class JobGraph:
     def _write(self) -> None:
         from demo2prog.pipeline import write_tree
 
-        files: dict[str, str] = {}
-        for stage in self.spec.stages():
-            if kind(stage) in PRODUCES_FILES:
-                files.update(self.value(stage))
+        files = self._files(*PRODUCES_FILES)
         key = outputs_key(self.spec, self.cache, self.digests)
         self.result.warnings, self.result.notes = self.warnings()
         if not output_current(self.spec, self.cache, key):
             write_tree(files, self.job.output, keep=_kept(files, self.job.output))
         self.result.files = len(files)
-        stamp = {"key": key, "files": {path: sha256_text(text) for path, text in sorted(files.items())}}
+        stamp = {"key": key, "files": {path: content_digest(data) for path, data in sorted(files.items())}}
         stamp |= {"warnings": self.result.warnings, "notes": self.result.notes}
+        failed = validation_failure(files)
+        if failed:
+            stamp["validation_failed"] = failed
+            _fail_validation(self.result, failed)
         self.cache.write_stamp(self.job.output, stamp)
+
+
+def content_digest(data: str | bytes) -> str:
+    """What an output file's stamp holds: the sha256 of its bytes."""
+    return hashlib.sha256(data.encode("utf-8") if isinstance(data, str) else data).hexdigest()
+
+
+def validation_failure(files: dict[str, str | bytes]) -> str | None:
+    """The first failure of a validate stage's report, or None if it passed or did not run."""
+    report = files.get("validation/report.json")
+    if report is None:
+        return None
+    verdict = json.loads(report)
+    if verdict["ok"]:
+        return None
+    failures = verdict["failures"]
+    first = f": {failures[0]['where']}: {failures[0]['check']}: {failures[0]['message']}" if failures else ""
+    return f"validation failed ({len(failures)} failure(s)){first}"
+
+
+def _fail_validation(result: JobResult, message: str) -> None:
+    """A program that does not validate fails its job as a check does (exit 1); its files are written."""
+    result.status, result.error, result.exit_status = "failed", message, 1
 
 
 def _kept(files: dict[str, str], output: str) -> tuple[str, ...]:
     """OUT/validation/ (written by `demo2prog validate`) stays if the programs it validated
-    are the ones written now."""
+    are the ones written now, and the build did not validate them itself."""
     root = Path(output)
-    if not (root / "validation").is_dir():
+    if not (root / "validation").is_dir() or any(p.startswith("validation/") for p in files):
         return ()
     for relative, text in files.items():
         if relative == "report.html":
@@ -390,7 +448,10 @@ def _failed(spec: JobSpec, message: str, status: int, start: float) -> JobResult
 def up_to_date_result(spec: JobSpec, cache: Cache, stages: list[str]) -> JobResult:
     job = spec.job
     stamp = cache.stamp(job.output) or {}
-    return JobResult(
+    result = JobResult(
         job.name, job.cell_name, job.output, "up-to-date", cached=stages, files=len(stamp.get("files", {})),
         warnings=stamp.get("warnings", []), notes=stamp.get("notes", []),
     )
+    if stamp.get("validation_failed"):
+        _fail_validation(result, stamp["validation_failed"])
+    return result

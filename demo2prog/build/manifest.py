@@ -41,6 +41,7 @@ OPTION_TYPES: dict[str, type | tuple[type, ...]] = {
     "crcl_xml": bool,
     "unsupported": str,
     "report": bool,
+    "validate": bool,
     "reasoner": str,
     "ontologies": list,
     "topics": dict,

@@ -36,6 +36,7 @@ class BuildOptions:
     scheduler: str = "local"  # "local" (processes) or "dask"
     dask_address: str | None = None  # a running scheduler; none: a LocalCluster on 127.0.0.1
     report: bool = False
+    validate: bool = False  # run the emitted programs in the simulator (the validate stage)
     extra_options: dict = field(default_factory=dict)  # e.g. emit_ir for `check --manifest`
 
 
@@ -133,7 +134,7 @@ class Inputs:
             "cell": full,
             "cell-front": front,
             "ontologies": ontologies,
-            "validation": self._validation(job.output) if options.get("report") else "",
+            "validation": self._validation(job.output) if options.get("report") and not options.get("validate") else "",
         }
         return JobSpec(job, targets, options, inputs)
 
@@ -186,7 +187,8 @@ def _front(cell):
 def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[JobResult], None] | None = None) -> BuildSummary:
     start = time.perf_counter()
     cache = Cache(options.cache_dir or manifest.cache)
-    job_options = dict(manifest.options) | options.extra_options | ({"report": True} if options.report else {})
+    flags = {name: True for name in ("report", "validate") if getattr(options, name)}
+    job_options = dict(manifest.options) | options.extra_options | flags
     inputs = Inputs(cache, job_options)
     specs, results = [], []
     for job in manifest.jobs:

@@ -488,7 +488,7 @@ class Executor:
                     continue
                 hit = self._collision(arm, allowed)
                 if hit and not (k == 0 and _contact(hit) == arm.contact):  # a contact the previous motion ended in is reported there
-                    result.failures.append(Failure("collision", f"{hit} at ({_xyz(positions[m][k])}) m, {k / max(1, count - 1):.0%} along the move"))
+                    result.failures.append(Failure("collision", f"{hit} with the TCP at ({_xyz(positions[m][k])}) m, {k / max(1, count - 1):.0%} along the move"))
                     self._keyframe(f"FAIL {result.source.task} {result.what}: collision", failure=True)
                 collided[m] = bool(hit)
         for m, (arm, _, allowed, _) in enumerate(members):
