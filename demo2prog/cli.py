@@ -6,6 +6,7 @@ stages, owlready2, templates) are imported inside the commands so `--help` is in
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from typing import Any, Callable
@@ -580,10 +581,11 @@ def report(demo, output, validation_dir, **params):
 @click.option("--cache-dir", help="The stage cache (default: the manifest's [build] cache).")
 @click.option("--report", is_flag=True, help="Also write OUT/report.html for every job.")
 @click.option("--validate", is_flag=True, help="Also run every job's RAPID/URScript in simulation (OUT/validation/); a job that fails it fails.")
+@click.option("--prune", is_flag=True, help="Afterwards remove from the cache what no job of this manifest uses (with --dry-run: say what).")
 @click.option("--scheduler", type=click.Choice(["local", "dask"]), default="local", show_default=True, help="Local worker processes, or Dask distributed.")
 @click.option("--dask-address", metavar="tcp://HOST:PORT", help="A running Dask scheduler (default: a LocalCluster on 127.0.0.1).")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary.")
-def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, validate, scheduler, dask_address, as_json):
+def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, validate, prune, scheduler, dask_address, as_json):
     """Build every job of a manifest (demonstrations x cells x targets), rebuilding only the
     stages whose inputs changed; exit non-zero if any job fails (docs/build.md)."""
     from demo2prog.build.manifest import load_manifest
@@ -592,7 +594,7 @@ def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, va
     manifest = _guarded(lambda: load_manifest(manifest_file))
     options = BuildOptions(
         jobs=jobs, force=force, keep_going=keep_going, dry_run=dry_run, cache_dir=cache_dir, scheduler=scheduler, dask_address=dask_address,
-        report=report, validate=validate,
+        report=report, validate=validate, prune=prune,
     )
     summary = _run_build(manifest, options, as_json=as_json)
     if dry_run:
@@ -600,10 +602,15 @@ def build(manifest_file, jobs, dry_run, force, keep_going, cache_dir, report, va
 
         if as_json:
             plans = {output: {"up_to_date": p.up_to_date, "cached": p.cached, "to_run": p.to_run} for output, p in summary.plans.items()}
-            click.echo(json.dumps({"dry_run": True, "jobs": plans}, indent=2))
+            pruned = None if summary.pruned is None else dataclasses.asdict(summary.pruned)
+            click.echo(json.dumps({"dry_run": True, "jobs": plans, "pruned": pruned}, indent=2))
         else:
             for line in plan_lines(summary, [job.output for job in manifest.jobs]):
                 click.echo(line)
+            if summary.pruned is not None:
+                from demo2prog.build.runner import prune_line
+
+                click.echo(prune_line(summary.pruned, dry_run=True))
         return
     if as_json:
         click.echo(json.dumps(summary.as_json(), indent=2))

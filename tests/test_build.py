@@ -299,3 +299,34 @@ def test_a_job_whose_programs_fail_validation_fails_with_its_files_written(tmp_p
     fixed = CliRunner().invoke(main, ["build", "--manifest", str(without_post), "--validate", "--json"])
     assert fixed.exit_code == 0, fixed.output
     assert json.loads((out / "validation" / "report.json").read_text())["ok"]
+
+
+def test_prune_removes_what_no_job_uses_and_keeps_the_rest_current(tmp_path):
+    manifest = _project(tmp_path / "p", demos=2)
+    assert _build(manifest).exit_status == 0
+    both = manifest.read_text()
+    manifest.write_text(both.replace('[[demo]]\nfile = "tower1.mcap"\ncell = "duplo"\n', ""))  # tower1 leaves the manifest
+    cache = manifest.parent / "cache"
+    before = _tree(cache)
+    planned = _build(manifest, dry_run=True, prune=True).pruned
+    assert planned.removed_files > 0 and _tree(cache) == before  # a dry run removes nothing
+    pruned = _build(manifest, prune=True)
+    assert [r.status for r in pruned.results] == ["up-to-date"] and pruned.results[0].built == []
+    assert (pruned.pruned.removed_files, pruned.pruned.removed_bytes) == (planned.removed_files, planned.removed_bytes)
+    assert len(_tree(cache)) < len(before)
+    assert _build(manifest, dry_run=True, prune=True).pruned.removed_files == 0
+    assert [r.status for r in _build(manifest).results] == ["up-to-date"]  # what it kept is still what tower0 reads
+    manifest.write_text(both)
+    again = _build(manifest)
+    assert [r.status for r in again.results] == ["up-to-date", "built"]
+    assert again.results[1].cached == []  # tower1's stages went with the prune
+
+
+def test_prune_from_the_command_line(tmp_path):
+    manifest = _project(tmp_path / "p")
+    done = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--prune", "--json"])
+    assert done.exit_code == 0, done.output
+    pruned = json.loads(done.stdout)["pruned"]
+    assert pruned["removed_files"] == 0 and pruned["kept_files"] > 0
+    table = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--prune", "--dry-run"])
+    assert "cache: would remove 0 files (0.0 MB) no job of the manifest uses" in table.stdout

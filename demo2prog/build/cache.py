@@ -4,6 +4,7 @@
     objects/cd/<digest> that output, pickled
     files.json          size, mtime and inode -> sha256 of input files (like git's index)
     stamps/<out>.json   what an output directory was written from, to know it is current
+    targets/ab/<key>    the targets a job resolved to
 
 A stage's key is a sha256 over what it reads (graph.py); an output's digest is a sha256
 of its exact content (`fingerprint`), so a stage that reruns and produces the same
@@ -96,30 +97,30 @@ class Cache:
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root)
 
-    def _key_path(self, key: str) -> Path:
+    def key_path(self, key: str) -> Path:
         return self.root / "keys" / key[:2] / key
 
-    def _object_path(self, digest: str) -> Path:
+    def object_path(self, digest: str) -> Path:
         return self.root / "objects" / digest[:2] / digest
 
     def lookup(self, key: str) -> str | None:
         """The digest of the output stored for `key`, if its output is still there."""
         try:
-            digest = self._key_path(key).read_text(encoding="ascii").strip()
+            digest = self.key_path(key).read_text(encoding="ascii").strip()
         except OSError:
             return None
-        return digest if self._object_path(digest).is_file() else None
+        return digest if self.object_path(digest).is_file() else None
 
     def load(self, digest: str) -> Any:
-        with self._object_path(digest).open("rb") as stream:
+        with self.object_path(digest).open("rb") as stream:
             return pickle.load(stream)
 
     def store(self, key: str, value: Any) -> str:
         digest = fingerprint(value)
-        target = self._object_path(digest)
+        target = self.object_path(digest)
         if not target.is_file():
             write_atomic(target, pickle.dumps(value, protocol=5))
-        write_atomic(self._key_path(key), digest.encode("ascii"))
+        write_atomic(self.key_path(key), digest.encode("ascii"))
         return digest
 
     # -- stamps: what an output directory holds
@@ -128,17 +129,48 @@ class Cache:
         """An output directory as seen from the cache (a project moved as a whole keeps its stamps)."""
         return os.path.relpath(Path(output).resolve(), self.root.resolve())
 
-    def _stamp_path(self, output: str) -> Path:
+    def stamp_path(self, output: str) -> Path:
         return self.root / "stamps" / f"{sha256_text(self.relative(output))[:32]}.json"
 
     def stamp(self, output: str) -> dict | None:
         try:
-            return json.loads(self._stamp_path(output).read_text(encoding="utf-8"))
+            return json.loads(self.stamp_path(output).read_text(encoding="utf-8"))
         except (OSError, ValueError):
             return None
 
     def write_stamp(self, output: str, stamp: dict) -> None:
-        write_atomic(self._stamp_path(output), json.dumps(stamp, indent=1, sort_keys=True).encode("utf-8"))
+        write_atomic(self.stamp_path(output), json.dumps(stamp, indent=1, sort_keys=True).encode("utf-8"))
+
+
+    # -- pruning
+
+    def prune(self, used: set[Path], dry_run: bool = False) -> Pruned:
+        """Remove every stored key, output, stamp and target list not in `used`."""
+        pruned = Pruned()
+        keep = {p.resolve() for p in used}
+        for folder in PRUNED_FOLDERS:
+            for path in sorted((self.root / folder).rglob("*")):
+                if not path.is_file():
+                    continue
+                size = path.stat().st_size
+                if path.resolve() in keep:
+                    pruned.kept_files, pruned.kept_bytes = pruned.kept_files + 1, pruned.kept_bytes + size
+                    continue
+                pruned.removed_files, pruned.removed_bytes = pruned.removed_files + 1, pruned.removed_bytes + size
+                if not dry_run:
+                    path.unlink(missing_ok=True)
+        return pruned
+
+
+PRUNED_FOLDERS = ("keys", "objects", "stamps", "targets")
+
+
+@dataclasses.dataclass
+class Pruned:
+    removed_files: int = 0
+    removed_bytes: int = 0
+    kept_files: int = 0
+    kept_bytes: int = 0
 
 
 class FileDigests:

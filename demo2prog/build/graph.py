@@ -140,20 +140,39 @@ class Plan:
 
 def plan(spec: JobSpec, cache: Cache, force: bool = False) -> Plan:
     result = Plan()
-    digests = {"recording": recording_digest(spec)}
+    if force:
+        result.to_run = spec.stages()
+        return result
+    keys, digests = cached_outputs(spec, cache)
     for stage in spec.stages():
-        if force or any(d not in digests for d in upstream(spec, stage)):
-            result.to_run.append(stage)
-            continue
-        digest = cache.lookup(stage_key(spec, stage, digests))
-        if digest is None:
-            result.to_run.append(stage)
-        else:
-            digests[stage] = digest
-            result.cached.append(stage)
+        (result.cached if stage in keys else result.to_run).append(stage)
     if not result.to_run:
         result.up_to_date = output_current(spec, cache, outputs_key(spec, cache, digests))
     return result
+
+
+def cached_outputs(spec: JobSpec, cache: Cache) -> tuple[dict[str, str], dict[str, str]]:
+    """(stage -> key, stage -> output digest) of the stages the cache holds for the job's
+    inputs as they are now; a stage after one it does not hold cannot be held."""
+    keys: dict[str, str] = {}
+    digests = {"recording": recording_digest(spec)}
+    for stage in spec.stages():
+        if any(d not in digests for d in upstream(spec, stage)):
+            continue
+        key = stage_key(spec, stage, digests)
+        digest = cache.lookup(key)
+        if digest is not None:
+            keys[stage], digests[stage] = key, digest
+    return keys, digests
+
+
+def used_entries(spec: JobSpec, cache: Cache) -> set[Path]:
+    """The cache files a build of the job reads now: its stages' keys and outputs, its stamp."""
+    keys, digests = cached_outputs(spec, cache)
+    used = {cache.stamp_path(spec.job.output)}
+    for stage, key in keys.items():
+        used |= {cache.key_path(key), cache.object_path(digests[stage])}
+    return used
 
 
 def output_current(spec: JobSpec, cache: Cache, key: str) -> bool:

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from demo2prog import reasoner_jvm
-from demo2prog.build.cache import Cache, FileDigests, fingerprint, sha256_text
-from demo2prog.build.graph import JobResult, JobSpec, Plan, build_job, plan, up_to_date_result
+from demo2prog.build.cache import Cache, FileDigests, Pruned, fingerprint, sha256_text
+from demo2prog.build.graph import JobResult, JobSpec, Plan, build_job, plan, up_to_date_result, used_entries
 from demo2prog.build.manifest import Job, Manifest
 from demo2prog.diagnostics import DemoError
 
@@ -37,6 +37,7 @@ class BuildOptions:
     dask_address: str | None = None  # a running scheduler; none: a LocalCluster on 127.0.0.1
     report: bool = False
     validate: bool = False  # run the emitted programs in the simulator (the validate stage)
+    prune: bool = False  # afterwards, remove from the cache what no job of the manifest uses
     extra_options: dict = field(default_factory=dict)  # e.g. emit_ir for `check --manifest`
 
 
@@ -46,6 +47,7 @@ class BuildSummary:
     seconds: float
     dry_run: bool = False
     plans: dict[str, Plan] = field(default_factory=dict)
+    pruned: Pruned | None = None
 
     def count(self, status: str) -> int:
         return sum(1 for r in self.results if r.status == status)
@@ -63,6 +65,7 @@ class BuildSummary:
             "skipped": self.count("skipped"),
             "seconds": round(self.seconds, 3),
             "dry_run": self.dry_run,
+            "pruned": None if self.pruned is None else asdict(self.pruned),
         }
 
 
@@ -104,6 +107,7 @@ class Inputs:
         self.files = FileDigests(cache)
         self.options = options
         self._cells: dict[str, tuple] = {}
+        self.used: set[Path] = set()  # the target lists the jobs read (for --prune)
 
     def cell(self, path: str):
         """(cell, full digest, front digest, ontologies digest) of a cell file, loaded once."""
@@ -145,6 +149,7 @@ class Inputs:
 
         key = sha256_text(source_digest(), cell_digest, json.dumps(job.targets))
         path = self.cache.root / "targets" / key[:2] / key
+        self.used.add(path)
         try:
             return tuple(json.loads(path.read_text(encoding="utf-8")))
         except (OSError, ValueError):
@@ -201,7 +206,8 @@ def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[Jo
     inputs.save()
     plans = {spec.job.output: plan(spec, cache, options.force) for spec in specs}
     if options.dry_run:
-        return BuildSummary(results, time.perf_counter() - start, dry_run=True, plans=plans)
+        pruned = _prune(specs, cache, inputs, dry_run=True) if options.prune else None
+        return BuildSummary(results, time.perf_counter() - start, dry_run=True, plans=plans, pruned=pruned)
     todo, rewrite = [], []
     for spec in specs:
         current = plans[spec.job.output]
@@ -216,7 +222,16 @@ def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[Jo
     results += _execute(todo, str(cache.root), options, on_result)
     order = {job.output: i for i, job in enumerate(manifest.jobs)}
     results.sort(key=lambda r: order.get(r.output, len(order)))
-    return BuildSummary(results, time.perf_counter() - start, plans=plans)
+    pruned = _prune(specs, cache, inputs) if options.prune else None
+    return BuildSummary(results, time.perf_counter() - start, plans=plans, pruned=pruned)
+
+
+def _prune(specs: list[JobSpec], cache: Cache, inputs: Inputs, dry_run: bool = False) -> Pruned:
+    """Everything in the cache that a build of these jobs would not read now goes."""
+    used = set(inputs.used)
+    for spec in specs:
+        used |= used_entries(spec, cache)
+    return cache.prune(used, dry_run=dry_run)
 
 
 def _execute(specs: list[JobSpec], cache_root: str, options: BuildOptions, on_result: Callable | None) -> list[JobResult]:
@@ -314,7 +329,15 @@ def table(summary: BuildSummary) -> str:
     if summary.count("skipped"):
         counts += f", {summary.count('skipped')} skipped"
     lines.append(f"{counts} in {summary.seconds:.2f} s")
+    if summary.pruned is not None:
+        lines.append(prune_line(summary.pruned, summary.dry_run))
     return "\n".join(lines)
+
+
+def prune_line(pruned: Pruned, dry_run: bool = False) -> str:
+    removed = "would remove" if dry_run else "removed"
+    return (f"cache: {removed} {pruned.removed_files} files ({pruned.removed_bytes / 1e6:.1f} MB) no job of the manifest uses; "
+            f"kept {pruned.kept_files} ({pruned.kept_bytes / 1e6:.1f} MB)")
 
 
 def progress(total: int, enabled: bool):
