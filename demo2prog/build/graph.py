@@ -95,10 +95,14 @@ def kind(stage: str) -> str:
     return stage.split(":", 1)[0]
 
 
-def upstream(spec: JobSpec, stage: str) -> list[str]:
+def upstream(spec: JobSpec, stage: str) -> tuple[str, ...]:
     """The stages of the job whose output `stage` reads (every backend for "backend")."""
-    stages = ["recording", *spec.stages()]
-    return [s for d in DEPENDS.get(kind(stage), ()) for s in stages if kind(s) == d]
+    return _upstream(tuple(spec.stages()), stage)
+
+
+@lru_cache(maxsize=1024)
+def _upstream(stages: tuple[str, ...], stage: str) -> tuple[str, ...]:
+    return tuple(s for d in DEPENDS.get(kind(stage), ()) for s in ("recording", *stages) if kind(s) == d)
 
 
 def stage_key(spec: JobSpec, stage: str, digests: dict[str, str]) -> str:
