@@ -5,8 +5,8 @@
 - full build time for N and 2N demonstrations at -j 1, in a process that has done its
   imports (a build of one other demonstration first), and their ratio (target: 2.0,
   linear);
-- the speed-up of -j 2 over -j 1 on a full build of 2N demonstrations, end to end in
-  fresh processes (target: close to 2 on 2 free cores), beside what two CPU-bound
+- the speed-up of -j 2 over -j 1 on a full build of COUNT and of 2N demonstrations, end
+  to end in fresh processes (target: close to 2 on 2 free cores), beside what two CPU-bound
   processes gain over one on this machine (the most any -j 2 can give here).
 
 The demonstrations are synthetic (`demo2prog synth`, varying seeds of one scenario),
@@ -124,8 +124,11 @@ def main() -> None:
         many = manifest(folder, "noop", demos[: args.count], cell)
         full = build(many, 2)
         noop = [build(many, 1) for _ in range(3)]
-        print(f"no-op rebuild of {args.count} demonstrations: {min(noop):.2f} s (best of 3, fresh process each; "
-              f"the first full build at -j 2 took {full:.1f} s) -> target < 1 s: {'met' if min(noop) < 1 else 'NOT met'}")
+        print(f"no-op rebuild of {args.count} demonstrations: {min(noop):.2f} s (best of 3, fresh process each) "
+              f"-> target < 1 s: {'met' if min(noop) < 1 else 'NOT met'}")
+        serial_all = build(many, 1, "--force")
+        print(f"full build of {args.count} demonstrations, fresh process: -j 1 {serial_all:.1f} s, -j 2 {full:.1f} s; "
+              f"speed-up {serial_all / full:.2f}x")
 
         small = manifest(folder, "n", demos[: args.n], cell)
         double = manifest(folder, "2n", demos[: 2 * args.n], cell)
