@@ -311,6 +311,12 @@ class _Reader:
         location = Location(line=where[0], column=where[1]) if where else None
         return DemoError(self.path, message, location)
 
+    def only(self, node: _Mapping, allowed: tuple[str, ...], where: str) -> None:
+        """A misspelt field is an error at its line, not a silent default."""
+        for key in node:
+            if key not in allowed:
+                raise self.fail(self.mark(node, str(key)), f"unknown field '{key}' {where} (expected {', '.join(allowed)})")
+
     def mark(self, mapping: _Mapping, key: str) -> tuple[int, int]:
         return mapping.key_marks.get(key, (mapping.line, mapping.column))
 
@@ -577,9 +583,7 @@ def _marker(reader: _Reader, parent: _Mapping, object_level: bool, dictionary: s
     if "marker" not in parent:
         return None
     node = reader.mapping(parent, "marker")
-    for key in node:
-        if key not in ("id", "size", "pose"):
-            raise reader.fail(reader.mark(node, str(key)), f"unknown marker field '{key}' (expected id, size, pose)")
+    reader.only(node, ("id", "size", "pose"), "under 'marker'")
     marker_id = None
     if "id" in node:
         if not object_level:
@@ -597,9 +601,7 @@ def _marker(reader: _Reader, parent: _Mapping, object_level: bool, dictionary: s
 
 def _marker_dictionary(reader: _Reader, root: _Mapping) -> str:
     node = reader.mapping(root, "markers")
-    for key in node:
-        if key != "dictionary":
-            raise reader.fail(reader.mark(node, str(key)), f"unknown field '{key}' under 'markers' (expected dictionary)")
+    reader.only(node, ("dictionary",), "under 'markers'")
     name = reader.value(node, "dictionary", str, DEFAULT_DICTIONARY)
     if name not in ARUCO_DICTIONARIES:
         raise reader.fail(reader.mark(node, "dictionary"), f"unknown ArUco dictionary '{name}'; e.g. DICT_4X4_50, DICT_5X5_100, DICT_APRILTAG_36h11")
@@ -651,10 +653,12 @@ def _two_arm_grasp(reader: _Reader, node: _Mapping) -> TwoArmGrasp | None:
     if "two_arm_grasp" not in node:
         return None
     grasp = reader.mapping(node, "two_arm_grasp")
+    reader.only(grasp, ("left", "right", "approach", "width"), "under 'two_arm_grasp'")
     offsets = {}
     for hand in ("left", "right"):
         if hand not in grasp:
             raise reader.fail(grasp, f"two_arm_grasp needs '{hand}' (the TCP of the arm doing the operator's {hand} hand)")
+        reader.only(reader.mapping(grasp, hand), ("offset",), f"under two_arm_grasp '{hand}'")
         offsets[hand] = reader.pose(reader.mapping(grasp, hand), "offset", Pose())
     return TwoArmGrasp(offsets, reader.positive(grasp, "approach", 0.05), reader.positive(grasp, "width", 0.0))
 
@@ -663,6 +667,7 @@ def _dual_arm(reader: _Reader, root: _Mapping, robots: list[Robot]) -> DualArm |
     if "dual_arm" not in root:
         return None
     node = reader.mapping(root, "dual_arm")
+    reader.only(node, ("left", "right", "master"), "under 'dual_arm'")
     known = {r.id: r for r in robots}
     arms = {}
     for key in ("left", "right"):
@@ -684,9 +689,7 @@ def _table(reader: _Reader, root: _Mapping) -> TableSpec:
     if "table" not in root:
         return TableSpec()
     node = reader.mapping(root, "table")
-    for key in node:
-        if key not in ("id", "height"):
-            raise reader.fail(reader.mark(node, str(key)), f"unknown field '{key}' under 'table' (expected id, height)")
+    reader.only(node, ("id", "height"), "under 'table'")
     height = reader.value(node, "height", float, 0.0)
     if not math.isfinite(height):
         raise reader.fail(reader.mark(node, "height"), f"'height' must be a finite number, got {height}")

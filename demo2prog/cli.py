@@ -14,7 +14,7 @@ from typing import Any, Callable
 import click
 
 from demo2prog import __version__
-from demo2prog.diagnostics import DemoError, note, warn
+from demo2prog.diagnostics import UNSUPPORTED_LEVELS, DemoError, note, warn
 
 TARGET_NAMES = ("rapid", "urscript", "pddl", "crcl")
 
@@ -240,7 +240,7 @@ def compile_options(function=None, *, cell_required: bool = True):
         click.option("--pass-option", multiple=True, metavar="PASS.OPTION=VALUE", help="Set an option of a pass, e.g. simplify-paths.tolerance=0.004."),
         click.option(
             "--unsupported",
-            type=click.Choice(["error", "warn"]),
+            type=click.Choice(UNSUPPORTED_LEVELS),
             default="error",
             show_default=True,
             help="An instruction a target cannot write (docs/backends.md, capabilities): fail, or warn and leave a comment in its place.",

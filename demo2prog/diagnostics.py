@@ -9,6 +9,7 @@ from dataclasses import dataclass
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1
 EXIT_BAD_INPUT = 2
+UNSUPPORTED_LEVELS = ("error", "warn")  # an instruction a backend cannot write: fail, or warn and comment it (backends/base.py)
 
 
 @dataclass

@@ -35,9 +35,18 @@ def compare_tree(output: str, golden: str) -> Report:
     """Compare a build's output directory (its artifacts and IR; not report.html nor
     validation/) with a golden directory."""
     root = Path(output)
-    produced = {str(p.relative_to(root)): p.read_text(encoding="utf-8") for p in sorted(root.rglob("*")) if p.is_file()}
-    kept = {path: text for path, text in produced.items() if path not in EXCLUDED and path != "report.html" and not path.startswith("validation/")}
-    return compare_files(kept, golden)
+    compared = [p for p in sorted(root.rglob("*")) if p.is_file() and _compared(str(p.relative_to(root)))]
+    produced = {}
+    for path in compared:
+        try:
+            produced[str(path.relative_to(root))] = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as error:
+            raise DemoError(str(path), f"cannot compare with the golden file: {error}") from None
+    return compare_files(produced, golden)
+
+
+def _compared(relative: str) -> bool:
+    return relative not in EXCLUDED and relative != "report.html" and not relative.startswith("validation/")
 
 
 def compare_files(produced: dict[str, str], golden: str) -> Report:

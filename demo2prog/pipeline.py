@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import os
@@ -114,12 +115,10 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
     segments = timer.run("segmentation", lambda: segmentation_stage(perceived, cell, taxonomy, options))
     classified = kb_stage(demo, perceived, segments, cell, kb, taxonomy, passes, options, timer)
     lowered = lowering_stage(demo, perceived, classified, cell, taxonomy, passes, timer)
-    artifacts: dict[str, str] = {}
-    unwritten: list[str] = []
-    for target in targets:
-        artifacts.update(timer.run(f"backend:{target}", lambda t=target: backend_stage(t, demo, cell, classified, lowered, options, unwritten)))
+    emitted = [timer.run(f"backend:{target}", lambda t=target: backend_stage(t, demo, cell, classified, lowered, options)) for target in targets]
+    artifacts = {path: text for e in emitted for path, text in e.files.items()}
     actions, tasks, programs = classified.actions, classified.tasks, lowered.programs
-    warnings = compile_warnings(perceived, segments, classified, lowered) + unwritten
+    warnings = compile_warnings(perceived, segments, classified, lowered, emitted)
     result = CompileResult(recording, perceived.features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
     if options.emit_kb:
         from demo2prog.kb_export import turtle
@@ -253,26 +252,29 @@ def lowering_stage(demo: str, perceived: Perceived, classified: Classified, cell
     return Lowered(programs, context.warnings)
 
 
-def backend_stage(
-    target: str, demo: str, cell: Cell, classified: Classified, lowered: Lowered, options: CompileOptions, warnings: list[str] | None = None
-) -> dict[str, str]:
-    """The files one target writes (relative path -> text); what it could not write under
-    `--unsupported warn` is added to `warnings` (and is a comment in the files)."""
+@dataclass
+class Emitted:
+    """What one backend wrote."""
+
+    files: dict[str, str]  # relative path -> text
+    warnings: list[str]  # what it could not write under `--unsupported warn` (a comment in the files)
+
+
+def backend_stage(target: str, demo: str, cell: Cell, classified: Classified, lowered: Lowered, options: CompileOptions) -> Emitted:
     emit = backends.EmitContext(
         demo=demo, cell=cell, programs=lowered.programs, tasks=classified.tasks,
         options={"crcl_xml": str(options.crcl_xml), "unsupported": options.unsupported},
     )  # fmt: skip
     files = backends.load(target).emit(emit)
-    if warnings is not None:
-        warnings += emit.warnings
-    return files
+    return Emitted(files, emit.warnings)
 
 
-def compile_warnings(perceived: Perceived, segments: Segments, classified: Classified, lowered: Lowered) -> list[str]:
+def compile_warnings(perceived: Perceived, segments: Segments, classified: Classified, lowered: Lowered, emitted: list[Emitted]) -> list[str]:
     """Every stage's warnings, in the order the stages ran."""
     actions, tasks, programs = classified.actions, classified.tasks, lowered.programs
     passes = classified.warnings + lowered.warnings
-    return perceived.warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings + passes
+    unwritten = [w for e in emitted for w in e.warnings]
+    return perceived.warnings + segments.warnings + actions.warnings + tasks.warnings + programs.warnings + passes + unwritten
 
 
 def object_specs(cell: Cell, objects: list[ObjectTrack], taxonomy: Taxonomy) -> dict:
@@ -475,8 +477,27 @@ def _populate(kb: KnowledgeBase, recording: Recording, cell: Cell, table: TableT
 # ------------------------------------------------------------------------ output
 
 
+@contextlib.contextmanager
+def _output_errors(out: str | os.PathLike):
+    """A file system that refuses the output (permissions, a full disk) is a diagnostic."""
+    try:
+        yield
+    except OSError as error:
+        raise DemoError(str(out), f"cannot write: {os_problem(error)}") from None
+
+
+def os_problem(error: OSError) -> str:
+    """'Not a directory: out/x' rather than '[Errno 20] ...'."""
+    return f"{error.strerror}: {error.filename}" if error.strerror and error.filename else str(error)
+
+
 def write_file(path: str | os.PathLike, text: str) -> None:
     """Write one file atomically (a temporary file beside it, then a rename)."""
+    with _output_errors(path):
+        _write_file(path, text)
+
+
+def _write_file(path: str | os.PathLike, text: str) -> None:
     target = Path(path)
     if target.is_dir():
         raise DemoError(str(path), "output path is a directory")
@@ -496,6 +517,11 @@ def write_tree(files: dict[str, str | bytes], out: str | os.PathLike, keep: tupl
     """Write all files under `out` or none: build a sibling temporary directory, then swap it in.
 
     The subdirectories of `out` named in `keep` are carried over (copied) into the new tree."""
+    with _output_errors(out):
+        _write_tree(files, out, keep)
+
+
+def _write_tree(files: dict[str, str | bytes], out: str | os.PathLike, keep: tuple[str, ...]) -> None:
     target = Path(out)
     if target.exists() and not target.is_dir():
         raise DemoError(str(out), "output path exists and is not a directory")

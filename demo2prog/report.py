@@ -52,11 +52,8 @@ class ReportData:
         return cls(demo, cell, result.recording, result.features, result.segments, result.actions, result.tasks, result.programs, artifacts, result.warnings)
 
     @classmethod
-    def from_stages(cls, demo: str, cell, perceived, segments, classified, lowered, artifacts: dict[str, str]) -> "ReportData":
+    def from_stages(cls, demo: str, cell, perceived, segments, classified, lowered, artifacts: dict[str, str], warnings: list[str]) -> "ReportData":
         """From the outputs of the build's stages (demo2prog/pipeline.py)."""
-        from demo2prog.pipeline import compile_warnings
-
-        warnings = compile_warnings(perceived, segments, classified, lowered)
         return cls(demo, cell.name, perceived.recording, perceived.features, segments, classified.actions, classified.tasks, lowered.programs, artifacts, warnings)
 
 

@@ -18,6 +18,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.backends.urscript import JOINT_ACCEL, LINEAR_ACCEL, _accel
 from demo2prog.cell import Cell
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.planning import PlanningModel
@@ -60,7 +61,6 @@ TOLERANCES = {
     "cog": 6e-5,
 }
 DEFAULT_TOLERANCE = 2e-5
-URSCRIPT_JOINT_ACCEL, URSCRIPT_LINEAR_ACCEL = 1.4, 1.2
 
 
 def expected(program: Program, target: str, cell: Cell) -> Program:
@@ -172,13 +172,13 @@ class _Expected:
 
     def _urscript(self, i: Instruction, radius: float) -> dict:
         if isinstance(i, AbsJointMove):
-            return {"acceleration": i.acceleration or URSCRIPT_JOINT_ACCEL}
+            return {"acceleration": _accel(i, JOINT_ACCEL)}
         if isinstance(i, JointMove):
-            return {"tcp_speed": 0.0, "zone": radius, "acceleration": i.acceleration or URSCRIPT_JOINT_ACCEL}
+            return {"tcp_speed": 0.0, "zone": radius, "acceleration": _accel(i, JOINT_ACCEL)}
         if isinstance(i, LinearMove):
-            return {"zone": radius, "acceleration": i.acceleration or URSCRIPT_LINEAR_ACCEL}
+            return {"zone": radius, "acceleration": _accel(i, LINEAR_ACCEL)}
         if isinstance(i, CircularMove):
-            return {"zone": 0.0, "acceleration": i.acceleration or URSCRIPT_LINEAR_ACCEL}
+            return {"zone": 0.0, "acceleration": _accel(i, LINEAR_ACCEL)}
         if isinstance(i, SetPayload) and i.mass > 0:
             return {"cog": self._payload_cog(i)}
         if isinstance(i, (GripperOpen, GripperClose, FingerPosition)):

@@ -4,6 +4,7 @@ what is written reads back as the IR (RAPID, URScript) or validates (CRCL XML)."
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -267,3 +268,27 @@ def test_golden_crcl_xml_is_its_json_and_valid(name):
         body = [line for line in xml.splitlines() if not line.startswith("<!--")]
         converted = [line for line in json_to_xml(json.loads(path.read_text(encoding="utf-8"))).splitlines()]
         assert body == converted
+
+
+def test_the_robotiq_functions_are_written_for_the_gripper_the_program_uses():
+    """A cell with another Robotiq model listed first (a 2F-140 on another arm): the
+    script's rq_* scaling is its own 2F-85's, not the first one the cell names."""
+    import dataclasses
+
+    context = context_for(everything("ur"), "warn")
+    own = context.cell.end_effector("gripper")
+    other = dataclasses.replace(own, id="wide_gripper", model="Robotiq 2F-140", max_width=0.14)
+    context.cell.end_effectors.insert(0, other)
+    (text,) = load("urscript").emit(context).values()
+    assert f"rq_max_width = {own.max_width:g}" in text and "rq_max_force = 235  #" in text
+    assert "wide_gripper" not in text
+
+
+def test_two_programs_that_would_share_a_file_are_a_diagnostic():
+    first = everything("ur")
+    second = dataclasses.replace(first, name=first.name.replace("_", "-"))
+    cell = load_cell(str(CELL))
+    context = EmitContext("hand.mcap", cell, Programs("hand.mcap", cell.name, [first, second]), Tasks("hand.mcap", 0), {"unsupported": "warn", "crcl_xml": "True"})
+    with pytest.raises(DemoError) as e:
+        load("urscript").emit(context)
+    assert f"programs '{first.name}' and '{second.name}' would both be urscript/" in str(e.value)

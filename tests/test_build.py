@@ -191,6 +191,8 @@ def test_keep_going_builds_the_others_and_fails(tmp_path):
     [
         ('[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\ncolour = "red"\n', 4, "unknown key 'colour'"),
         ('[options]\nreasoner = "fact++"\n[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\n', 2, "option 'reasoner'"),
+        ('[options]\nunsupported = "warning"\n[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\n', 2, "option 'unsupported' is 'warning'"),
+        ('[[demo]]\nglob = "/tmp/*.mcap"\ncell = "duplo"\n', 2, "'glob' must be a non-empty pattern relative"),
         ('[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\n\n[[demo]]\nfile = "missing.mcap"\ncell = "duplo"\n', 6, "no such file 'missing.mcap'"),
         ('[[demo]]\nfile = "tower0.mcap"\ncell = "duplo"\ntargets = ["basic"]\n', 4, "unknown target 'basic'"),
         ('[[demo]]\nfile = "tower0.mcap"\ncell = \n', 3, "not valid TOML"),
@@ -330,3 +332,32 @@ def test_prune_from_the_command_line(tmp_path):
     assert pruned["removed_files"] == 0 and pruned["kept_files"] > 0
     table = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--prune", "--dry-run"])
     assert "cache: would remove 0 files (0.0 MB) no job of the manifest uses" in table.stdout
+
+
+def test_what_a_backend_cannot_write_is_a_warning_of_the_job_and_its_report(tmp_path, monkeypatch):
+    """Under unsupported = "warn" the build reports what `compile` reports: here a UR
+    controller that (for the test) cannot take a SetPayload."""
+    import dataclasses
+
+    from demo2prog.backends import urscript
+
+    written = {op: how for op, how in urscript.CAPABILITIES.written.items() if op != "SetPayload"}
+    narrowed = dataclasses.replace(urscript.CAPABILITIES, written=written, unsupported=urscript.CAPABILITIES.unsupported | {"SetPayload": "not on this controller"})
+    monkeypatch.setattr(urscript, "CAPABILITIES", narrowed)
+    manifest = _project(tmp_path / "p")
+    manifest.write_text(manifest.read_text().replace("crcl_xml = true", 'crcl_xml = true\nunsupported = "warn"'))
+    (result,) = _build(manifest, report=True).results
+    unwritten = [w for w in result.warnings if "cannot write SetPayload" in w]
+    assert result.status == "built" and unwritten, result.warnings
+    assert "not on this controller" in (Path(result.output) / "report.html").read_text()
+    (again,) = _build(manifest, report=True).results
+    assert again.status == "up-to-date" and again.warnings == result.warnings  # from the stamp
+
+
+def test_a_cache_that_is_a_file_is_a_diagnostic(tmp_path):
+    manifest = _project(tmp_path / "p")
+    (tmp_path / "p" / "taken").write_text("not a directory")
+    done = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--cache-dir", str(tmp_path / "p" / "taken")])
+    assert done.exit_code == 2 and "Traceback" not in done.output
+    assert done.stderr.strip().splitlines() == [f"demo2prog: error: {tmp_path / 'p' / 'taken'}: cannot use as the build cache: not a directory"]
+    assert not (tmp_path / "p" / "out").exists()

@@ -199,3 +199,15 @@ def test_a_dual_arm_cell_no_target_can_write_is_a_diagnostic(tmp_path):
     cell.write_text(text)
     with pytest.raises(DemoError, match="no target writes robot programs for this cell \\(ur controllers, two synchronised arms\\)"):
         compile_demo(DEMO, str(cell), CompileOptions())
+
+
+def test_a_misspelt_dual_arm_field_is_an_error_at_its_line(tmp_path):
+    """`mastr:` would otherwise leave the master at its default, the left arm, silently."""
+    from demo2prog.cell import load_cell
+
+    source = (ROOT / "examples" / "lid_box" / "cell.yaml").read_text()
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(source.replace("  master: rob_l", "  mastr: rob_r"))
+    line = source.splitlines().index(next(s for s in source.splitlines() if s.startswith("  master: rob_l"))) + 1
+    with pytest.raises(DemoError, match=rf"cell.yaml:{line}:\d+: unknown field 'mastr' under 'dual_arm' \(expected left, right, master\)"):
+        load_cell(str(cell))

@@ -308,7 +308,7 @@ def _cell(tmp_path, extra: str, objects: str = "") -> str:
         ("markers: {dictionary: DICT_9X9_1}\n", "", r"cell.yaml:\d+:\d+: unknown ArUco dictionary 'DICT_9X9_1'"),
         ("", "  cv1: {class: DuctCover, marker: {id: 50, size: 0.03}}\n", r"cell.yaml:\d+:\d+: marker id 50 is not in DICT_4X4_50 \(ids 0..49\)"),
         ("", "  cv1: {class: DuctCover, marker: {id: 3, size: -0.03}}\n", r"cell.yaml:\d+:\d+: 'size' must be a non-negative number"),
-        ("", "  cv1: {class: DuctCover, marker: {id: 3, colour: red}}\n", r"cell.yaml:\d+:\d+: unknown marker field 'colour'"),
+        ("", "  cv1: {class: DuctCover, marker: {id: 3, colour: red}}\n", r"cell.yaml:\d+:\d+: unknown field 'colour' under 'marker'"),
         ("cameras:\n  cam: {calibration: missing.yaml}\n", "", r"missing.yaml: no such camera calibration file"),
         ("cameras:\n  cam: {}\n", "", r"cell.yaml:\d+:\d+: camera 'cam' needs a 'calibration' file"),
     ],

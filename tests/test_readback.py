@@ -25,6 +25,19 @@ def test_read_artifacts_of_a_compile(compiled, tmp_path):
     assert ur.target(move.target).joints is not None
 
 
+def test_a_program_file_that_is_not_utf8_is_a_diagnostic_at_the_byte(compiled, tmp_path):
+    from demo2prog.pipeline import write_tree
+
+    write_tree(compiled.artifacts, tmp_path / "out")
+    script = next((tmp_path / "out" / "urscript").glob("*.script"))
+    lines = script.read_bytes().split(b"\n")
+    lines[2] = b"  # caf\xe9"  # Latin-1, as an editor might save it
+    script.write_bytes(b"\n".join(lines))
+    with pytest.raises(DemoError) as e:
+        read_artifacts(tmp_path / "out")
+    assert str(e.value).startswith(f"urscript/{script.name}:3:8: not UTF-8 text"), str(e.value)
+
+
 def test_source_ref_from_comment():
     ref = source_ref("a03 21.6-23.93s t03")
     assert (ref.segment, ref.task, ref.start_s, ref.end_s) == ("a03", "t03", 21.6, 23.93)
@@ -85,3 +98,24 @@ def test_multimove_modules_parse():
     assert isinstance(on, SyncMoveOn) and move.sync_id == 10 and move.tcp_speed == pytest.approx(0.1)
     assert isinstance(right.instructions[0], SyncPoint)
     assert not any(isinstance(i, JointMove) for i in left.instructions)
+
+
+@pytest.mark.parametrize("statement", ["WaitTime;", "WaitTime t;", "MoveL p1;", "WaitDI;"])
+def test_rapid_statements_of_another_form_are_located(statement):
+    with pytest.raises(DemoError) as e:
+        read_rapid(f"MODULE m\n  PROC main()\n    {statement}\n  ENDPROC\nENDMODULE\n", "x.mod")
+    assert str(e.value).startswith("x.mod:3:5: ") and "of a form demo2prog does not write" in str(e.value)
+
+
+@pytest.mark.parametrize("statement", ["movel()", "sleep()", "sleep(x)", "set_standard_digital_out(x, True)", "set_standard_digital_out(0)"])
+def test_urscript_statements_of_another_form_are_located(statement):
+    with pytest.raises(DemoError) as e:
+        read_urscript(f"def m():\n  {statement}\nend\n", "x.script")
+    assert str(e.value).startswith("x.script:2:3: ") and "of a form demo2prog does not write" in str(e.value)
+
+
+def test_a_declaration_of_another_form_names_the_file():
+    text = "MODULE m\n  PERS tooldata t1 := [TRUE, [[0,0,0],[1,0,0,0]], [m, [0,0,0], [1,0,0,0], 0, 0, 0]];\n  PROC main()\n  ENDPROC\nENDMODULE\n"
+    with pytest.raises(DemoError) as e:
+        read_rapid(text, "x.mod")
+    assert str(e.value).startswith("x.mod: ") and "of a form demo2prog does not write" in str(e.value)

@@ -392,3 +392,54 @@ def test_dual_arm_deadlock(lid_out, tmp_path):
     assert waiting.op == "SyncPoint" and "waits forever" in failure.message and "t05_never" in failure.message
     assert stuck["lid_box_rob_r"][0].op == "SyncMoveOn" and "t05_carry_on" in stuck["lid_box_rob_r"][1].message
     assert not report.ok
+
+
+
+def test_every_instruction_is_located_at_the_statement_that_writes_it(tmp_path):
+    """file:line of each read-back instruction, on a program with every instruction the
+    URScript backend writes: its helper calls (d2p_*, rq_*) included, so no instruction
+    takes the line of the one after it."""
+    from test_backend_primitives import context_for, everything
+
+    from demo2prog.backends import load
+    from demo2prog.pipeline import write_tree
+    from demo2prog.readback import read_artifacts
+    from demo2prog.validation.locate import Locator
+
+    write_tree(load("urscript").emit(context_for(everything("ur"), "warn")), tmp_path / "out")
+    (program,) = read_artifacts(tmp_path / "out").programs
+    locate = Locator(tmp_path / "out")
+    calls = {"GuardedSearch": "d2p_search_until_contact(", "ForceControlledMove": "d2p_press_to(", "FingerPosition": "rq_move_and_wait(", "LinearMove": "movel("}
+    lines = []
+    for k, instruction in enumerate(program.all_instructions()):
+        where = locate(program, k)
+        if instruction.OP == "NativeCode":
+            continue  # any code at all: located by its file only
+        file, line = where.rsplit(":", 1)
+        text = (tmp_path / "out" / file).read_text().splitlines()[int(line) - 1].strip()
+        if instruction.OP in calls:
+            assert text.startswith(calls[instruction.OP]), (instruction.OP, line, text)
+        lines.append(int(line))
+    assert len(lines) == len(set(lines))  # one statement each
+    assert {"GuardedSearch", "ForceControlledMove", "FingerPosition"} <= {i.OP for i in program.all_instructions()}
+
+
+def test_a_hand_edited_program_naming_what_it_does_not_declare_is_a_diagnostic(lid_out, tmp_path):
+    """A robtarget whose '! in <wobj>' comment was deleted, moved to without \\WObj, is in
+    wobj0, which the module does not declare: one line naming the program, not a failure
+    inside the simulator."""
+    import shutil
+
+    from demo2prog.cli import main
+
+    out = tmp_path / "edited"
+    shutil.copytree(lid_out, out)
+    module = out / "rapid" / "lid_box_rob_l.mod"
+    lines = module.read_text().splitlines()
+    k = next(k for k, line in enumerate(lines) if "CONST robtarget t02_pick :=" in line)
+    lines[k] = lines[k].split("  ! in ")[0]
+    lines = [line.replace(" \\WObj:=wobj_cup_left", "") if "MoveL t02_pick," in line else line for line in lines]
+    module.write_text("\n".join(lines) + "\n")
+    done = CliRunner().invoke(main, ["validate", str(out), "--cell", str(LID_BOX / "cell.yaml")])
+    assert done.exit_code == 2 and "Traceback" not in done.output
+    assert done.stderr.strip() == f"demo2prog: error: {out}: program lid_box_rob_l: target t02_pick is in work object 'wobj0', which the program does not declare"

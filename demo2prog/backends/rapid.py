@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demo2prog.backends.base import Capabilities, EmitContext, number, programs_for, render
+from demo2prog.backends.base import Capabilities, EmitContext, named_files, number, programs_for, render
 from demo2prog.backends.mangle import Mangler, quote_comment
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose
@@ -154,11 +154,8 @@ class RapidBackend:
         return CAPABILITIES
 
     def emit(self, context: EmitContext) -> dict[str, str]:
-        out = {}
-        for program in programs_for(context, self.controllers):
-            module = module_name(program)
-            out[f"rapid/{module}.mod"] = self.module(context, program, module)
-        return out
+        files = named_files(context, programs_for(context, self.controllers), lambda p: f"rapid/{module_name(p)}.mod")
+        return {path: self.module(context, program, module_name(program)) for path, program in files}
 
     def module(self, context: EmitContext, program: Program, module: str) -> str:
         names = program_names(program)

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demo2prog.backends.base import Capabilities, EmitContext, number, programs_for, render
+from demo2prog.backends.base import Capabilities, EmitContext, named_files, number, programs_for, render
 from demo2prog.backends.mangle import Mangler, quote_comment
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose
@@ -200,11 +200,8 @@ class URScriptBackend:
         return CAPABILITIES
 
     def emit(self, context: EmitContext) -> dict[str, str]:
-        out = {}
-        for program in programs_for(context, self.controllers):
-            name = script_name(program)
-            out[f"urscript/{name}.script"] = self.script(context, program, name)
-        return out
+        files = named_files(context, programs_for(context, self.controllers), lambda p: f"urscript/{script_name(p)}.script")
+        return {path: self.script(context, program, script_name(program)) for path, program in files}
 
     def script(self, context: EmitContext, program: Program, name: str) -> str:
         names = program_names(program)
@@ -265,6 +262,7 @@ class _Writer:
         self.joints_of = {t.name: names(f"{t.name}_q") for t in program.targets if t.joints}
         self.tool: str | None = None
         self.robotiq = {e.id: e for e in context.cell.end_effectors if is_robotiq(e)}
+        self.robotiq_device: str | None = None  # the one the rq_* functions are written for
         self.used: set[str] = set()  # helper groups: "robotiq", "search", "press"
 
     def routine(self, instructions: list[Instruction]) -> list[dict]:
@@ -284,6 +282,8 @@ class _Writer:
     def _why_not(self, i: Instruction) -> str | None:
         if isinstance(i, FingerPosition) and i.device not in self.robotiq:
             return "an I/O gripper opens or closes; it has no finger position (a Robotiq gripper has)"
+        if isinstance(i, (GripperOpen, GripperClose, FingerPosition)) and self.robotiq_device not in (None, i.device) and i.device in self.robotiq:
+            return f"the script's rq_* functions drive Robotiq gripper '{quote_comment(self.robotiq_device)}'; a second one needs its own"
         if isinstance(i, NativeCode) and i.controller != "ur":
             return f"the code is for '{quote_comment(i.controller)}' controllers"
         return None
@@ -292,7 +292,7 @@ class _Writer:
         """The helper functions the program's lines call, defined in the script."""
         lines: list[str] = []
         if "robotiq" in self.used:
-            lines += robotiq_functions(next(iter(self.robotiq.values())))
+            lines += robotiq_functions(self.robotiq[self.robotiq_device])
         if "search" in self.used:
             lines += SEARCH_FUNCTION
         if "press" in self.used:
@@ -347,6 +347,7 @@ class _Writer:
 
     def _robotiq(self, i: GripperOpen | GripperClose | FingerPosition) -> list[str]:
         self.used.add("robotiq")
+        self.robotiq_device = i.device
         if isinstance(i, GripperOpen):
             return [f"rq_open_and_wait({number(i.width, 4)})"]
         if isinstance(i, GripperClose):

@@ -103,6 +103,20 @@ class Cache:
     def object_path(self, digest: str) -> Path:
         return self.root / "objects" / digest[:2] / digest
 
+    def check_writable(self) -> None:
+        """The cache directory exists or can be made, and takes files: else a diagnostic."""
+        from demo2prog.diagnostics import DemoError
+
+        if self.root.exists() and not self.root.is_dir():
+            raise DemoError(str(self.root), "cannot use as the build cache: not a directory")
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            handle, probe = tempfile.mkstemp(prefix=".probe.", dir=self.root)
+            os.close(handle)
+            os.unlink(probe)
+        except OSError as error:
+            raise DemoError(str(self.root), f"cannot use as the build cache: {error.strerror or error}") from None
+
     def lookup(self, key: str) -> str | None:
         """The digest of the output stored for `key`, if its output is still there."""
         try:

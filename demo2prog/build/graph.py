@@ -37,8 +37,8 @@ DEPENDS: dict[str, tuple[str, ...]] = {
     "lowering": ("perception", "kb", "taxonomy"),
     "backend": ("kb", "lowering"),
     "ir": ("recording", "perception", "segmentation", "kb", "lowering"),
-    "validate": ("recording", "perception", "kb", "backend", "ir"),
-    "report": ("perception", "segmentation", "kb", "lowering", "validate"),
+    "validate": ("perception", "kb", "backend", "ir"),
+    "report": ("perception", "segmentation", "kb", "lowering", "backend", "validate"),
 }
 # Stage -> the inputs it reads ("cell-front": the cell without the robots' limits,
 # speeds, home, signals and skills, nor its name and place tolerance).
@@ -65,7 +65,7 @@ OPTIONS: dict[str, tuple[str, ...]] = {
     "backend": ("crcl_xml", "unsupported"),
     "ir": (),
     "validate": (),
-    "report": ("crcl_xml", "unsupported"),
+    "report": (),
 }
 PRODUCES_FILES = ("backend", "ir", "validate", "report")
 VALIDATED_TARGETS = ("rapid", "urscript")  # what the simulator runs (docs/validation.md)
@@ -114,8 +114,6 @@ def stage_key(spec: JobSpec, stage: str, digests: dict[str, str]) -> str:
     parts += [f"{o}={json.dumps(spec.options.get(o), sort_keys=True)}" for o in OPTIONS[name]]
     if name in ("recording", "backend"):
         parts.append(f"name={Path(spec.job.demo).name}")  # artifacts and IR name the recording
-    if name == "report":
-        parts.append(f"targets={','.join(spec.targets)}")
     return sha256_text(*parts)
 
 
@@ -354,8 +352,11 @@ class JobGraph:
         files: dict[str, str | bytes] = {}
         for stage in self.spec.stages():
             if kind(stage) in kinds:
-                files.update(self.value(stage))
+                files.update(self.value(stage).files if kind(stage) == "backend" else self.value(stage))
         return files
+
+    def _backends(self) -> list:
+        return [self.value(stage) for stage in self.spec.stages() if kind(stage) == "backend"]
 
     def _validation(self) -> dict[str, bytes]:
         """OUT/validation/ as `compile --validate` writes it: the emitted files, written to
@@ -368,7 +369,7 @@ class JobGraph:
         with tempfile.TemporaryDirectory(prefix="demo2prog-validate-") as scratch:
             out = Path(scratch) / "out"
             write_tree(self._files("backend", "ir"), out)
-            expected = expectation(self._full_recording(), self.value("kb").tasks, self.cell)
+            expected = expectation(self.value("perception").recording, self.value("kb").tasks, self.cell)
             report = validate(read_programs(out, self.cell), self.cell, expected, Locator(out))
         return {f"validation/{name}": data for name, data in report.files().items()}
 
@@ -376,9 +377,8 @@ class JobGraph:
         from demo2prog.report import ReportData, render
 
         artifacts = self._files("backend")
-        data = ReportData.from_stages(
-            self.job.demo, self.cell, self.value("perception"), self.value("segmentation"), self.value("kb"), self.value("lowering"), artifacts
-        )
+        perceived, classified, lowered = self.value("perception"), self.value("kb"), self.value("lowering")
+        data = ReportData.from_stages(self.job.demo, self.cell, perceived, self.value("segmentation"), classified, lowered, artifacts, self.warnings()[0])
         validated = self._files("validate")
         if not validated:
             written = self._files("backend", "ir")
@@ -392,7 +392,8 @@ class JobGraph:
         from demo2prog.pipeline import compile_warnings
 
         perceived = self.value("perception")
-        return compile_warnings(perceived, self.value("segmentation"), self.value("kb"), self.value("lowering")), perceived.recording.notes
+        warnings = compile_warnings(perceived, self.value("segmentation"), self.value("kb"), self.value("lowering"), self._backends())
+        return warnings, perceived.recording.notes
 
     def _write(self) -> None:
         from demo2prog.pipeline import write_tree
@@ -459,6 +460,10 @@ def build_job(spec: JobSpec, cache_root: str, force: bool = False) -> JobResult:
         return JobGraph(spec, Cache(cache_root), force).run()
     except DemoError as error:
         return _failed(spec, str(error), error.exit_status, start)
+    except OSError as error:  # the file system refused: a full disk, permissions
+        from demo2prog.pipeline import os_problem
+
+        return _failed(spec, os_problem(error), 2, start)
     except Exception as error:  # a bug: the other jobs still get built
         return _failed(spec, f"internal error: {type(error).__name__}: {error}", 1, start)
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from demo2prog.diagnostics import DemoError, Location
+from demo2prog.diagnostics import UNSUPPORTED_LEVELS, DemoError, Location
 
 DEFAULT_OUTPUT = "build/{demo}"
 DEFAULT_CACHE = ".demo2prog-cache"
@@ -52,7 +52,7 @@ OPTION_TYPES: dict[str, type | tuple[type, ...]] = {
     "passes": list,
     "pass_options": dict,
 }
-CHOICES = {"reasoner": ("hermit", "pellet"), "grasp_classifier": ("lstm", "prototype")}
+CHOICES = {"reasoner": ("hermit", "pellet"), "grasp_classifier": ("lstm", "prototype"), "unsupported": UNSUPPORTED_LEVELS}
 DEMO_KEYS = {"name", "file", "glob", "cell", "cells", "targets", "golden"}
 
 
@@ -224,8 +224,8 @@ class _Reader:
         if "file" in entry:
             return [self._file(entry["file"], "demonstration", self.lines.key("file", header))]
         pattern = entry["glob"]
-        if not isinstance(pattern, str):
-            raise self.fail("'glob' must be a string", self.lines.key("glob", header))
+        if not isinstance(pattern, str) or not pattern or Path(pattern).is_absolute():
+            raise self.fail("'glob' must be a non-empty pattern relative to the manifest's folder", self.lines.key("glob", header))
         found = sorted(str(p) for p in self.folder.glob(pattern) if p.is_file())
         if not found:
             raise self.fail(f"'glob' = '{pattern}' matches no file", self.lines.key("glob", header))

@@ -192,6 +192,7 @@ def _front(cell):
 def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[JobResult], None] | None = None) -> BuildSummary:
     start = time.perf_counter()
     cache = Cache(options.cache_dir or manifest.cache)
+    cache.check_writable()
     flags = {name: True for name in ("report", "validate") if getattr(options, name)}
     job_options = dict(manifest.options) | options.extra_options | flags
     inputs = Inputs(cache, job_options)
@@ -219,7 +220,10 @@ def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[Jo
             (todo if current.to_run else rewrite).append(spec)
     # Every stage cached, only the output directory to write: not worth a worker.
     results += _sequential(rewrite, str(cache.root), options, on_result)
-    results += _execute(todo, str(cache.root), options, on_result)
+    if any(r.status == "failed" for r in results) and not options.keep_going:
+        results += [_skipped(spec) for spec in todo]
+    else:
+        results += _execute(todo, str(cache.root), options, on_result)
     order = {job.output: i for i, job in enumerate(manifest.jobs)}
     results.sort(key=lambda r: order.get(r.output, len(order)))
     pruned = _prune(specs, cache, inputs) if options.prune else None

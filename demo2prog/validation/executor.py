@@ -29,6 +29,7 @@ from typing import Callable
 
 import numpy as np
 
+from demo2prog.backends.urscript import LINEAR_ACCEL
 from demo2prog.cell import Cell, ObjectSpec
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
@@ -45,7 +46,7 @@ ANGLE_STEP = math.radians(1.0)
 COLLISION_MARGIN = 0.001  # m: shapes are approximate; shallower contacts count as touching
 CONTACT_DISTANCE = 0.0005  # m a guarded search stops at
 POSE_TOLERANCE = 1e-3  # m between a target's joints and its pose
-DEFAULT_LINEAR_ACCELERATION = 1.2  # m/s², when the program gives none (UR's default)
+DEFAULT_LINEAR_ACCELERATION = LINEAR_ACCEL  # m/s², when the program gives none (UR's default)
 SPEED_SLACK = 1e-3  # relative: printed speed data are rounded
 SAMPLED_SLACK = 0.01  # relative: speeds estimated along a sampled path (a joint move's TCP) differ by the sampling
 SUCTION_REACH = 0.005  # m from the TCP a suction cup takes a part

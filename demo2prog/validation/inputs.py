@@ -9,7 +9,7 @@ import numpy as np
 
 from demo2prog.cell import Cell
 from demo2prog.diagnostics import DemoError, Location
-from demo2prog.ir.program import Programs
+from demo2prog.ir.program import CallRoutine, GripperAction, Program, Programs
 from demo2prog.ir.recording import ObjectTrack, Recording
 from demo2prog.ir.tasks import Tasks
 from demo2prog.validation import Expectation, expectation
@@ -33,7 +33,34 @@ def read_programs(out: Path, cell: Cell) -> Programs:
             raise DemoError(str(out), f"program {program.name} is for robot '{program.robot}', which cell {cell.path} does not have")
         if programs.cell and programs.cell != cell.name:
             raise DemoError(str(out), f"the programs were compiled for cell '{programs.cell}', not '{cell.name}' ({cell.path})")
+        _check_references(out, program, cell)
     return programs
+
+
+def _check_references(out: Path, program: Program, cell: Cell) -> None:
+    """Every frame, target, routine and device a program names is declared, in it or in the
+    cell, and its home has the robot's joints: a program edited by hand can break any of them."""
+    where = f"program {program.name}"
+    declared = {"target": {t.name for t in program.targets}, "tool": {t.name for t in program.tools}}
+    wobjs, devices = {w.name for w in program.wobjs}, {e.id for e in cell.end_effectors}
+    for target in program.targets:
+        if target.wobj not in wobjs:
+            raise DemoError(str(out), f"{where}: target {target.name} is in work object '{target.wobj}', which the program does not declare")
+    routines = {r.name for r in program.routines}
+    for instruction in program.instructions + [i for r in program.routines for i in r.instructions]:
+        if isinstance(instruction, CallRoutine) and instruction.routine not in routines:
+            raise DemoError(str(out), f"{where}: calls routine '{instruction.routine}', which it does not define")
+        for kind, names in declared.items():
+            for field in ("via", kind) if kind == "target" else (kind,):
+                name = getattr(instruction, field, None)
+                if isinstance(name, str) and name not in names:
+                    raise DemoError(str(out), f"{where}: {instruction.OP} uses {kind} '{name}', which the program does not declare")
+        device = getattr(instruction, "device", None)
+        if isinstance(instruction, GripperAction) and device not in devices:
+            raise DemoError(str(out), f"{where}: {instruction.OP} drives '{device}', which cell {cell.path} does not have")
+    joints = len(cell.robot(program.robot).home)
+    if len(program.home) != joints:
+        raise DemoError(str(out), f"{where}: its home has {len(program.home)} joint values, robot '{program.robot}' has {joints} joints")
 
 
 def read_expectation(out: Path, cell: Cell, demo: str | None) -> Expectation:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from demo2prog.ir.program import CallRoutine, Program
+from demo2prog.readback import program_text
 
 _MOTIONS = {"AbsJointMove", "JointMove", "LinearMove", "CircularMove", "GuardedSearch", "ForceControlledMove"}
 _RAPID = {
@@ -20,8 +21,9 @@ _RAPID = {
     "SyncPoint": {"waitsynctask"}, "SyncMoveOn": {"syncmoveon"}, "SyncMoveOff": {"syncmoveoff"},
 }  # fmt: skip
 _UR = {
-    **{op: {"movej", "movel", "movec", "movep", "force_mode_move", "search_until_contact"} for op in _MOTIONS},
+    **{op: {"movej", "movel", "movec", "movep", "d2p_press_to", "d2p_search_until_contact"} for op in _MOTIONS},
     **{op: {"set_standard_digital_out", "rq_open_and_wait", "rq_close_and_wait"} for op in ("GripperOpen", "GripperClose", "SuctionOn", "SuctionOff")},
+    "FingerPosition": {"rq_move_and_wait"},
     "SetOutput": {"set_standard_digital_out"}, "HandOver": {"set_standard_digital_out"},
     "AwaitTurn": {"while"}, "WaitTime": {"sleep"}, "SetPayload": {"set_payload"},
 }  # fmt: skip
@@ -42,14 +44,14 @@ class Locator:
     def _rapid(self, path: Path, out: Path) -> None:
         from demo2prog.grammars import load
 
-        for module in load("rapid").parse(path.read_text(encoding="utf-8")):
+        for module in load("rapid").parse(program_text(path, str(path.relative_to(out)))):
             routines = {r["name"].lower(): [_named(s, s["name"].lower()) for s in r["statements"]] for r in module["routines"]}
             self.bodies[module["name"]] = (str(path.relative_to(out)), "rapid", routines)
 
     def _urscript(self, path: Path, out: Path) -> None:
         from demo2prog.grammars import load
 
-        for top in load("urscript").parse(path.read_text(encoding="utf-8")):
+        for top in load("urscript").parse(program_text(path, str(path.relative_to(out)))):
             if top["kind"] != "def":
                 continue
             routines = {"main": [_ur_named(s) for s in top["body"]]}
