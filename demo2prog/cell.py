@@ -92,6 +92,8 @@ class EndEffector:
     actuation_time: float  # s a gripper needs to open or close
     signals: dict[str, SignalSpec]
     line: int
+    fingers: Any = None  # collision.tools.Fingers: the real finger dimensions, if the cell gives them
+    body_radius: float = 0.0  # m, the palm or tool shaft; 0: the collision model's default
 
 
 @dataclass
@@ -576,7 +578,25 @@ def _end_effector(reader: _Reader, device_id: str, node: _Mapping) -> EndEffecto
         actuation_time=reader.positive(node, "actuation_time", 0.5),
         signals=reader.signals(node),
         line=node.line,
+        fingers=_fingers(reader, node),
+        body_radius=reader.positive(node, "body_radius", 0.0),
     )
+
+
+def _fingers(reader: _Reader, node: _Mapping):
+    """`fingers: {length, thickness, depth}` (m), each defaulting to the collision model's."""
+    from demo2prog.collision.tools import Fingers
+
+    if "fingers" not in node:
+        return None
+    spec = reader.mapping(node, "fingers")
+    reader.only(spec, ("length", "thickness", "depth"), "under 'fingers'")
+    default = Fingers()
+    values = {name: reader.positive(spec, name, getattr(default, name)) for name in ("length", "thickness", "depth")}
+    for name, value in values.items():
+        if value <= 0:
+            raise reader.fail(reader.mark(spec, name), f"finger '{name}' must be positive (metres)")
+    return Fingers(**values)
 
 
 def _marker(reader: _Reader, parent: _Mapping, object_level: bool, dictionary: str) -> MarkerSpec | None:

@@ -243,7 +243,7 @@ class KnowledgeBase:
                 device = self._objects[robot.id]
                 low, high = np.array(robot.limits.workspace_min), np.array(robot.limits.workspace_max)
                 for object_id, track in objects.items():
-                    rest = _rest_positions(track)
+                    rest = rest_positions(track)
                     if object_id in self._objects and np.all((rest >= low) & (rest <= high)) and (table is None or object_id != table.id):
                         device.canReach.append(self._objects[object_id])
                 if table is not None and low[2] <= table.height <= high[2]:
@@ -427,7 +427,7 @@ REST_SPEED = 0.01  # m/s
 REST_TIME = 0.5  # s: still for this long, an object is lying somewhere, not carried
 
 
-def _rest_positions(track) -> np.ndarray:
+def rest_positions(track) -> np.ndarray:
     from demo2prog.perception.filters import drop_short_runs
 
     if len(track.t_ns) < 2:

@@ -236,7 +236,7 @@ def kb_stage(
 
     actions = timer.run("kb", populate_and_classify)
     context = _pass_context(demo, cell, recording, specs)
-    tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording))
+    tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording, specs))
     tasks = timer.run("task passes", lambda: passes.run_tasks(tasks, context))
     return Classified(actions, tasks, context.warnings)
 
@@ -246,9 +246,12 @@ def lowering_stage(demo: str, perceived: Perceived, classified: Classified, cell
     timer = timer or _Timer()
     objects = perceived.recording.objects
     specs = object_specs(cell, objects, taxonomy)
-    context = _pass_context(demo, cell, perceived.recording, specs)
-    programs = timer.run("lowering", lambda: expand(classified.tasks, cell, {o.id: o for o in objects}, specs, demo))
-    programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
+    context = _pass_context(demo, cell, perceived.recording, specs, classified.tasks)
+    try:
+        programs = timer.run("lowering", lambda: expand(classified.tasks, cell, {o.id: o for o in objects}, specs, demo))
+        programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
+    finally:
+        context.close()
     return Lowered(programs, context.warnings)
 
 
@@ -282,8 +285,8 @@ def object_specs(cell: Cell, objects: list[ObjectTrack], taxonomy: Taxonomy) -> 
     return {o.id: cell.spec_for(o.id, taxonomy(o.owl_class)) for o in objects}
 
 
-def _pass_context(demo: str, cell: Cell, recording: Recording, specs: dict) -> PassContext:
-    return PassContext(cell=cell, demo=demo, objects={o.id: o for o in recording.objects}, specs=specs)
+def _pass_context(demo: str, cell: Cell, recording: Recording, specs: dict, tasks: Tasks | None = None) -> PassContext:
+    return PassContext(cell=cell, demo=demo, objects={o.id: o for o in recording.objects}, specs=specs, recording=recording, tasks=tasks)
 
 
 def _knowledge_base(demo: str, cell: Cell, options: CompileOptions) -> KnowledgeBase:
@@ -298,9 +301,9 @@ def _knowledge_base(demo: str, cell: Cell, options: CompileOptions) -> Knowledge
     return KnowledgeBase(sources, store=options.kb_store, run_iri=f"http://demo2prog.org/run/{digest}#")
 
 
-def _tasks(demo: str, kb: KnowledgeBase, actions: ClassifiedActions, cell: Cell, segments: Segments, recording: Recording) -> Tasks:
+def _tasks(demo: str, kb: KnowledgeBase, actions: ClassifiedActions, cell: Cell, segments: Segments, recording: Recording, specs: dict) -> Tasks:
     try:
-        return construct_tasks(kb, actions, cell)
+        return construct_tasks(kb, actions, cell, {o.id: o for o in recording.objects}, specs)
     except Unreproducible as problem:
         raise DemoError(demo, problem.reason, Location(detail=_span(segments, recording, problem.action_id))) from None
 

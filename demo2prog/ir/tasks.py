@@ -17,6 +17,14 @@ class TaskParameter:
 
 
 @dataclass
+class Assignment:
+    """A robot and its device able to do a task (skill, tool, the objects in its workspace)."""
+
+    robot: str
+    device: str
+
+
+@dataclass
 class Task:
     id: str
     action_id: str
@@ -38,6 +46,7 @@ class Task:
     hand: str = ""  # the operator's hand that did it: "left", "right" or "both"
     partner: str | None = None  # a two-arm task: the arm that follows `robot` (dual-arm cells)
     partner_device: str | None = None
+    alternatives: list[Assignment] = field(default_factory=list)  # other able robots, in preference order
 
     def parameter(self, name: str) -> str | None:
         return next((p.value for p in self.parameters if p.name == name), None)

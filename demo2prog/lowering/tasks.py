@@ -19,9 +19,11 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from demo2prog.cell import Cell
 from demo2prog.ir.actions import ClassifiedActions
-from demo2prog.ir.tasks import Task, TaskParameter, Tasks, Typed, WorldFact
+from demo2prog.ir.tasks import Assignment, Task, TaskParameter, Tasks, Typed, WorldFact
 from demo2prog.kb import KnowledgeBase
 
 GENERAL_SKILL = "PickAndPlaceSkill"
@@ -96,10 +98,13 @@ class _SkillMatch:
     pattern: str
 
 
-def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell) -> Tasks:
+def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell, objects: dict | None = None, specs: dict | None = None) -> Tasks:
+    """`objects` (id -> ObjectTrack) and `specs` (id -> ObjectSpec) let a refusal say why a
+    device cannot handle or reach an object."""
     matches = _skill_matches(kb)
     offers = _resources(kb, cell)
-    capable = _Capabilities(_id_pairs(kb, HANDLE_QUERY), _id_pairs(kb, REACH_QUERY), _id_pairs(kb, PARTNER_QUERY))
+    explain = _Explainer(cell, objects or {}, specs or {})
+    capable = _Capabilities(_id_pairs(kb, HANDLE_QUERY), _id_pairs(kb, REACH_QUERY), _id_pairs(kb, PARTNER_QUERY), explain)
     bindings = _bindings(kb)
     needed = _template_parameters(kb)
     result = Tasks(source=classified.source, start_ns=classified.start_ns, handles=sorted(capable.handles))
@@ -107,10 +112,10 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
         action = item.action
         candidates = matches.get(item.individual, [])
         preferred = _arm_for(cell, action.hand)
-        choice = _choose(candidates, offers, capable, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class, preferred)
+        choice = _choose(candidates, offers, capable, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class, preferred, cell)
         if choice is None:
             continue
-        match, (device, robot), partner = choice
+        match, (device, robot), partner, others = choice
         values = bindings[item.individual][match.template]
         parameters = [
             TaskParameter(name, values[name], kb.object_class(values[name]))
@@ -137,6 +142,7 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
                 hand=action.hand,
                 partner=partner[1] if partner else None,
                 partner_device=partner[0] if partner else None,
+                alternatives=[Assignment(r, d) for d, r in others],
             )
         )
     result.initial_state, result.final_state = world_states(classified, result.tasks)
@@ -205,18 +211,64 @@ def _template_parameters(kb: KnowledgeBase) -> dict[str, dict[str, str]]:
     return out
 
 
+class _Explainer:
+    """Says, from the cell's numbers, why a device does not handle an object or a robot
+    does not reach one (the KB holds only that it does not)."""
+
+    def __init__(self, cell: Cell, objects: dict, specs: dict):
+        self.cell, self.objects, self.specs = cell, objects, specs
+
+    def handle(self, device_id: str, object_id: str) -> str:
+        device = self.cell.end_effector(device_id)
+        spec = self.specs.get(object_id)
+        if spec is None or (spec.grasp is None and spec.two_arm_grasp is None and spec.place_offset is None):
+            return f"{device_id} does not handle {object_id}: the cell says nothing about how to take it (no 'grasp' for its class)"
+        if not device.max_width and spec.place_offset is None:
+            return f"{device_id} does not handle {object_id}: it has no fingers to take it"
+        grasp = spec.grasp or spec.two_arm_grasp
+        if grasp is not None and grasp.width > device.max_width:
+            return f"{device_id} does not handle {object_id}: the part is {grasp.width * 1000:.1f} mm across the fingers, they open {device.max_width * 1000:.1f} mm"
+        if device.max_payload and (spec.mass or 0.0) > device.max_payload:
+            return f"{device_id} does not handle {object_id}: {spec.mass:g} kg is above its max_payload {device.max_payload:g} kg"
+        return f"{device_id} does not handle {object_id}"
+
+    def reach(self, robot_id: str, object_id: str) -> str:
+        from demo2prog.kb import rest_positions
+
+        track = self.objects.get(object_id)
+        robot = self.cell.robot(robot_id)
+        if track is None:
+            return f"{robot_id} does not reach {object_id}"
+        low, high = np.array(robot.limits.workspace_min), np.array(robot.limits.workspace_max)
+        for position in rest_positions(track):
+            outside = np.flatnonzero((position < low) | (position > high))
+            if len(outside):
+                axis = int(outside[0])
+                bound = f"< {low[axis]:g}" if position[axis] < low[axis] else f"> {high[axis]:g}"
+                where = ", ".join(f"{v:.3f}" for v in position)
+                return f"{robot_id} does not reach {object_id}: it lies at ({where}) m, outside the workspace box ({'xyz'[axis]} = {position[axis]:.3f} {bound})"
+        return f"{robot_id} does not reach {object_id}"
+
+
 @dataclass(frozen=True)
 class _Capabilities:
     handles: set[tuple[str, str]]  # (device, object)
     reaches: set[tuple[str, str]]  # (robot, object)
     partners: set[tuple[str, str]]  # (arm, arm) of one dual-arm robot
+    explain: _Explainer | None = None
 
     def missing(self, device: str, robot: str, values: dict[str, str]) -> list[str]:
         """Why the device and its robot cannot do a task with these parameter values:
         the device must handle the part (or the target) and the robot reach every object."""
         key = values.get("part") or values.get("target")
-        reasons = [f"{device} does not handle {key}"] if key is not None and (device, key) not in self.handles else []
-        return reasons + [f"{robot} does not reach {v}" for v in sorted(set(values.values())) if (robot, v) not in self.reaches]
+        reasons = [self._handle(device, key)] if key is not None and (device, key) not in self.handles else []
+        return reasons + [self._reach(robot, v) for v in sorted(set(values.values())) if (robot, v) not in self.reaches]
+
+    def _handle(self, device: str, object_id: str) -> str:
+        return self.explain.handle(device, object_id) if self.explain else f"{device} does not handle {object_id}"
+
+    def _reach(self, robot: str, object_id: str) -> str:
+        return self.explain.reach(robot, object_id) if self.explain else f"{robot} does not reach {object_id}"
 
 
 def _arm_for(cell: Cell, hand: str) -> str | None:
@@ -227,36 +279,55 @@ def _arm_for(cell: Cell, hand: str) -> str | None:
     return cell.dual_arm.master if hand == "both" else cell.dual_arm.arm_for(hand)
 
 
-def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings, action_id, action_class, preferred: str | None = None):
+def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings, action_id, action_class, preferred: str | None = None, cell: Cell | None = None):
     """The most specific skill whose template is fully parameterised and that a device
     offers which handles the part and whose robot reaches the task's objects: the device
-    on the `preferred` robot if it can, else the first able in the cell's order. A
-    two-arm pattern needs an able device on the robot and on its arm partner."""
+    on the `preferred` robot if it can, else the first able in the cell's order; the
+    other able devices come back as alternatives (lowering tries them when the first
+    cannot make the motions). A two-arm pattern needs an able device on the robot and on
+    its arm partner. When no device can, the refusal lists every robot and why."""
     ranked = sorted(candidates, key=lambda m: (-len(m.skill_class.ancestors()), m.skill, m.template))
+    attempts: list[str] = []
+    offered: set[str] = set()
     for match in ranked:
         values = bound.get(match.template, {})
         if not set(needed[match.template]) <= set(values):
             warnings.append(f"{action_id}: {action_class} does not fill every parameter of {match.template}; trying a more general task")
             continue
         reasons = {(d, r): capable.missing(d, r, values) for d, r in offers.get(match.skill, [])}
+        offered |= {r for _, r in reasons}
         able = sorted((pair for pair, missing in reasons.items() if not missing), key=lambda pair: pair[1] != preferred)
         if match.pattern in TWO_ARM_PATTERNS:
             pairs = [(a, b) for a in able for b in able if (a[1], b[1]) in capable.partners]
             if pairs:
-                return (match, *pairs[0])
+                return (match, *pairs[0], [])
             reasons = {pair: missing or ["no arm partner can take part too"] for pair, missing in reasons.items()}
         elif able:
-            return match, able[0], None
-        why = "; ".join(m for missing in reasons.values() for m in missing)
+            return match, able[0], None, able[1:]
+        attempts += [f"{r} with {d} for {_skill_name(match.skill)}: {'; '.join(missing)}" for (d, r), missing in reasons.items()]
         if match.skill == GENERAL_SKILL:
             if reasons:  # the cell lacks a capability the demonstration needs
-                raise Unreproducible(action_id, f"no device of the cell can reproduce this {action_class} ({why})")
+                raise Unreproducible(action_id, f"no device of the cell can reproduce this {action_class}: {_every_robot(attempts, offered, ranked, cell)}")
             warnings.append(f"{action_id}: no device of the cell offers {match.skill}; it is left out of the program")
             return None
+        why = "; ".join(m for missing in reasons.values() for m in missing)
         what = f"no device of the cell offers {match.skill}" if not reasons else f"no device that offers {match.skill} can do it ({why})"
         warnings.append(f"{action_id}: {what}; reproducing it as a general PickAndPlace")
     warnings.append(f"{action_id}: no robot task can reproduce this {action_class}; it is left out of the program")
     return None
+
+
+def _skill_name(skill: str) -> str:
+    return skill[: -len("Skill")] if skill.endswith("Skill") and len(skill) > len("Skill") else skill
+
+
+def _every_robot(attempts: list[str], offered: set[str], ranked, cell: Cell | None) -> str:
+    """The reasons of every device tried, and the robots none of whose devices offers any
+    of the skills that would do."""
+    skills = sorted({_skill_name(m.skill) for m in ranked})
+    idle = [r.id for r in cell.robots if r.id not in offered] if cell is not None else []
+    lines = list(attempts) + [f"{r} offers none of {', '.join(skills)}" for r in idle]
+    return "; ".join(lines)
 
 
 def _unsupported_starts(initial: list[WorldFact], final: list[WorldFact]) -> list[str]:

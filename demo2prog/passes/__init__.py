@@ -29,6 +29,25 @@ class PassContext:
     objects: dict[str, Any] = field(default_factory=dict)  # object id -> ObjectTrack
     specs: dict[str, Any] = field(default_factory=dict)  # object id -> ObjectSpec
     warnings: list[str] = field(default_factory=list)  # the passes' warnings, reported with the compile's
+    recording: Any = None  # ir.Recording (objects only), for the collision model
+    tasks: Tasks | None = None  # the tasks the programs come from (program passes)
+    _world: Any = None
+
+    def collision_world(self):
+        """The cell's collision model (collision.world.World), built on first use; close()
+        it when the passes are done."""
+        if self._world is None:
+            from demo2prog.collision.world import World
+            from demo2prog.validation import expectation, scene_objects_for
+
+            objects, _notes = scene_objects_for(self.cell, expectation(self.recording, self.tasks, self.cell))
+            self._world = World(self.cell, objects)
+        return self._world
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+            self._world = None
 
 
 class TaskPass(Protocol):
@@ -58,11 +77,12 @@ def registry() -> dict[str, type]:
     from demo2prog.passes.dual_arm import ArmExchange, MasterSlaveExchange, MirrorTasks
     from demo2prog.passes.kinematics import SolveKinematics
     from demo2prog.passes.limits import CheckCellLimits
+    from demo2prog.passes.motion_planning import PlanMotions
     from demo2prog.passes.reorder import ReorderTasks
     from demo2prog.passes.split import SplitPrograms
     from demo2prog.passes.timing import TimeMotions
 
-    passes = [ArmExchange, MirrorTasks, MasterSlaveExchange, ReorderTasks, BatchPicks, MergeRedundantMoves, SimplifyPaths, CheckCellLimits, SolveKinematics, TimeMotions, SplitPrograms]
+    passes = [ArmExchange, MirrorTasks, MasterSlaveExchange, ReorderTasks, BatchPicks, MergeRedundantMoves, SimplifyPaths, CheckCellLimits, SolveKinematics, PlanMotions, TimeMotions, SplitPrograms]
     return {p.name: p for p in passes}
 
 

@@ -1,13 +1,21 @@
 """solve-kinematics: joints and configuration for every target, checked against the arm.
 
 For each program, in the order the controller runs it, every Cartesian target is solved
-with the robot's model (its URDF, pinocchio) from the joints of the previous one, in one
-arm configuration for the whole program (the one nearest the home position at the first
-target): no wrist flips or 2π turns between neighbouring targets. Each target keeps its
-joints and its confdata (cf1, cf4, cf6, cfx). A target out of reach or outside the joint
-limits (the URDF's, narrowed by the cell's `joints_deg`) is a diagnostic at the
-instruction; so is a linear move that would pass a singularity or leave the limits on
-its way. A configuration change the arm cannot avoid is a warning.
+with the robot's model (its URDF, pinocchio) from the joints of the previous one: no
+wrist flips or 2π turns between neighbouring targets. Each target keeps its joints and
+its confdata (cf1, cf4, cf6, cfx). A target out of reach or outside the joint limits
+(the URDF's, narrowed by the cell's `joints_deg`) is a diagnostic at the instruction;
+so is a linear move that would pass a singularity or leave the limits on its way.
+
+The arm configuration (shoulder, elbow, wrist: eight classes) is chosen per segment of
+the program — a joint move and the linear moves chained after it, which cannot change
+configuration — over all segments at once (dynamic programming), with the cell's
+collision model: a configuration whose arm links hit anything at a target of the
+segment (the fixtures, the table, the other robots at home, the parts where they
+start) does not serve it. Among those that serve, the `shoulder`/`elbow` preferences
+decide, then the least travel (the joint moves at full speed), a reconfiguration
+between segments counting as RECONFIGURATION seconds more. plan-motions then checks the
+whole motions and sends colliding joint moves round.
 """
 
 from __future__ import annotations
@@ -32,7 +40,9 @@ class SolveKinematics:
     name: ClassVar[str] = "solve-kinematics"
     stage: ClassVar[str] = "programs"
     check_linear: bool = True  # follow every linear move's line through the arm's joints
-    elbow: str = "any"  # "up" or "down": keep the elbow so (seed 004's arm exchange under constraint)
+    elbow: str = "any"  # "up" or "down": prefer the elbow so (seed 004's arm exchange under constraint)
+    shoulder: str = "any"  # "front" or "back": prefer the shoulder so
+    collisions: bool = True  # choose configurations whose links are clear of the cell at the targets
 
     def run(self, programs: Programs, context: PassContext) -> Programs:
         # Arms that follow another arm's flange are solved after the arms they follow.
@@ -45,7 +55,11 @@ class SolveKinematics:
                 continue
             if self.elbow not in ("any", "up", "down"):
                 raise DemoError("--pass-option", f"{self.name}.elbow: '{self.elbow}' is not one of any, up, down")
-            solver = _Solver(program, robot, context, self.check_linear, carried, self.elbow)
+            if self.shoulder not in ("any", "front", "back"):
+                raise DemoError("--pass-option", f"{self.name}.shoulder: '{self.shoulder}' is not one of any, front, back")
+            preference = _Preference(self.shoulder, self.elbow)
+            world = context.collision_world() if self.collisions and context.recording is not None else None
+            solver = _Solver(program, robot, context, self.check_linear, carried, preference, world)
             solver.solve()
             carried.update(solver.flanges_in_world())
         return programs
@@ -57,8 +71,20 @@ def flange_in_base(program: Program, target_name: str, tool_name: str) -> Pose:
     return program.wobj(target.wobj).pose.compose(target.pose).compose(tcp.inverse())
 
 
+@dataclass(frozen=True)
+class _Preference:
+    shoulder: str = "any"
+    elbow: str = "any"
+
+    def mismatch(self, configuration) -> int:
+        return int(self.shoulder not in ("any", configuration.shoulder)) + int(self.elbow not in ("any", configuration.elbow))
+
+
+RECONFIGURATION = 1.0  # s at full joint speed a change of configuration between segments costs besides its own travel
+
+
 class _Solver:
-    def __init__(self, program: Program, robot, context: PassContext, check_linear: bool, carried: dict | None = None, elbow: str = "any"):
+    def __init__(self, program: Program, robot, context: PassContext, check_linear: bool, carried: dict | None = None, preference: _Preference | None = None, world=None):
         from demo2prog.robots import load_robot
         from demo2prog.robots import ik
 
@@ -71,8 +97,11 @@ class _Solver:
         limits = robot.limits
         self.lower, self.upper = self._limits(limits.joints_min, limits.joints_max)
         self.configuration = None
+        self.by_target: dict[str, object] = {}  # target -> the configuration of its segment
         self.solved: dict[str, np.ndarray] = {}
-        self.elbow = elbow
+        self.preference = preference or _Preference()
+        self.elbow = self.preference.elbow
+        self.world = world
         self.carried = carried or {}  # (robot, synchronised block, sync id) -> the flange of that arm in the world there
 
     def _limits(self, low, high):
@@ -84,6 +113,8 @@ class _Solver:
 
     def solve(self) -> None:
         self.configuration = self._best_configuration()
+        if self.world is not None:
+            self.by_target = self._configurations_by_segment()
         self.taught = {t.name for t in self.program.targets if t.joints is not None}
         self.replaced: dict[int, JointMove] = {}
         q = np.array(self.program.home, dtype=float)
@@ -152,30 +183,84 @@ class _Solver:
 
     def _best_configuration(self):
         """The arm configuration of the whole program: of the taught joints if there are
-        any, else the one that reaches the most targets with the least joint travel from
-        home (not merely the solution nearest home at the first target)."""
+        any, else the one that reaches the most targets, then suits the preferences, with
+        the least joint travel from home (not merely the solution nearest home at the
+        first target)."""
         goals = self._goals()
         taught = next((joints for _, _, joints in goals if joints is not None), None)
         if taught is not None:
             return self.ik.configuration(self.model, np.array(taught))
         if not goals:
             return None if self.elbow == "any" else self.ik.Configuration(elbow=self.elbow)
-        home = np.array(self.program.home, dtype=float)
-        flanges = [goal for _, goal, _ in goals]
         best = None
-        for index in range(8):
-            wanted = self.ik.Configuration.from_index(index)
-            if self.elbow != "any" and wanted.elbow != self.elbow:
-                continue
-            solution = self.ik.solve_path(self.model, flanges, home, configuration=wanted, lower=self.lower, upper=self.upper)
+        for wanted, solution in self._solutions(goals).items():
             joints = solution.array()
-            reached = ~np.isnan(joints).any(axis=1)
-            path = np.vstack([home, joints[reached]])
-            travel = float(np.abs(np.diff(path, axis=0)).sum())
-            score = (len(solution.unreachable) + len(solution.configuration_changes), travel)
+            score = (len(solution.unreachable) + len(solution.configuration_changes), self.preference.mismatch(wanted), _travel(self._home(), joints))
             if best is None or score < best[0]:
                 best = (score, wanted)
         return best[1]
+
+    def _home(self) -> np.ndarray:
+        return np.array(self.program.home, dtype=float)
+
+    def _solutions(self, goals) -> dict:
+        """Per configuration class, the goals solved in it from home, one after the other."""
+        flanges = [goal for _, goal, _ in goals]
+        out = {}
+        for index in range(8):
+            wanted = self.ik.Configuration.from_index(index)
+            out[wanted] = self.ik.solve_path(self.model, flanges, self._home(), configuration=wanted, lower=self.lower, upper=self.upper)
+        return out
+
+    # -- configurations per segment, collision-aware
+
+    def _segments(self) -> list[tuple[list[str], np.ndarray | None]]:
+        """The targets the arm goes to, in segments: a joint move (or the start) opens one,
+        the linear and circular moves chained after it stay in it. With each segment the
+        joints of the absolute joint move (home) just before it, if there is one."""
+        segments: list[tuple[list[str], np.ndarray | None]] = [([], self._home())]
+        for instruction in self.program.all_instructions():
+            if isinstance(instruction, AbsJointMove):
+                segments.append(([], np.array(instruction.joints, dtype=float)))
+                continue
+            if not isinstance(instruction, CARTESIAN_MOTIONS) or self.program.wobj(self.program.target(instruction.target).wobj).moved_by:
+                continue
+            if isinstance(instruction, JointMove) and segments[-1][0]:
+                segments.append(([], None))
+            names = [instruction.via, instruction.target] if isinstance(instruction, CircularMove) else [instruction.target]
+            segments[-1][0].extend(n for n in names if n not in segments[-1][0])
+        return segments
+
+    def _configurations_by_segment(self) -> dict[str, object]:
+        """target -> configuration: the plan over all segments that leaves the fewest
+        segments without a collision-free configuration, then the fewest preference
+        mismatches, then the least travel (into each segment from the last one or from
+        home, through it, and home again), a reconfiguration counting extra."""
+        goals = self._goals()
+        if not goals or any(joints is not None for _, _, joints in goals):
+            return {}
+        index_of = {name: k for k, (name, _, _) in enumerate(goals)}
+        solutions = self._solutions(goals)
+        configurations = list(solutions)
+        clear = {c: self._clear(c, solutions[c]) for c in configurations}
+        segments = [_Segment([index_of[n] for n in names if n in index_of], anchor) for names, anchor in self._segments()]
+        plan = _cheapest_plan(segments, configurations, solutions, clear, self.preference, self.model.velocity)
+        return {goals[k][0]: c for segment, c in zip([s for s in segments if s.goals], plan) for k in segment.goals}
+
+    def _clear(self, configuration, solution) -> np.ndarray:
+        """Per goal: reached in `configuration` with the arm's links clear of the cell."""
+        from demo2prog.collision.world import COMPILED
+
+        world = self.world
+        robot = world.robot(self.robot.id)
+        out = np.zeros(len(solution.joints), dtype=bool)
+        for k, (q, label) in enumerate(zip(solution.joints, solution.configurations)):
+            if q is None or label != configuration:
+                continue
+            world.set_joints(robot, q)
+            out[k] = world.contact(robot, set(), COMPILED, links_only=True) is None
+        world.set_joints(robot, self._home())
+        return out
 
     def _joints(self, name: str, goal: Pose, previous: np.ndarray, instruction) -> np.ndarray:
         target = self.program.target(name)
@@ -184,14 +269,13 @@ class _Solver:
         if target.joints is not None:  # taught: the arm was there
             q = np.array(target.joints, dtype=float)
         else:
-            solution = self.ik.solve_path(self.model, [goal], previous, configuration=self.configuration, lower=self.lower, upper=self.upper)
+            wanted = self.by_target.get(name, self.configuration)
+            solution = self.ik.solve_path(self.model, [goal], previous, configuration=wanted, lower=self.lower, upper=self.upper)
             if solution.unreachable:
                 reason = solution.unreachable[0]
                 raise DemoError(self.context.demo, f"target {name} of robot '{self.robot.id}' cannot be reached ({reason})", Location(detail=instruction.source.describe()))
-            if solution.configuration_changes and self.elbow not in ("any", solution.configurations[0].elbow):
-                raise DemoError(self.context.demo, f"target {name} of robot '{self.robot.id}' cannot be reached with the elbow {self.elbow} (solve-kinematics.elbow)", Location(detail=instruction.source.describe()))
             if solution.configuration_changes:
-                self.program_warning(f"{instruction.source.describe()}: robot '{self.robot.id}' changes its arm configuration at {name} ({self.configuration} -> {solution.configurations[0]})")
+                self.program_warning(f"{instruction.source.describe()}: robot '{self.robot.id}' changes its arm configuration at {name} ({wanted} -> {solution.configurations[0]})")
             q = solution.joints[0]
             if self.configuration is None:
                 self.configuration = solution.configurations[0]
@@ -257,3 +341,52 @@ class _Solver:
 
     def program_warning(self, message: str) -> None:
         self.context.warnings.append(message)
+
+
+def _travel(start: np.ndarray, joints: np.ndarray) -> float:
+    """Joint travel (rad, summed over joints) from `start` through the reached rows."""
+    reached = joints[~np.isnan(joints).any(axis=1)]
+    return float(np.abs(np.diff(np.vstack([start, reached]), axis=0)).sum())
+
+
+@dataclass
+class _Segment:
+    goals: list[int]  # indices into the program's goals
+    anchor: np.ndarray | None  # joints of the absolute joint move (home) before it
+
+
+def _cheapest_plan(segments: list[_Segment], configurations: list, solutions: dict, clear: dict, preference: _Preference, velocity: np.ndarray) -> list:
+    """One configuration per segment with goals (dynamic programming over the segments in
+    order). A segment's cost: (1 if the configuration does not serve it, preference
+    mismatches, travel into and through it plus RECONFIGURATION if it changes the
+    configuration); an anchor (home) between segments is travelled to and from. Travel
+    is the time of each joint move at full joint speed (its slowest joint)."""
+
+    def joints(c, k: int) -> np.ndarray | None:
+        return solutions[c].joints[k]
+
+    def distance(a: np.ndarray | None, b: np.ndarray | None) -> float:
+        return float((np.abs(a - b) / velocity).max()) if a is not None and b is not None else 0.0
+
+    def own(c, segment: _Segment) -> tuple[int, int, float]:
+        served = all(clear[c][k] for k in segment.goals)
+        rows = [joints(c, k) for k in segment.goals if joints(c, k) is not None]
+        return int(not served), preference.mismatch(c), float(sum(distance(a, b) for a, b in zip(rows, rows[1:])))
+
+    best: dict = {None: ((0, 0, 0.0), [], None)}  # last configuration -> (cost, plan, where the arm is)
+    for segment in segments:
+        if segment.anchor is not None:  # every plan goes to the anchor's joints
+            best = {c: ((cost[0], cost[1], cost[2] + distance(at, segment.anchor)), plan, segment.anchor) for c, (cost, plan, at) in best.items()}
+        if not segment.goals:
+            continue
+        step = {}
+        for c in configurations:
+            bad, mismatch, travel = own(c, segment)
+            entry, exit_ = joints(c, segment.goals[0]), joints(c, segment.goals[-1])
+            options = [
+                ((cost[0] + bad, cost[1] + mismatch, cost[2] + travel + distance(at, entry) + RECONFIGURATION * (last not in (None, c))), plan + [c], exit_)
+                for last, (cost, plan, at) in best.items()
+            ]
+            step[c] = min(options, key=lambda option: option[0])
+        best = step
+    return min(best.values(), key=lambda option: option[0])[1]

@@ -211,13 +211,15 @@ class _ProgramTimer:
     def _motions(self, instructions) -> list[_Motion]:
         out: list[_Motion] = []
         q = np.array(self.program.home, dtype=float)
+        tool = self.program.tools[0].name if self.program.tools else None  # what the TCP is on a move to joint positions
         for k, instruction in enumerate(instructions):
             if not isinstance(instruction, Motion):
                 continue
             following = instructions[k + 1] if k + 1 < len(instructions) else None
             blends = getattr(instruction, "zone", 0.0) > 0 and isinstance(following, Motion) and not isinstance(following, AbsJointMove)
             joints = self._path(instruction, q)
-            out.append(_Motion(instruction, joints, self._tcp(joints, instruction), *self._speeds(instruction), blends=blends))
+            tool = getattr(instruction, "tool", None) or tool
+            out.append(_Motion(instruction, joints, self._tcp(joints, tool), *self._speeds(instruction), blends=blends))
             q = joints[-1]
         return out
 
@@ -249,8 +251,9 @@ class _ProgramTimer:
         path[-1] = goal
         return path
 
-    def _tcp(self, joints: np.ndarray, instruction: Motion) -> np.ndarray:
-        tool = getattr(instruction, "tool", None)
+    def _tcp(self, joints: np.ndarray, tool: str | None) -> np.ndarray:
+        """TCP positions along a joint path; `tool`: the tool frame mounted (the last one a
+        motion named), whose TCP a move to joint positions carries too."""
         tcp = self.program.tool(tool).tcp if tool else Pose()
         return np.array([self.model.flange_pose(q).compose(tcp).p for q in joints])
 

@@ -1,7 +1,9 @@
 <?xml version="1.0"?>
 <!-- UR5e from Universal Robots' published DH parameters (a, d, alpha); joint i turns about
      the z axis of DH frame i-1. tool0 is the flange (DH frame 6). Collision shapes are
-     simple cylinders. Limits: +-360 deg, 180 deg/s (UR5e data sheet). -->
+     simple cylinders. Limits: +-360 deg, 180 deg/s (UR5e data sheet); the elbow +-180 deg, as
+     Universal Robots' own ROS description restricts it: beyond, the forearm folds into the
+     upper arm (neighbouring links, which the self-collision check does not test). -->
 <robot name="ur5e">
   <link name="base_link">
     <collision>
@@ -65,7 +67,7 @@
     <child link="forearm_link"/>
     <origin xyz="-0.425 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-6.283185" upper="6.283185" velocity="3.141593" effort="150"/>
+    <limit lower="-3.141593" upper="3.141593" velocity="3.141593" effort="150"/>
   </joint>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/>

@@ -94,18 +94,12 @@ def specs_for(cell: Cell, expected: Expectation) -> dict[str, ObjectSpec]:
 
 
 def validate(programs: Programs, cell: Cell, expected: Expectation, locate=None, keyframes: bool = True) -> ValidationReport:
+    from demo2prog.collision.world import World
     from demo2prog.validation.executor import Executor
-    from demo2prog.validation.scene import Scene
 
     specs = specs_for(cell, expected)
-    objects, notes = {}, list(expected.notes)
-    for object_id, pose in sorted(expected.initial.items()):
-        spec = specs.get(object_id) or cell.spec_for(object_id, [])
-        if spec.size is None:
-            notes.append(f"object '{object_id}' has no size in the cell and is left out of the scene")
-            continue
-        objects[object_id] = (pose, tuple(spec.size), spec.mass or 0.0)
-    with Scene(cell, objects, _containers(expected, objects)) as scene:
+    objects, notes = scene_objects_for(cell, expected, specs)
+    with World(cell, objects) as scene:
         run = Executor(scene, cell, programs, specs, locate, keyframes).run()
         finals = {o: scene.object_pose(o) for o in scene.objects}
         results = _final_poses(expected, finals, run.moved, {o: s.size for o, s in specs.items()}, cell.place_tolerance)
@@ -120,24 +114,21 @@ def validate(programs: Programs, cell: Cell, expected: Expectation, locate=None,
         program_times=program_times,
         estimated_cycle_time=programs.cycle_time,
         demonstration_s=expected.duration_s,
-        notes=notes + run.notes,
+        notes=list(expected.notes) + notes + run.notes,
         keyframes=run.keyframes,
     )
 
 
-def _containers(expected: Expectation, objects: dict) -> set[str]:
-    """Objects the demonstration puts parts into (the part's place pose inside the
-    object's box, below its top): modelled as open boxes, not solid ones."""
-    out = set()
-    for _part, destination, placed in expected.placements:
-        if destination not in objects:
-            continue
-        pose, size, _ = objects[destination]
-        inside = placed.relative_to(pose).p
-        half = np.array(size) / 2
-        if np.all(np.abs(inside[:2]) < half[:2]) and -half[2] < inside[2] < half[2] - 0.002:
-            out.add(destination)
-    return out
+def scene_objects_for(cell: Cell, expected: Expectation, specs: dict[str, ObjectSpec] | None = None):
+    """The objects of the collision model where the demonstration has them at the start
+    (shapes, and notes on objects without a size)."""
+    from demo2prog.collision.world import scene_objects
+
+    specs = specs if specs is not None else specs_for(cell, expected)
+    every = {o: specs.get(o) or cell.spec_for(o, []) for o in expected.initial}
+    sizes = {o: s.size for o, s in every.items()}
+    masses = {o: s.mass or 0.0 for o, s in every.items()}
+    return scene_objects(expected.initial, sizes, masses, expected.placements)
 
 
 def _final_poses(expected: Expectation, finals: dict[str, Pose], moved: dict, sizes: dict, tolerance: float) -> list[ObjectResult]:

@@ -38,12 +38,12 @@ from demo2prog.ir.program import (
     SuctionOn, SyncMoveOff, SyncMoveOn, SyncPoint, Target,
 )  # fmt: skip
 from demo2prog.validation.report import Failure, InstructionResult
-from demo2prog.validation.scene import FINGER_DEPTH, FINGER_LENGTH, Scene, SceneRobot
+from demo2prog.collision.tools import Fingers
+from demo2prog.collision.world import VALIDATION, Clearance, Contact, Held, World, WorldRobot
 
 JOINT_STEP = math.radians(1.0)  # rad between samples of a joint move
 LINEAR_STEP = 0.005  # m between samples of a linear move
 ANGLE_STEP = math.radians(1.0)
-COLLISION_MARGIN = 0.001  # m: shapes are approximate; shallower contacts count as touching
 CONTACT_DISTANCE = 0.0005  # m a guarded search stops at
 POSE_TOLERANCE = 1e-3  # m between a target's joints and its pose
 DEFAULT_LINEAR_ACCELERATION = LINEAR_ACCEL  # m/s², when the program gives none (UR's default)
@@ -53,6 +53,7 @@ SUCTION_REACH = 0.005  # m from the TCP a suction cup takes a part
 MAX_KEYFRAMES = 12
 MAX_FAILURE_FRAMES = 4
 HOLD_TOLERANCE = 0.003  # m the second gripper on a part both arms carry may drift from its hold
+NEAR_END = 0.1  # rad (any joint) from the start or goal of a detour within which the compile's own clearance holds
 MOTIONS = (AbsJointMove, JointMove, LinearMove, CircularMove, GuardedSearch, ForceControlledMove)
 Locator = Callable[[Program, int], "str | None"]
 
@@ -68,7 +69,7 @@ class _Held:
 @dataclass
 class _Arm:
     program: Program
-    robot: SceneRobot
+    robot: WorldRobot
     model: object  # RobotModel
     lower: np.ndarray
     upper: np.ndarray
@@ -81,7 +82,7 @@ class _Arm:
     pc: int = 0
     handovers: list[float] = field(default_factory=list)
     fingers: float = 0.0
-    contact: str | None = None  # the collision the arm is in after its last motion
+    contact: str | None = None  # what touches what (Contact.pair) after the arm's last motion
     sync: tuple[str, ...] = ()  # between SyncMoveOn and SyncMoveOff: the robots it moves with
     in_hole: str | None = None  # the two-arm part just released: the next motion backs the fingers out of its grip hole
 
@@ -101,11 +102,29 @@ class Run:
     moved: dict[str, InstructionResult]  # object -> the instruction that last released it
     notes: list[str]
     keyframes: list[tuple[str, np.ndarray]]
+    detours: dict[int, np.ndarray] = field(default_factory=dict)  # id(free motion) -> the planned joint waypoints replacing its line
+
+
+@dataclass(frozen=True)
+class Rehearsal:
+    """How a compile runs its own programs before writing them (passes/motion_planning.py):
+    within its clearances, speeds not yet checked (no speed data yet), and with a free
+    motion that collides replaced by a planned detour."""
+
+    clearance: Clearance
+    detour_clearance: Clearance
+    plan_detours: bool = True
 
 
 class Executor:
-    def __init__(self, scene: Scene, cell: Cell, programs: Programs, specs: dict[str, ObjectSpec], locate: Locator | None = None, keyframes: bool = True):
+    def __init__(
+        self, scene: World, cell: Cell, programs: Programs, specs: dict[str, ObjectSpec], locate: Locator | None = None, keyframes: bool = True,
+        rehearsal: Rehearsal | None = None,
+    ):  # fmt: skip
         self.scene, self.cell, self.programs, self.specs = scene, cell, programs, specs
+        self.rehearsal = rehearsal
+        self.clearance = rehearsal.clearance if rehearsal else VALIDATION
+        self.detours: dict[int, np.ndarray] = {}
         self.locate = locate or (lambda program, index: None)
         self.keyframes_wanted = keyframes
         self.results: list[InstructionResult] = []
@@ -159,7 +178,7 @@ class Executor:
                 )
         self._keyframe("end")
         times = {a.program.name: a.clock for a in self.arms}
-        return Run(self.results, times, self.moved, self.notes, self._chosen_frames())
+        return Run(self.results, times, self.moved, self.notes, self._chosen_frames(), self.detours)
 
     def _partner(self, arm: _Arm, robot_id: str | None) -> _Arm | None:
         others = [a for a in self.arms if a is not arm]
@@ -348,6 +367,8 @@ class Executor:
         path, allowed = self._path(arm, instruction, result)
         if path is None:
             return
+        if self.rehearsal is not None and self.rehearsal.plan_detours and isinstance(instruction, (AbsJointMove, JointMove)):
+            path = self._detour(arm, instruction, path, allowed)
         self._check_limits(arm, path, result)
         positions, stop = self._sweep(arm, path, allowed, isinstance(instruction, GuardedSearch), result)
         path, positions = path[: stop + 1], positions[: stop + 1]
@@ -357,6 +378,60 @@ class Executor:
         arm.q = path[-1]
         self.scene.set_joints(arm.robot, arm.q)
         self._carry(arm)
+
+    def _detour(self, arm: _Arm, instruction, path: np.ndarray, allowed: set[str]) -> np.ndarray:
+        """A free motion whose joint line collides (within the rehearsal's clearance) goes
+        round: a planned path from its start to its goal that keeps the detour clearance
+        (the compile's own near the two ends, which lie where the program needs them),
+        the TCP inside the cell's workspace box all along when both ends are (a move home
+        may leave it)."""
+        from demo2prog.collision.planner import plan
+
+        if self._first_hit(arm, path, allowed) is None:
+            return path
+        start, goal = path[0], path[-1]
+        relaxed = self.clearance
+        strict = self.rehearsal.detour_clearance
+
+        boxed = all(self._tcp_in_workspace(arm, q) for q in (start, goal))
+
+        def valid(q: np.ndarray) -> bool:
+            self.scene.set_joints(arm.robot, q)
+            if boxed and not self._tcp_in_workspace(arm):
+                return False
+            self._carry(arm)
+            near_end = min(float(np.abs(q - start).max()), float(np.abs(q - goal).max())) < NEAR_END
+            return self._collision(arm, allowed, clearance=relaxed if near_end else strict) is None
+
+        found = plan(valid, start, goal, arm.lower, arm.upper)
+        self.scene.set_joints(arm.robot, start)
+        self._carry(arm)
+        if found is None:
+            return path
+        self.detours[id(instruction)] = found.waypoints
+        return np.vstack([_joint_line(a, b)[:-1] for a, b in zip(found.waypoints[:-1], found.waypoints[1:])] + [found.waypoints[-1:]])
+
+    def _tcp_in_workspace(self, arm: _Arm, q: np.ndarray | None = None) -> bool:
+        """Whether the TCP is inside the cell's workspace box (with the arm put at `q`, if given)."""
+        limits = arm.robot.robot.limits
+        if q is not None:
+            self.scene.set_joints(arm.robot, q)
+        tcp = self.scene.tcp_position(arm.robot, arm.tcp)
+        return bool(np.all(tcp >= np.array(limits.workspace_min)) and np.all(tcp <= np.array(limits.workspace_max)))
+
+    def _first_hit(self, arm: _Arm, path: np.ndarray, allowed: set[str]) -> int | None:
+        """The first sample of a joint path at which the arm collides (the arm is put back)."""
+        hit_at = None
+        for k, q in enumerate(path):
+            self.scene.set_joints(arm.robot, q)
+            self._carry(arm)
+            hit = self._collision(arm, allowed)
+            if hit and not (k == 0 and hit.pair == arm.contact):
+                hit_at = k
+                break
+        self.scene.set_joints(arm.robot, path[0])
+        self._carry(arm)
+        return hit_at
 
     def _check_limits(self, arm: _Arm, path: np.ndarray, result: InstructionResult) -> None:
         bad = np.flatnonzero(np.any((path < arm.lower - 1e-6) | (path > arm.upper + 1e-6), axis=0))
@@ -477,9 +552,8 @@ class Executor:
             for arm, path, _, _ in members:
                 self.scene.set_joints(arm.robot, path[k])
             for m, (arm, _, _, _) in enumerate(members):
-                flange = self.scene.flange_pose(arm.robot)
-                positions[m][k] = flange.compose(arm.tcp).p
-                self._carry(arm, flange)
+                positions[m][k] = self.scene.tcp_position(arm.robot, arm.tcp)
+                self._carry(arm)
             self._measure_holds(drift)
             if stop_on_contact and k and self._in_contact(members[0][0], members[0][2]):
                 stop = k
@@ -488,12 +562,12 @@ class Executor:
                 if collided[m]:
                     continue
                 hit = self._collision(arm, allowed)
-                if hit and not (k == 0 and _contact(hit) == arm.contact):  # a contact the previous motion ended in is reported there
+                if hit and not (k == 0 and hit.pair == arm.contact):  # a contact the previous motion ended in is reported there
                     result.failures.append(Failure("collision", f"{hit} with the TCP at ({_xyz(positions[m][k])}) m, {k / max(1, count - 1):.0%} along the move"))
                     self._keyframe(f"FAIL {result.source.task} {result.what}: collision", failure=True)
                 collided[m] = bool(hit)
         for m, (arm, _, allowed, _) in enumerate(members):
-            arm.contact = None if stop < count - 1 or not collided[m] else _contact(self._collision(arm, allowed))
+            arm.contact = None if stop < count - 1 or not collided[m] else _pair(self._collision(arm, allowed))
         self._report_holds(drift, members)
         return positions, stop
 
@@ -517,88 +591,39 @@ class Executor:
                 Failure("grasp", f"the TCP of '{robot}' drifts {distance * 1000:.1f} mm from its hold on '{arm.held.object_id}' (tolerance {HOLD_TOLERANCE * 1000:g} mm): the two grippers do not keep their offset on the part")
             )
 
-    def _carry(self, arm: _Arm, flange: Pose | None = None) -> None:
+    def _carry(self, arm: _Arm) -> None:
         if arm.held is not None and arm.held.carries:
-            flange = flange or self.scene.flange_pose(arm.robot)
-            self.scene.place_object(arm.held.object_id, flange.compose(arm.held.grip))
+            self.scene.carry(arm.robot, arm.held.object_id, arm.held.grip)
 
-    def _movers(self, arm: _Arm) -> tuple[list[tuple[int, int, str]], set[int], set[int]]:
-        scene, robot = self.scene, arm.robot
-        links = range(-1, scene.p.getNumJoints(robot.body, physicsClientId=scene.client))
-        movers = [(robot.body, link, f"{robot.robot.id} {scene.link_name(robot, link)}") for link in links]
-        gripping = set()
-        if robot.mounted is not None:
-            tool = robot.tools[robot.mounted]
-            gripping |= set(tool.bodies)
-            movers += [(b, -1, f"tool '{tool.device.id}'") for b in tool.bodies]
-        if arm.held is not None:  # a part another arm carries is that arm's to check
-            body = scene.objects[arm.held.object_id].body
-            gripping.add(body)
-            if arm.held.carries:
-                movers.append((body, -1, f"held '{arm.held.object_id}'"))
-        parent = scene.p.getJointInfo(robot.body, robot.flange, physicsClientId=scene.client)[16]
-        return movers, gripping, {robot.flange, parent}
+    def _collision(self, arm: _Arm, allowed: set[str], tool_only: bool = False, clearance: Clearance | None = None) -> Contact | None:
+        """The first contact of the arm, its tool or its part with anything else, or of the
+        arm with itself, closer than the clearance (`tool_only`: the tool's bodies only)."""
+        held = Held(arm.held.object_id, arm.held.carries) if arm.held is not None else None
+        return self.scene.contact(arm.robot, allowed, clearance or self.clearance, held, self._co_holders(arm), tool_only)
 
-    def _collision(self, arm: _Arm, allowed: set[str], tool_only: bool = False) -> str | None:
-        """The first contact deeper than the margin of the arm, its tool or its part with
-        anything else, or of the arm with itself (`tool_only`: the tool's bodies only)."""
-        scene, robot = self.scene, arm.robot
-        movers, gripping, flange_links = self._movers(arm)
-        shared = self._co_holders(arm)
-        if tool_only:
-            movers = [m for m in movers if m[0] in gripping]
-        for body, link, label in movers:
-            for other, other_link in scene.overlapping(body, link):
-                if other == body and body == robot.body:
-                    continue  # self-collision below
-                if self._exempt(body, link, other, other_link, gripping, flange_links, allowed, robot.body):
-                    continue
-                if (body, other) in shared or (other, body) in shared:
-                    continue
-                if body == robot.body and link in robot.standing and other == scene.table:
-                    continue
-                depth = scene.penetration(body, link, other, other_link, COLLISION_MARGIN)
-                if depth is not None:
-                    return f"{label} hits {self._name(other, other_link)} ({depth * 1000:.1f} mm deep)"
-        if tool_only:
-            return None
-        for a, b in robot.checked_pairs:
-            depth = scene.penetration(robot.body, a, robot.body, b, COLLISION_MARGIN)
-            if depth is not None:
-                return f"self-collision: {scene.link_name(robot, a)} hits {scene.link_name(robot, b)} ({depth * 1000:.1f} mm deep)"
-        return None
-
-    def _co_holders(self, arm: _Arm) -> set[tuple[int, int]]:
+    def _co_holders(self, arm: _Arm) -> frozenset[tuple[int, int]]:
         """(part, tool body) of the other grippers holding the part this arm holds."""
         if arm.held is None:
-            return set()
+            return frozenset()
         part = self.scene.objects[arm.held.object_id].body
         out = set()
         for other in self.arms:
             if other is not arm and other.held is not None and other.held.object_id == arm.held.object_id and other.robot.mounted is not None:
                 out |= {(part, b) for b in other.robot.tools[other.robot.mounted].bodies}
-        return out
-
-    def _exempt(self, body, link, other, other_link, gripping, flange_links, allowed, arm_body) -> bool:
-        """Contacts that are part of the job: the tool with its flange and with what it holds,
-        the tool and the held part with the motion's work object."""
-        if body in gripping and other in gripping:
-            return True
-        if (body in gripping and other == arm_body and other_link in flange_links) or (other in gripping and body == arm_body and link in flange_links):
-            return True
-        return body in gripping and self.scene.names.get(other) in allowed
+        return frozenset(out)
 
     def _in_contact(self, arm: _Arm, allowed: set[str]) -> bool:
-        _, gripping, _ = self._movers(arm)
+        gripping = self._gripping(arm)
         targets = [self.scene.objects[o].body for o in allowed if o in self.scene.objects] + [self.scene.table]
         return any(self.scene.touching(a, b, CONTACT_DISTANCE) for a in gripping for b in targets if a != b)
 
-    def _name(self, body: int, link: int) -> str:
-        for robot in self.scene.robots.values():
-            if robot.body == body:
-                return f"{robot.robot.id} {self.scene.link_name(robot, link)}"
-        name = self.scene.names.get(body, f"body {body}")
-        return f"'{name}'"
+    def _gripping(self, arm: _Arm) -> set[int]:
+        """The bodies of the mounted tool and of the part it holds."""
+        robot = arm.robot
+        out = set(robot.tools[robot.mounted].bodies) if robot.mounted is not None else set()
+        if arm.held is not None:
+            out.add(self.scene.objects[arm.held.object_id].body)
+        return out
 
     def _time(self, arm: _Arm, instruction, path: np.ndarray, positions: np.ndarray, result: InstructionResult) -> None:
         """Duration at the program's speed data; joint and TCP speed checks at the peak."""
@@ -632,6 +657,8 @@ class Executor:
         ratios = dq.max(axis=0) * peak / velocity
         result.peak_joint_speed_ratio = float(ratios.max())
         result.peak_tcp_speed = float(dp.max() * peak)
+        if self.rehearsal is not None:
+            return  # rehearsed before time-motions sets the speed data: nothing to check yet
         if ratios.max() > 1 + SAMPLED_SLACK:
             j = int(np.argmax(ratios))
             result.failures.append(Failure("speed", f"axis {j + 1} would turn at {dq[:, j].max() * peak:.2f} rad/s, above its limit {velocity[j]:.2f} rad/s"))
@@ -697,6 +724,8 @@ class Executor:
         axis: of the parts no arm holds, or (`shared`) of the two-arm parts another arm holds."""
         best, best_distance = None, math.inf
         held = {a.held.object_id for a in self.arms if a.held is not None}
+        mounted = arm.robot.tools.get(arm.robot.mounted) if arm.robot.mounted else None
+        fingers = mounted.geometry.fingers if mounted is not None and mounted.geometry.fingers else Fingers()
         for object_id, item in self.scene.objects.items():
             spec = self.specs.get(object_id)
             if (object_id in held) != shared or (shared and (spec is None or spec.two_arm_grasp is None)):
@@ -706,8 +735,8 @@ class Executor:
             extent = np.abs(relative.matrix()[:3, :3]) @ (np.array(item.size) / 2)
             inside = (
                 abs(centre[0]) - extent[0] < arm.fingers / 2
-                and abs(centre[1]) < extent[1] + FINGER_DEPTH / 2
-                and centre[2] + extent[2] > -FINGER_LENGTH
+                and abs(centre[1]) < extent[1] + fingers.depth / 2
+                and centre[2] + extent[2] > -fingers.length
                 and centre[2] - extent[2] < 0.0
             )
             fits = 2 * extent[0] <= arm.fingers + 1e-3  # a part wider than the opening would be in the fingers' way
@@ -735,7 +764,7 @@ class Executor:
         self._set_fingers(arm, device_id, opening)
         arm.in_hole = released if spec is not None and spec.two_arm_grasp is not None else None  # the fingers open in its grip hole
         hit = self._collision(arm, {arm.in_hole}, tool_only=True)
-        arm.contact = _contact(hit)
+        arm.contact = _pair(hit)
         if hit:
             result.failures.append(Failure("collision", f"opening the fingers to {opening * 1000:.1f} mm: {hit}"))
         if released is None:
@@ -749,12 +778,10 @@ class Executor:
             heir.carries, heir.grip = True, self.scene.flange_pose(others[0].robot).inverse().compose(self.scene.object_pose(released))
 
     def _set_fingers(self, arm: _Arm, device_id: str, width: float) -> None:
-        tool = arm.robot.tools.get(device_id)
-        if tool is None:
+        if device_id not in arm.robot.tools:
             return
         arm.fingers = width
-        self.scene.set_fingers(tool, width)
-        self.scene.set_joints(arm.robot, arm.q)
+        self.scene.set_fingers(arm.robot, device_id, width)
 
     # -- pictures
 
@@ -779,9 +806,8 @@ def _target(program: Program, name: str) -> Target:
     return program.target(name)
 
 
-def _contact(hit: str | None) -> str | None:
-    """What touches what, without the depth."""
-    return hit.rsplit(" (", 1)[0] if hit else None
+def _pair(hit: Contact | None) -> str | None:
+    return hit.pair if hit else None
 
 
 def _config_matches(model, q: np.ndarray, config: tuple[int, ...]) -> bool:

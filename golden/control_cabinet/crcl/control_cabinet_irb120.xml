@@ -507,42 +507,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2.399</JointSpeed>
+        <JointSpeed>1.72</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2.399</JointSpeed>
+        <JointSpeed>1.72</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2.399</JointSpeed>
+        <JointSpeed>1.72</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2.399</JointSpeed>
+        <JointSpeed>1.72</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>0.523599</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2.399</JointSpeed>
+        <JointSpeed>1.72</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>2.399</JointSpeed>
+        <JointSpeed>1.72</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>

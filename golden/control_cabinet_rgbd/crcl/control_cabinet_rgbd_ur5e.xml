@@ -657,42 +657,42 @@
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.456</JointSpeed>
+        <JointSpeed>1.451</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>2</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.456</JointSpeed>
+        <JointSpeed>1.451</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>3</JointNumber>
       <JointPosition>1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.456</JointSpeed>
+        <JointSpeed>1.451</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>4</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.456</JointSpeed>
+        <JointSpeed>1.451</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>5</JointNumber>
       <JointPosition>-1.570796</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.456</JointSpeed>
+        <JointSpeed>1.451</JointSpeed>
       </JointDetails>
     </ActuateJoint>
     <ActuateJoint>
       <JointNumber>6</JointNumber>
       <JointPosition>0</JointPosition>
       <JointDetails xsi:type="JointSpeedAccelType">
-        <JointSpeed>1.456</JointSpeed>
+        <JointSpeed>1.451</JointSpeed>
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>

@@ -1,0 +1,137 @@
+"""plan-motions: the compile runs its own programs in the cell's collision model before
+writing them, and sends the free motions that would collide round.
+
+The programs are executed as the validator executes them (validation/executor.py, the
+same samples, the same collision world: robot links, tools and fingers at their
+opening, held parts, objects as the programs leave them, the other robots where they
+are), within the compile's clearance (collision.world.COMPILED: a few millimetres for
+the arm, contacts no deeper than half the validator's tolerance for the tool and its
+part). A joint move whose joint line collides becomes a planned detour (OMPL,
+collision/planner.py) through via points that keep the wider clearance of planned
+motions: a JointMove to each via point, blending through it by at most VIA_ZONE (inside
+the wider clearance), then the original motion to its target. A via point whose TCP
+lies outside the robot's workspace box (on the way home, which may lie outside it) is
+a joint position (AbsJointMove), not a Cartesian target. What no detour can mend — a linear move
+onto a part that hits its neighbour, a target in collision, a grasp that fails — stops
+the compile with the first such failure, where it is in the demonstration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from demo2prog.diagnostics import DemoError, Location
+from demo2prog.ir.geometry import Pose
+from demo2prog.ir.program import AbsJointMove, JointMove, Program, Programs, Target, WorkObject
+from demo2prog.passes import PassContext
+
+VIA_ZONE = 0.005  # m, the largest blend through a planned via point
+WORLD_FRAME = "world"
+
+
+class Unrepairable(DemoError):
+    """A rehearsed program fails in a way no detour mends (linear moves, targets, grasps)."""
+
+    def __init__(self, path: str, message: str, location: Location, program: str, task: str):
+        super().__init__(path, message, location)
+        self.program = program
+        self.task = task
+
+
+@dataclass(frozen=True)
+class PlanMotions:
+    name: ClassVar[str] = "plan-motions"
+    stage: ClassVar[str] = "programs"
+    detours: bool = True  # plan detours for free motions that collide (else only check)
+
+    def run(self, programs: Programs, context: PassContext) -> Programs:
+        if any(t.joints is None for p in programs.programs for t in p.targets):
+            programs.warnings.append("plan-motions: targets without joints (run solve-kinematics first); the programs were not rehearsed")
+            return programs
+        run = rehearse(programs, context, self.detours)
+        failure = next(((r, f) for r in run.results for f in r.failures), None)
+        if failure is not None:
+            result, problem = failure
+            raise Unrepairable(
+                context.demo, f"{result.what} of program {result.program}: {problem.check}: {problem.message}",
+                Location(detail=f"{result.source.describe()} {result.source.task}"), result.program, result.source.task,
+            )  # fmt: skip
+        for program in programs.programs:
+            _insert_detours(program, run.detours, context)
+        return programs
+
+
+def rehearse(programs: Programs, context: PassContext, detours: bool = True):
+    """Run the programs in the compile's collision world (validation.executor.Run)."""
+    from demo2prog.collision.world import COMPILED, PLANNED
+    from demo2prog.validation.executor import Executor, Rehearsal
+
+    world = context.collision_world()
+    world.reset()
+    executor = Executor(world, context.cell, programs, context.specs, keyframes=False, rehearsal=Rehearsal(COMPILED, PLANNED, detours))
+    return executor.run()
+
+
+def _insert_detours(program: Program, detours: dict[int, np.ndarray], context: PassContext) -> None:
+    """Each replaced motion: JointMoves through the via points, then the motion itself."""
+    from demo2prog.robots import load_robot
+    from demo2prog.robots.ik import abb_confdata
+
+    if not any(id(i) in detours for i in program.instructions):
+        return
+    robot = context.cell.robot(program.robot)
+    model = load_robot(str(robot.urdf))
+    frame = _world_frame(program)
+    out = []
+    for instruction in program.instructions:
+        waypoints = detours.get(id(instruction))
+        if waypoints is not None:
+            tool = getattr(instruction, "tool", None) or program.tools[0].name
+            tcp = program.tool(tool).tcp
+            speed = getattr(instruction, "tcp_speed", None) or robot.speeds.transfer
+            for k, q in enumerate(waypoints[1:-1], 1):
+                joints = tuple(round(float(v), 6) for v in q)
+                world_tcp = program.base.compose(model.flange_pose(q)).compose(tcp)
+                if not _inside(robot, world_tcp.p):  # not a Cartesian target of the cell: a joint position
+                    out.append(AbsJointMove(joints, robot.speeds.joint, instruction.source))
+                    continue
+                name = _via_name(program, instruction, k)
+                pose = frame.pose.inverse().compose(model.flange_pose(q)).compose(tcp).rounded(6)
+                program.targets.append(Target(name, frame.name, pose, joints, abb_confdata(model, np.array(joints))))
+                out.append(JointMove(name, tool, speed, robot.speeds.joint, min(VIA_ZONE, robot.speeds.blend), instruction.source))
+        out.append(instruction)
+    program.instructions = out
+
+
+def _inside(robot, position: np.ndarray) -> bool:
+    """Whether a TCP position (world) is inside the robot's workspace box."""
+    return bool(np.all(position >= np.array(robot.limits.workspace_min)) and np.all(position <= np.array(robot.limits.workspace_max)))
+
+
+def _world_frame(program: Program) -> WorkObject:
+    """The program's work object of the world frame (planned via points are in it)."""
+    existing = next((w for w in program.wobjs if w.object_id == WORLD_FRAME and not w.moved_by), None)
+    if existing is not None:
+        return existing
+    taken = {w.name for w in program.wobjs}
+    name = f"wobj_{WORLD_FRAME}"
+    index = 2
+    while name in taken:
+        name, index = f"wobj_{WORLD_FRAME}_{index}", index + 1
+    frame = WorkObject(name, WORLD_FRAME, Pose().relative_to(program.base).rounded(6))
+    program.wobjs.append(frame)
+    return frame
+
+
+def _via_name(program: Program, instruction, k: int) -> str:
+    base = getattr(instruction, "target", None) or "home"
+    taken = {t.name for t in program.targets}
+    name = f"{instruction.source.task}_{base}_via_{k}" if base == "home" else f"{base}_via_{k}"
+    index = 2
+    unique = name
+    while unique in taken:
+        unique, index = f"{name}_{index}", index + 1
+    return unique
