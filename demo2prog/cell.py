@@ -103,6 +103,7 @@ class GraspSpec:
     offset: Pose  # TCP in the object frame when grasped (z of the TCP points into the part)
     approach: float  # m, stand-off along the TCP z axis before and after
     width: float  # finger opening on the part, m
+    symmetry: int | None = None  # n: the grasp turned by k·360°/n about the approach axis holds the part alike (None: from its box)
 
 
 @dataclass
@@ -651,10 +652,12 @@ def _object_spec(reader: _Reader, node: _Mapping, dictionary: str, object_level:
     grasp = None
     if "grasp" in node:
         grasp_node = reader.mapping(node, "grasp")
+        reader.only(grasp_node, ("offset", "approach", "width", "symmetry"), "under 'grasp'")
         grasp = GraspSpec(
             offset=reader.pose(grasp_node, "offset", Pose()),
             approach=reader.positive(grasp_node, "approach", 0.05),
             width=reader.positive(grasp_node, "width", 0.0),
+            symmetry=_symmetry(reader, grasp_node),
         )
     size = reader.vector(node, "size", 3, None)
     return ObjectSpec(
@@ -667,6 +670,23 @@ def _object_spec(reader: _Reader, node: _Mapping, dictionary: str, object_level:
         stroke=reader.positive(node, "stroke", None),
         marker=_marker(reader, node, object_level, dictionary),
     )
+
+
+ROUND_SYMMETRY = 12  # `symmetry: round` (a cylinder held across its axis): every 30 degrees
+MAX_SYMMETRY = 36
+
+
+def _symmetry(reader: _Reader, grasp: _Mapping) -> int | None:
+    """`symmetry`: n (1..36), the grasp turned by k·360/n degrees about its approach axis
+    holds the part alike; `round` for a part round about that axis."""
+    if "symmetry" not in grasp:
+        return None
+    raw = grasp["symmetry"]
+    if raw == "round":
+        return ROUND_SYMMETRY
+    if isinstance(raw, bool) or not isinstance(raw, int) or not 1 <= raw <= MAX_SYMMETRY:
+        raise reader.fail(reader.mark(grasp, "symmetry"), f"grasp 'symmetry' is a whole number of turns 1..{MAX_SYMMETRY} about the approach axis, or 'round'; got {raw!r}")
+    return raw
 
 
 def _two_arm_grasp(reader: _Reader, node: _Mapping) -> TwoArmGrasp | None:

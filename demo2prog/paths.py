@@ -9,7 +9,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+
+STEP_SLACK = 1e-6  # of a step: a length this little over a whole number of steps is that number
+
+
+def step_count(length: float, step: float) -> int:
+    """How many steps of at most `step` cover `length` (at least one). A length that is a
+    whole number of steps up to floating-point noise (a 60 mm stand-off in 5 mm steps)
+    counts as exactly that many on every machine."""
+    return max(1, math.ceil(length / step - STEP_SLACK))
 
 
 def distance_to_segment(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:

@@ -248,7 +248,7 @@ def lowering_stage(demo: str, perceived: Perceived, classified: Classified, cell
     specs = object_specs(cell, objects, taxonomy)
     context = _pass_context(demo, cell, perceived.recording, specs, classified.tasks)
     try:
-        programs = timer.run("lowering", lambda: expand(classified.tasks, cell, {o.id: o for o in objects}, specs, demo))
+        programs = timer.run("lowering", lambda: expand(classified.tasks, cell, {o.id: o for o in objects}, specs, demo, context.collision_world()))
         programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
     finally:
         context.close()

@@ -60,8 +60,8 @@ def test_a_stand_off_over_a_mug_clears_its_rim():
 
 def test_a_grasp_that_does_not_fit_between_the_neighbours_is_a_diagnostic(tmp_path):
     """Gripped across its 6.2 mm thickness, a block put onto the rail 8.5 mm from the one
-    before leaves no room for 8 mm fingers: one line naming the cell and the segment, exit
-    2, nothing written."""
+    before leaves no room for 8 mm fingers: the fingers holding it would come down through
+    the neighbour. One line naming the cell and the segment, exit 2, nothing written."""
     text = (CABINET / "cell.yaml").read_text()
     cell = tmp_path / "cell.yaml"
     cell.write_text(text.replace("rpy_deg: [180, 0, 0]}, approach: 0.06, width: 0.045}", "rpy_deg: [180, 0, 90]}, approach: 0.06, width: 0.0062}", 1))
@@ -72,6 +72,7 @@ def test_a_grasp_that_does_not_fit_between_the_neighbours_is_a_diagnostic(tmp_pa
     )  # fmt: skip
     assert done.returncode == 2 and "Traceback" not in done.stderr
     lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and f"{cell}:a" in lines[0] and "for the fingers to open, the part needs" in lines[0]
+    assert len(lines) == 1 and f"{cell}:a" in lines[0] and "letting go of" in lines[0]
+    assert "the fingers holding it come down onto the place through something: tool 'gripper' hits 'tb" in lines[0]
     assert not out.exists()
-    assert np.isfinite(float(lines[0].split("leaves ")[1].split(" mm")[0]))
+    assert float(lines[0].split("(")[-1].split(" mm deep")[0]) > 0

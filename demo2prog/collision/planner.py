@@ -29,6 +29,8 @@ from typing import Callable
 
 import numpy as np
 
+from demo2prog.paths import step_count
+
 JOINT_STEP = math.radians(1.0)  # rad between the states checked along an edge (the validator's joint step)
 TIME_LIMIT = 10.0  # s a query may take before it is given up
 SEED = 20241  # OMPL's random seed in every query
@@ -179,7 +181,7 @@ def _state(space, values: np.ndarray):
 
 
 def _edge_valid(valid: Validity, a: np.ndarray, b: np.ndarray) -> bool:
-    steps = max(1, math.ceil(float(np.abs(b - a).max()) / JOINT_STEP))
+    steps = step_count(float(np.abs(b - a).max()), JOINT_STEP)
     return all(valid(a + (b - a) * k / steps) for k in range(1, steps))
 
 

@@ -1,11 +1,15 @@
-"""Free space around a grasp, from the boxes of the other objects (cell sizes at their
-recorded or production poses): how wide the fingers may open, how high a stand-off must
-be to clear a container's rim, and how high a transfer must go to pass over what stands
-between two stand-offs.
+"""Free space around a grasp, asked of the cell's collision model (collision/world.py):
+how wide the fingers may open to take or let go of a part among its neighbours, and how
+high a stand-off must be to clear a container's rim.
 
-The fingers are those of a parallel gripper as docs/validation.md models them: two
-plates FINGER_THICKNESS thick and FINGER_DEPTH deep whose tips reach the TCP, closing
-along the TCP x axis; the TCP z axis points into the part.
+The fingers are the gripper's own (collision.tools: the cell's `fingers` or the
+defaults), at the opening the program will command — a gripper driven by digital I/O
+opens fully whatever the width. The checks are those the validator makes, within the
+compile's clearance (collision.world.COMPILED): opening at the stand-off touches
+nothing, the fingers going down onto the part touch only the part; the fingers closed
+on the part come down onto the place touching only it and the destination, opening
+there touches nothing (the part let go of included), and backing off touches only the
+destination.
 """
 
 from __future__ import annotations
@@ -15,16 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from demo2prog.ir.geometry import Pose
+from demo2prog.paths import step_count
 
-FINGER_THICKNESS = 0.008  # m, along the closing axis
-FINGER_DEPTH = 0.020  # m, along the TCP y axis
-FINGER_LENGTH = 0.040  # m, from the tips (at the TCP) towards the flange
-MIN_CLEARANCE = 0.002  # m an open finger must keep from the part on each side
-NEIGHBOUR_MARGIN = 0.002  # m an open finger keeps from a neighbouring object
-CONTAINER_WALL = 0.005  # m of a container's box taken by its wall
+MIN_CLEARANCE = 0.002  # m an open finger keeps from the part on each side
+NEIGHBOUR_MARGIN = 0.002  # m an open finger keeps from anything else, where some opening can
+WANTED_CLEARANCE = 0.02  # m the fingers open beyond the part's width when there is room
+OPENING_STEP = 0.001  # m between the openings tried
+SWEEP_STEP = 0.005  # m between the TCP poses checked along an approach (the validator's linear step)
 RIM_MARGIN = 0.025  # m the part and the fingers stay above a rim on a stand-off (a joint move from there dips)
-TRANSFER_MARGIN = 0.03  # m above what a transfer passes over (joint paths are not straight)
-TRANSFER_STEP = 0.01  # m between the points of a transfer that are checked
 
 
 @dataclass(frozen=True)
@@ -59,59 +61,108 @@ class Box:
 
 
 @dataclass(frozen=True)
-class Opening:
-    """How far the fingers may open at a grasp: the half-widths (m from the TCP) the part
-    and the neighbours allow; `low > high` when no opening fits."""
+class Grip:
+    """One grasp or release to find an opening for: the TCP there (world), the stand-off
+    the fingers come from or go to, and what they may touch on the way."""
 
-    low: float
-    high: float
-    blocking: str | None  # the object that limits `high`
-
-
-def opening_limits(tcp: Pose, part_width: float, boxes: list[Box], sweep: float) -> Opening:
-    """The half-opening range at the grasp `tcp` (world) for fingers that also sweep `sweep`
-    m back along the TCP z axis (the stand-off). Objects beside the finger column bound it
-    from above (an object around the TCP is a container: up to its inner wall); an object
-    across the column that does not hold the TCP (a neighbour as long as the part) bounds
-    it from below, as the fingers have to pass outside it."""
-    rotation = tcp.matrix()[:3, :3]
-    low = part_width / 2 + MIN_CLEARANCE
-    high, blocking = np.inf, None
-    for box in boxes:
-        local = (box.corners() - tcp.p) @ rotation
-        lo, hi = local.min(axis=0), local.max(axis=0)
-        if hi[1] <= -FINGER_DEPTH / 2 or lo[1] >= FINGER_DEPTH / 2:
-            continue  # beside the fingers, not in their way
-        if lo[2] >= -0.001 or hi[2] <= -(FINGER_LENGTH + sweep):
-            continue  # below the finger tips (the support) or above their sweep
-        if lo[0] < 0 < hi[0] and lo[1] < 0 < hi[1]:
-            side = min(hi[0], -lo[0]) - CONTAINER_WALL  # the part is inside it
-        elif lo[0] < 0 < hi[0]:
-            low = max(low, max(hi[0], -lo[0]) + NEIGHBOUR_MARGIN)
-            continue
-        else:
-            side = lo[0] if lo[0] > 0 else -hi[0]
-        limit = side - FINGER_THICKNESS - NEIGHBOUR_MARGIN
-        if limit < high:
-            high, blocking = limit, box.id
-    return Opening(low, float(high), blocking)
+    device: str
+    tcp: Pose
+    stand_off: float  # m back along the TCP z axis
+    part: str
+    part_width: float  # m across the fingers
+    releasing: bool  # letting go (at the place) rather than taking
+    destination: str | None = None  # what the part is put on (the fingers may touch it backing off)
 
 
-def finger_footprint(tcp: Pose, half_opening: float) -> np.ndarray:
+@dataclass(frozen=True)
+class NoOpening:
+    """Why no opening fits: the first opening tried and what it hits there; or that the
+    fingers holding the part already hit something on the way to the place (`holding`)."""
+
+    needed: float  # m, the part's width and the clearance on either side
+    largest: float  # m, the opening tried
+    contact: str  # what the fingers hit
+    holding: bool = False
+
+    def describe(self) -> str:
+        if self.holding:
+            return f"the fingers holding it come down onto the place through something: {self.contact}"
+        return f"no opening of the fingers clears the neighbours (the part needs {self.needed * 1000:.1f} mm: its width across the fingers and {MIN_CLEARANCE * 1000:g} mm on either side); at {self.largest * 1000:.1f} mm {self.contact}"
+
+
+def openings(least: float, wanted: float, most: float, commands_width: bool) -> list[float]:
+    """The openings to try, best first: the wanted one, narrower down to the least, then
+    wider up to the most. An I/O gripper can only open fully."""
+    if not commands_width:
+        return [most]
+    wanted = min(max(wanted, least), most)
+    narrower = np.arange(wanted, least - 1e-9, -OPENING_STEP)
+    wider = np.arange(wanted + OPENING_STEP, most + 1e-9, OPENING_STEP)
+    return [round(float(o), 4) for o in [*narrower, *wider]]
+
+
+def finger_opening(world, grip: Grip, max_width: float, commands_width: bool, margin: float) -> float | NoOpening:
+    """The opening (m) for a grasp or release that the collision world lets the fingers
+    open to and move through, keeping NEIGHBOUR_MARGIN from everything when some opening
+    can, else within `margin` (the tool's clearance of a compiled motion); or why none fits."""
+    least = grip.part_width + 2 * MIN_CLEARANCE
+    if grip.releasing:  # first the fingers closed on the part, coming down onto the place
+        holding = _sweep(world, grip, grip.part_width, {grip.part, grip.destination} - {None}, margin)
+        if holding is not None:
+            return NoOpening(least, grip.part_width, str(holding), holding=True)
+    candidates = [o for o in openings(least, grip.part_width + WANTED_CLEARANCE, max_width, commands_width) if o >= least - 1e-9]
+    first_contact = None
+    for keep in (max(NEIGHBOUR_MARGIN, margin), margin):
+        for opening in candidates:
+            contact = _grip_contact(world, grip, opening, keep)
+            if contact is None:
+                return opening
+            if keep == margin:
+                first_contact = first_contact or (opening, contact)
+    largest, contact = first_contact if first_contact else (max_width, "the gripper opens too little")
+    return NoOpening(least, largest, str(contact))
+
+
+def _grip_contact(world, grip: Grip, opening: float, margin: float):
+    """The first contact of the fingers at `opening` along the grasp's way, or None."""
+    above = grip.tcp.compose(Pose((0.0, 0.0, -grip.stand_off)))
+    if grip.releasing:
+        hit = world.probe(grip.device, grip.tcp, opening, set(), margin)  # opening at the place
+        if hit is not None:
+            return hit
+        return _sweep(world, grip, opening, {grip.destination} - {None}, margin)
+    hit = world.probe(grip.device, above, opening, set(), margin)  # opening at the stand-off
+    if hit is not None:
+        return hit
+    return _sweep(world, grip, opening, {grip.part}, margin)
+
+
+def _sweep(world, grip: Grip, opening: float, allowed: set[str], margin: float):
+    """The TCP from the grasp back to the stand-off along its z axis."""
+    steps = step_count(grip.stand_off, SWEEP_STEP)
+    for k in range(steps + 1):
+        pose = grip.tcp.compose(Pose((0.0, 0.0, -grip.stand_off * k / steps)))
+        hit = world.probe(grip.device, pose, opening, allowed, margin)
+        if hit is not None:
+            return hit
+    return None
+
+
+def finger_footprint(tcp: Pose, half_opening: float, thickness: float, depth: float) -> np.ndarray:
     """World points of the outer corners of the open fingers at the tips (x-y-z)."""
-    outer = half_opening + FINGER_THICKNESS
-    local = np.array([[x, y, 0.0] for x in (-outer, outer) for y in (-FINGER_DEPTH / 2, FINGER_DEPTH / 2)])
+    outer = half_opening + thickness
+    local = np.array([[x, y, 0.0] for x in (-outer, outer) for y in (-depth / 2, depth / 2)])
     m = tcp.matrix()
     return local @ m[:3, :3].T + m[:3, 3]
 
 
-def stand_off(tcp: Pose, part: Box | None, half_opening: float, boxes: list[Box], approach: float) -> float:
-    """The stand-off along -TCP z that lifts the finger tips and the part `RIM_MARGIN`
-    above every object under them (a container's rim), at least `approach`."""
+def stand_off(tcp: Pose, part: Box | None, footprint: np.ndarray, boxes: list[Box], approach: float) -> float:
+    """The stand-off along -TCP z that lifts the finger tips (`footprint`) and the part
+    `RIM_MARGIN` above every object under them (a container's rim), at least `approach`."""
     down = tcp.matrix()[:3, 2]
     if down[2] > -0.7:  # not a grasp from above: the cell's stand-off as it is
         return approach
-    points = finger_footprint(tcp, half_opening)
+    points = footprint
     if part is not None:
         points = np.vstack([points, part.corners()])
     lowest = float(points[:, 2].min())
@@ -122,22 +173,3 @@ def stand_off(tcp: Pose, part: Box | None, half_opening: float, boxes: list[Box]
         if np.all(b_low < high) and np.all(b_high > low):
             needed = max(needed, (box.top() + RIM_MARGIN - lowest) / -down[2])
     return float(needed)
-
-
-def transfer_height(start: np.ndarray, goal: np.ndarray, hang: float, reach: float, boxes: list[Box]) -> float | None:
-    """The height a transfer of the TCP from `start` to `goal` (world) must rise to, if the
-    straight line between them passes less than TRANSFER_MARGIN over an object (within
-    `reach` m sideways, the part or the fingers hanging `hang` m below the TCP); None if
-    it passes clear. Objects under either end are the stand-offs' concern (stand_off)."""
-    steps = max(2, int(np.linalg.norm(goal - start) / TRANSFER_STEP) + 1)
-    path = np.linspace(start, goal, steps)
-    height = None
-    for box in boxes:
-        low, high = box.footprint()
-        inside = np.all((path[:, :2] > low - reach) & (path[:, :2] < high + reach), axis=1)
-        if inside[0] or inside[-1]:
-            continue
-        clear = box.top() + TRANSFER_MARGIN + hang
-        if np.any(inside & (path[:, 2] < clear)):
-            height = max(height or 0.0, clear)
-    return height

@@ -20,7 +20,7 @@ from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import GripperClose, GripperOpen, JointMove, LinearMove, SetPayload, SourceRef, SyncMoveOff, SyncMoveOn, SyncPoint, WorkObject
 from demo2prog.ir.tasks import Task
-from demo2prog.lowering.motions import finger_opening, place_frame
+from demo2prog.lowering.motions import finger_opening_for, place_frame
 from demo2prog.passes.reorder import moved, touched
 
 LIFT = 0.05  # m the carried part is raised above where it lay and where it goes
@@ -97,7 +97,7 @@ def carry_together(master, slave, task: Task, objects: dict, specs: dict, source
         speeds = builder.robot.speeds
         gripper = cell.end_effector(devices[arm])
         builder.emit(JointMove(above, tools[arm], speeds.transfer, speeds.joint, speeds.blend, source))
-        builder.emit(GripperOpen(gripper.id, finger_opening(gripper, grasp.width), gripper.actuation_time, source))
+        builder.emit(GripperOpen(gripper.id, finger_opening_for(gripper, grasp.width), gripper.actuation_time, source))
         builder.emit(SyncMoveOn(block, ids, source))
 
     sync_id = 1
@@ -129,7 +129,7 @@ def carry_together(master, slave, task: Task, objects: dict, specs: dict, source
     sync_id += 1
     for arm, builder in arms.items():  # let go, and back off along each tool's axis
         gripper = cell.end_effector(devices[arm])
-        builder.emit(GripperOpen(gripper.id, finger_opening(gripper, grasp.width), gripper.actuation_time, source))
+        builder.emit(GripperOpen(gripper.id, finger_opening_for(gripper, grasp.width), gripper.actuation_time, source))
         builder.emit(SetPayload(tools[arm], 0.0, (0.0, 0.0, 0.0), source))
         wobj, frame = place_frame(builder, objects, task, destination)
         placed = task.place_pose.compose(offsets[arm]).relative_to(frame)

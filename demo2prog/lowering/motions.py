@@ -48,12 +48,12 @@ from demo2prog.ir.program import (
     WorkObject,
 )
 from demo2prog.ir.recording import ObjectTrack
-from demo2prog.lowering.clearance import FINGER_THICKNESS, Box, opening_limits, stand_off, transfer_height
+from demo2prog.lowering.clearance import WANTED_CLEARANCE, Box, Grip, NoOpening, finger_footprint, finger_opening, stand_off
+from demo2prog.lowering.grasps import alternatives, symmetry, turn_degrees, with_grasp
 from demo2prog.paths import simplify
 from demo2prog.ir.tasks import Task, Tasks
 
 INSERT_STRETCH = 0.005  # m of the final approach of PickInsert taken at half the approach speed
-GRIPPER_CLEARANCE = 0.02  # m the fingers open beyond the part's width
 MOVED_TASK = 0.01  # m between a task's part pose and the recording's beyond which the task was moved
 SPLIT_STAND_OFF = 0.03  # m a stand-off raised over a rim by more than this is reached in two moves
 
@@ -72,6 +72,9 @@ class _Builder:
     objects: dict[str, ObjectTrack] = field(default_factory=dict)  # the recording's, for free space
     specs: dict[str, ObjectSpec] = field(default_factory=dict)
     near: dict[str, str] = field(default_factory=dict)  # raised stand-off -> the grasp's own stand-off below it
+    world: object | None = None  # collision.world.World: the cell's collision model, for free space
+    openings: dict = field(default_factory=dict)  # (Grip, t_ns) -> finger opening found (or NoOpening)
+    notes: list[str] = field(default_factory=list)  # what lowering chose that a user should know
 
     def wobj(self, object_id: str, recorded: Pose) -> str:
         """The work object of an object as the recording saw it; its frame is where the
@@ -126,6 +129,14 @@ class _Builder:
                 out.append(Box(object_id, self.production_pose(object_id, track.pose_at(t_ns)), spec.size))
         return out
 
+    def world_at(self, t_ns: int):
+        """The collision world with every object where it is at `t_ns` (its production pose)."""
+        for object_id in self.world.objects:
+            track = self.objects.get(object_id)
+            if track is not None:
+                self.world.place_object(object_id, self.production_pose(object_id, track.pose_at(t_ns)))
+        return self.world
+
     def production_pose(self, object_id: str | None, recorded: Pose) -> Pose:
         """Where the object is in the cell: the cell's pose for it if it gives one (the production
         layout may differ from the demonstration's), else where the recording saw it."""
@@ -133,18 +144,21 @@ class _Builder:
         return cell_object.pose if cell_object is not None and cell_object.pose is not None else recorded
 
 
-def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dict[str, ObjectSpec], demo: str) -> Programs:
+def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dict[str, ObjectSpec], demo: str, world=None) -> Programs:
+    """`world`: the cell's collision model (collision.world.World), for the room the
+    fingers have; without it the fingers open to the part's width and the clearance."""
     used = {t.robot for t in tasks.tasks} | {t.partner for t in tasks.tasks if t.partner}
     builders = {r.id: _new_builder(r, cell) for r in cell.robots if r.id in used}
     for builder in builders.values():
-        builder.objects, builder.specs = objects, specs
+        builder.objects, builder.specs, builder.world = objects, specs, world
     if cell.dual_arm is not None and set(builders) <= {cell.dual_arm.left, cell.dual_arm.right}:
         _expand_dual_arm(builders, tasks, objects, specs, demo)
     else:
         _take_turns_between(builders, tasks, cell, objects, specs, demo)
     for builder in builders.values():
         _go_home(builder, builder.program.instructions[-1].source)
-    return Programs(source=tasks.source, cell=cell.name, programs=[builders[r.id].program for r in cell.robots if r.id in builders])
+    notes = [n for r in cell.robots if r.id in builders for n in builders[r.id].notes]
+    return Programs(source=tasks.source, cell=cell.name, programs=[builders[r.id].program for r in cell.robots if r.id in builders], warnings=notes)
 
 
 def _expand_dual_arm(builders: dict[str, "_Builder"], tasks: Tasks, objects, specs, demo: str) -> None:
@@ -302,12 +316,13 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     frame = builder.production_pose(object_id, task.pick_pose)
     boxes = builder.boxes(task.start_ns, {object_id}, object_id, task.pick_pose)
     part = Box(object_id, frame, spec.size) if spec.size else None
-    opening, approach = _clearances(builder, gripper, spec, frame.compose(grasp.offset), part, boxes, source, f"taking '{object_id}'", task.place_pose.p)
+    tcp = frame.compose(grasp.offset)
+    grip = Grip(gripper.id, tcp, grasp.approach, object_id, grasp.width, releasing=False)
+    opening, approach = _room(builder, gripper, spec, grip, part, boxes, source, f"taking '{object_id}'", task.place_pose.p, task.start_ns)
     above = _stand_off(builder, f"{task.id}_pick_above", wobj, grasp.offset, approach, grasp.approach)
     on = builder.target(f"{task.id}_pick", wobj, grasp.offset)
-    tcp = frame.compose(grasp.offset)
     inside = above in builder.near and _previous_inside(builder, tcp.p, boxes)
-    _transfer(builder, builder.near[above] if inside else above, tool, source, boxes, 0.0, opening / 2 + FINGER_THICKNESS)
+    _transfer(builder, builder.near[above] if inside else above, tool, source)
     builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     if not inside:
         _descend(builder, above, tool, source)
@@ -327,7 +342,7 @@ def _let_go(
     (by `approach` m, else the grasp's stand-off)."""
     gripper, spec = _gripper_for(builder, task, object_id, specs, source)
     tool = f"tool_{gripper.id}"
-    opening = finger_opening(gripper, spec.grasp.width) if opening is None else opening
+    opening = finger_opening_for(gripper, spec.grasp.width) if opening is None else opening
     builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     if payload is not None:
         builder.emit(SetPayload(tool, payload, (0.0, 0.0, 0.0) if payload == 0 else gripper.tcp.position, source))
@@ -382,68 +397,148 @@ def place_frame(builder: _Builder, objects: dict[str, ObjectTrack], task: Task, 
     return builder.wobj("world", Pose()), Pose()
 
 
-def finger_opening(gripper: EndEffector, width: float) -> float:
-    return min(gripper.max_width or width + GRIPPER_CLEARANCE, width + GRIPPER_CLEARANCE)
+def finger_opening_for(gripper: EndEffector, width: float) -> float:
+    """The opening for a part `width` wide when nothing else is in the way."""
+    return min(gripper.max_width or width + WANTED_CLEARANCE, width + WANTED_CLEARANCE)
+
+
+def commands_width(robot: Robot, gripper: EndEffector) -> bool:
+    """Whether the robot's program can open the gripper to a width (a Robotiq gripper on a
+    UR controller); a gripper driven by digital I/O opens fully."""
+    from demo2prog.backends.urscript import is_robotiq
+
+    return robot.controller == "ur" and is_robotiq(gripper)
 
 
 def _clearances(
-    builder: _Builder, gripper: EndEffector, spec: ObjectSpec, tcp: Pose, part: Box | None, boxes: list[Box], source: SourceRef, doing: str,
-    other_end: np.ndarray,
-) -> tuple[float, float]:  # fmt: skip
-    """(opening m, stand-off m) at a grasp or release at `tcp` (world): the part's width and
-    the clearance, narrowed to what the neighbours leave; the grasp's stand-off, raised to
-    clear the rims of what is under the fingers and the part, but for a container the part
-    stays in (under `other_end` too, the world position of the carry's other end)."""
+    builder: _Builder, gripper: EndEffector, spec: ObjectSpec, grip: Grip, part: Box | None, boxes: list[Box], other_end: np.ndarray, t_ns: int,
+) -> tuple[float, float, NoOpening | None]:  # fmt: skip
+    """(opening m, stand-off m, why no opening fits) at a grasp or release (`grip`): the
+    stand-off the grasp's, raised to clear the rims of what is under the fingers and the
+    part, but for a container the part stays in (under `other_end` too, the world
+    position of the carry's other end); the opening the widest the fingers may open to
+    and move through there, up to the part's width and the clearance (collision world
+    at `t_ns`)."""
+    from dataclasses import replace
+
+    from demo2prog.collision.tools import tool_geometry
+    from demo2prog.collision.world import COMPILED
+
     grasp = spec.grasp
-    wanted = finger_opening(gripper, grasp.width) / 2
-    limits = opening_limits(tcp, grasp.width, boxes, grasp.approach)
-    left = [b for b in boxes if not (b.holds(tcp.p) and b.holds(other_end))]
-    approach = stand_off(tcp, part, min(wanted, max(limits.low, limits.high)), left, grasp.approach)
-    limits = opening_limits(tcp, grasp.width, boxes, approach)
-    most = min(limits.high, gripper.max_width / 2) if gripper.max_width else limits.high
-    if limits.low > most + 1e-9:
-        why = f"'{limits.blocking}' leaves {max(0.0, 2 * limits.high) * 1000:.1f} mm" if limits.high < limits.low else f"it opens {gripper.max_width * 1000:.0f} mm"
-        raise DemoError(
-            builder.cell.path,
-            f"gripper '{gripper.id}' {doing}: {why} for the fingers to open, the part needs {2 * limits.low * 1000:.1f} mm "
-            "(its width across the fingers, the clearance on either side, past the neighbours)",
-            Location(detail=source.describe()),
-        )
-    return round(2 * max(limits.low, min(wanted, most)), 4), round(approach, 4)
+    wanted = finger_opening_for(gripper, grasp.width)
+    fingers = tool_geometry(gripper).fingers
+    left = [b for b in boxes if not (b.holds(grip.tcp.p) and b.holds(other_end))]
+    footprint = finger_footprint(grip.tcp, wanted / 2, fingers.thickness, fingers.depth) if fingers else grip.tcp.p[None]
+    approach = round(stand_off(grip.tcp, part, footprint, left, grasp.approach), 4)
+    if builder.world is None:
+        return round(wanted, 4), approach, None
+    grip = replace(grip, stand_off=approach, tcp=grip.tcp.rounded(9))
+    key = (grip, t_ns, commands_width(builder.robot, gripper))
+    if key not in builder.openings:
+        builder.openings[key] = finger_opening(builder.world_at(t_ns), grip, gripper.max_width, key[2], COMPILED.tool)
+    found = builder.openings[key]
+    if isinstance(found, NoOpening):
+        return 0.0, approach, found
+    return round(found, 4), approach, None
 
 
-def _transfer(builder: _Builder, target: str, tool: str, source: SourceRef, boxes: list[Box], hang: float, reach: float) -> None:
-    """A joint move to the stand-off `target`; over a raised via point when the way from the
-    last Cartesian target passes over an object (the tool `hang` m below the TCP, `reach` m
-    wide): up from there, across at the height that clears it, down onto the target."""
+def _room(
+    builder: _Builder, gripper: EndEffector, spec: ObjectSpec, grip: Grip, part: Box | None, boxes: list[Box], source: SourceRef, doing: str,
+    other_end: np.ndarray, t_ns: int,
+) -> tuple[float, float]:  # fmt: skip
+    """_clearances, or the diagnostic when no opening fits."""
+    opening, approach, problem = _clearances(builder, gripper, spec, grip, part, boxes, other_end, t_ns)
+    if problem is not None:
+        turns = symmetry(spec)
+        tried = f"; nor does any of its {turns} grasps turned about the approach axis" if turns > 1 else ""
+        raise DemoError(builder.cell.path, f"gripper '{gripper.id}' {doing}: {problem.describe()}{tried}", Location(detail=source.describe()))
+    return opening, approach
+
+
+# -- grasps that adapt (lowering/grasps.py)
+
+
+def _fitting_grasp(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> dict:
+    """`specs` with the task's part taken by the first of its grasps — the cell's, then its
+    symmetric alternatives — that leaves the fingers room where the part is taken and
+    let go of, and that the arm reaches there; unchanged when the cell's grasp does, or
+    when none does (the expansion then says why the cell's does not)."""
+    part = task.parameter("part")
+    spec = specs.get(part)
+    if spec is None or spec.grasp is None or builder.world is None:
+        return specs
+    for k, grasp in enumerate(alternatives(spec)):
+        candidate = with_grasp(spec, grasp)
+        problem = _grasp_problem(builder, task, objects, part, candidate)
+        if problem is None:
+            if k:
+                builder.notes.append(f"{source.describe()} {task.id}: '{part}' is taken turned {turn_degrees(spec, grasp):g} degrees about the approach axis: the cell's grasp {_first_problem(builder, task, objects, part, spec)}")
+            return {**specs, part: candidate}
+    return specs
+
+
+def _first_problem(builder: _Builder, task: Task, objects, part: str, spec: ObjectSpec) -> str:
+    return _grasp_problem(builder, task, objects, part, spec) or "fits"
+
+
+def _grasp_problem(builder: _Builder, task: Task, objects, part: str, spec: ObjectSpec) -> str | None:
+    """Why the task cannot take its part with `spec`'s grasp: no room for the fingers, or
+    a TCP pose (grasp or stand-off, at the pick and at the place) out of the arm's reach."""
+    gripper = builder.cell.end_effector(task.device)
+    grasp = spec.grasp
+    pick_tcp = builder.production_pose(part, task.pick_pose).compose(grasp.offset)
+    poses = []
+    grip = Grip(gripper.id, pick_tcp, grasp.approach, part, grasp.width, releasing=False)
+    part_box = Box(part, builder.production_pose(part, task.pick_pose), spec.size) if spec.size else None
+    _, approach, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.start_ns, {part}, part, task.pick_pose), task.place_pose.p, task.start_ns)
+    if problem is not None:
+        return f"leaves no room for the fingers taking it ({problem.contact} at {problem.largest * 1000:.1f} mm)"
+    poses += [pick_tcp, pick_tcp.compose(Pose((0.0, 0.0, -approach)))]
+    if task.motion_pattern in ("PickPlace", "PickInsert", "GraspSlide"):
+        destination = task.parameter("destination")
+        place_tcp = _place_tcp(builder, objects, task, destination, grasp)
+        grip = Grip(gripper.id, place_tcp, grasp.approach, part, grasp.width, releasing=True, destination=destination)
+        part_box = Box(part, place_tcp.compose(grasp.offset.inverse()), spec.size) if spec.size else None
+        _, approach, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.end_ns, {part}, part, task.place_pose), task.pick_pose.p, task.end_ns)
+        if problem is not None:
+            return f"leaves no room for the fingers letting go of it ({problem.contact}{'' if problem.holding else f' at {problem.largest * 1000:.1f} mm'})"
+        poses += [place_tcp, place_tcp.compose(Pose((0.0, 0.0, -approach)))]
+    unreachable = next((pose for pose in poses if not _reaches(builder, gripper, pose)), None)
+    if unreachable is not None:
+        return f"puts the TCP at ({', '.join(f'{v:.3f}' for v in unreachable.p)}) m, out of the arm's reach"
+    return None
+
+
+def _place_tcp(builder: _Builder, objects, task: Task, destination: str | None, grasp) -> Pose:
+    """The TCP (world) where the task lets go of its part, taken with `grasp`."""
+    _, frame_pose = place_frame(builder, objects, task, destination)
+    relative = task.place_pose.compose(grasp.offset).relative_to(frame_pose)
+    return builder.production_pose(destination if destination in objects else None, frame_pose).compose(relative)
+
+
+def _reaches(builder: _Builder, gripper: EndEffector, tcp: Pose) -> bool:
+    """Whether the arm has a joint solution within its limits for the TCP pose (world)."""
+    from demo2prog.robots import load_robot
+    from demo2prog.robots.ik import joint_limits, solutions
+
+    robot = builder.robot
+    if robot.urdf is None:
+        return True
+    model = load_robot(str(robot.urdf))
+    lower, upper = joint_limits(model, robot.limits.joints_min, robot.limits.joints_max)
+    flange = robot.base.inverse().compose(tcp).compose(gripper.tcp.inverse())
+    return bool(solutions(model, flange, lower=lower, upper=upper))
+
+
+def _transfer(builder: _Builder, target: str, tool: str, source: SourceRef) -> None:
+    """A joint move to the stand-off `target` (plan-motions sends it round what it would hit)."""
     speeds = builder.robot.speeds
-    motions = [i for i in builder.program.instructions if isinstance(i, (AbsJointMove, JointMove, LinearMove, CircularMove))]
-    previous = motions[-1].target if motions and isinstance(motions[-1], (JointMove, LinearMove)) else None
-    goal = builder.world_pose(target)
-    height = transfer_height(builder.world_pose(previous).p, goal.p, hang, reach, boxes) if previous else None
-    if height is None:
-        builder.emit(JointMove(target, tool, speeds.transfer, speeds.joint, speeds.blend, source))
-        return
-    up = _lifted(builder, previous, height, f"{target}_lift")
-    over = _lifted(builder, target, height, f"{target}_over")
-    builder.emit(LinearMove(up, tool, speeds.transfer, speeds.blend, source))
-    builder.emit(JointMove(over, tool, speeds.transfer, speeds.joint, speeds.blend, source))
-    builder.emit(LinearMove(target, tool, speeds.transfer, speeds.blend, source))
-
-
-def _lifted(builder: _Builder, name: str, height: float, new_name: str) -> str:
-    """A target like `name` with its TCP at `height` m (world z), in the same work object."""
-    target = builder.program.target(name)
-    frame = builder.robot.base.compose(builder.program.wobj(target.wobj).pose)
-    world = frame.compose(target.pose)
-    if world.position[2] >= height:
-        return name
-    raised = Pose((world.position[0], world.position[1], height), world.orientation)
-    return builder.target(new_name, target.wobj, raised.relative_to(frame))
+    builder.emit(JointMove(target, tool, speeds.transfer, speeds.joint, speeds.blend, source))
 
 
 def _pick_place(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
     """PickPlace, PickInsert (slow last stretch) and GraspSlide (no lift: along the support)."""
+    specs = _fitting_grasp(builder, task, objects, specs, source)
     pick_above = _pick(builder, task, specs, source, payload=(specs[task.parameter("part")].mass or 0.0))
     _place(builder, task, objects, specs, source, pick_above, remaining_payload=0.0)
 
@@ -468,7 +563,8 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
     world_tcp = builder.production_pose(destination if destination in objects else None, place_frame_pose).compose(place_tcp)
     boxes = builder.boxes(task.end_ns, {part}, part, task.place_pose)
     part_box = Box(part, world_tcp.compose(spec.grasp.offset.inverse()), spec.size) if spec.size else None
-    opening, approach = _clearances(builder, gripper, spec, world_tcp, part_box, boxes, source, f"letting go of '{part}'", task.pick_pose.p)
+    grip = Grip(gripper.id, world_tcp, spec.grasp.approach, part, spec.grasp.width, releasing=True, destination=destination)
+    opening, approach = _room(builder, gripper, spec, grip, part_box, boxes, source, f"letting go of '{part}'", task.pick_pose.p, task.end_ns)
     if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
         builder.emit(LinearMove(place, tool, speeds.approach * 2, 0.0, source))
@@ -476,9 +572,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
         if pick_above is not None:
             _retreat(builder, pick_above, tool, source)
         place_above = _stand_off(builder, f"{name}_place_above", place_wobj, place_tcp, approach, spec.grasp.approach)
-        hang = max(0.0, world_tcp.position[2] - part_box.bottom()) if part_box else 0.0
-        reach = max(opening / 2 + FINGER_THICKNESS, float(np.linalg.norm(spec.size[:2])) / 2 if spec.size else 0.0)
-        _transfer(builder, place_above, tool, source, builder.boxes(task.start_ns, {part}, part, task.pick_pose), hang, reach)
+        _transfer(builder, place_above, tool, source)
         _descend(builder, place_above, tool, source)
         if task.motion_pattern == "PickInsert":
             near = builder.target(f"{name}_place_near", place_wobj, place_tcp.compose(Pose((0.0, 0.0, -INSERT_STRETCH))))
@@ -505,6 +599,8 @@ def _batches(tasks: list[Task]) -> list[list[Task]]:
 def _pick_batch(builder: _Builder, group: list[Task], objects, specs, start_ns: int) -> None:
     """Take every part of the batch, each with its own gripper, then place them in order."""
     masses = [specs[t.parameter("part")].mass or 0.0 for t in group]
+    for task in group:
+        specs = _fitting_grasp(builder, task, objects, specs, _source(task, start_ns))
     aboves = []
     for k, task in enumerate(group):
         source = _source(task, start_ns)

@@ -59,6 +59,8 @@ class SolveKinematics:
                 raise DemoError("--pass-option", f"{self.name}.shoulder: '{self.shoulder}' is not one of any, front, back")
             preference = _Preference(self.shoulder, self.elbow)
             world = context.collision_world() if self.collisions and context.recording is not None else None
+            if world is not None:
+                world.reset()
             solver = _Solver(program, robot, context, self.check_linear, carried, preference, world)
             solver.solve()
             carried.update(solver.flanges_in_world())

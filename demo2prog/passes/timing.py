@@ -57,6 +57,7 @@ from demo2prog.ir.program import (
 )
 from demo2prog.passes import PassContext
 from demo2prog.passes.kinematics import flange_in_base
+from demo2prog.paths import step_count
 
 LOCATE_SECONDS = 0.5  # an image and its evaluation
 SPLIT_BELOW = 0.8  # a linear move is split when its joints hold the TCP below this share of its speed
@@ -64,6 +65,7 @@ SPLIT_UNIFORM = 1.25  # within one piece the feasible speed varies at most this 
 MIN_PIECE_STEPS = 4
 SPLIT_ZONE = 0.005  # m, blend between the pieces
 ARC_STEP = 0.005  # m between the samples of a circular move
+ZONE_SLACK = 1e-9  # m: a waypoint a whole number of steps from a junction is at the zone's edge on every machine
 
 
 @dataclass
@@ -295,9 +297,9 @@ class _ProgramTimer:
             keep[0] = False
             previous = chain.motions[k - 1] if k > 0 else None
             if previous is not None and previous.blends:
-                keep &= np.linalg.norm(m.tcp - m.tcp[0], axis=1) >= previous.instruction.zone
+                keep &= np.linalg.norm(m.tcp - m.tcp[0], axis=1) >= previous.instruction.zone - ZONE_SLACK
             if m.blends and k + 1 < len(chain.motions):
-                keep &= np.linalg.norm(m.tcp - m.tcp[-1], axis=1) >= m.instruction.zone
+                keep &= np.linalg.norm(m.tcp - m.tcp[-1], axis=1) >= m.instruction.zone - ZONE_SLACK
             if k == len(chain.motions) - 1:
                 keep[-1] = True
             joints.append(m.joints[keep])
@@ -437,7 +439,7 @@ JOINT_STEP = 0.02  # rad between the samples of a joint move (like a linear move
 def joint_line(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Samples of the straight joint-space line a -> b: a spline through a chain of motions
     stays on the path only if its waypoints are about as dense everywhere."""
-    count = max(1, math.ceil(float(np.abs(b - a).max()) / JOINT_STEP))
+    count = step_count(float(np.abs(b - a).max()), JOINT_STEP)
     return a + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)
 
 
@@ -465,7 +467,7 @@ def arc_poses(start: Pose, via: Pose, end: Pose, step: float) -> list[Pose]:
     radius = float(np.linalg.norm(a - centre))
     angle_of = lambda p: math.atan2(float(np.dot(p - centre, w)), float(np.dot(p - centre, u))) % (2 * math.pi)  # noqa: E731
     total = angle_of(c) if angle_of(b) < angle_of(c) else angle_of(c) - 2 * math.pi
-    count = max(2, math.ceil(abs(total) * radius / step))
+    count = max(2, step_count(abs(total) * radius, step))
     out = []
     for t in np.linspace(0.0, 1.0, count + 1):
         theta = total * t

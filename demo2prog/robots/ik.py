@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from demo2prog.ir.geometry import Pose, quat_normalize, quat_to_matrix
+from demo2prog.paths import step_count
 
 if TYPE_CHECKING:
     from demo2prog.robots import RobotModel
@@ -777,7 +778,7 @@ def linear_poses(a: Pose, b: Pose, step_m: float = 0.005, step_rad: float = 0.02
     orientation, no step longer than step_m or turning more than step_rad; K >= 2."""
     q_a, q_b = a.q, b.q
     angle = 2.0 * math.acos(min(1.0, abs(float(quat_normalize(q_a) @ quat_normalize(q_b)))))
-    count = max(1, math.ceil(np.linalg.norm(b.p - a.p) / step_m), math.ceil(angle / step_rad))
+    count = max(step_count(float(np.linalg.norm(b.p - a.p)), step_m), step_count(angle, step_rad))
     t = np.linspace(0.0, 1.0, count + 1)
     return quat_to_matrix(_slerp(q_a, q_b, t)), a.p + t[:, None] * (b.p - a.p)
 

@@ -40,6 +40,7 @@ from demo2prog.ir.program import (
 from demo2prog.validation.report import Failure, InstructionResult
 from demo2prog.collision.tools import Fingers
 from demo2prog.collision.world import VALIDATION, Clearance, Contact, Held, World, WorldRobot
+from demo2prog.paths import step_count
 
 JOINT_STEP = math.radians(1.0)  # rad between samples of a joint move
 LINEAR_STEP = 0.005  # m between samples of a linear move
@@ -328,7 +329,7 @@ class Executor:
 
         start = arm.program.base.compose(arm.model.flange_pose(arm.q)).compose(arm.tcp).relative_to(frame(master_path[0]))
         travel = max(float(np.linalg.norm(target.pose.p - start.p)) / LINEAR_STEP, _angle(start, target.pose) / ANGLE_STEP)
-        count = max(len(master_path), math.ceil(travel) + 1)
+        count = max(len(master_path), step_count(travel, 1.0) + 1)
         s = np.linspace(0.0, 1.0, count)
         positions = start.p + s[:, None] * (target.pose.p - start.p)
         orientations = _slerp(start.q, target.pose.q, s)
@@ -842,7 +843,7 @@ def _angle(a: Pose, b: Pose) -> float:
 
 
 def _joint_line(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    count = max(1, math.ceil(float(np.abs(b - a).max()) / JOINT_STEP))
+    count = step_count(float(np.abs(b - a).max()), JOINT_STEP)
     return a + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)
 
 
