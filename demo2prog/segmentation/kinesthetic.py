@@ -21,7 +21,9 @@ from demo2prog.ir.recording import ObjectTrack
 from demo2prog.ir.segments import CompositeAction, Primitive, PrimitiveKind, Segments, ViaPoint
 from demo2prog.perception.interaction import box_distance
 from demo2prog.robots import RobotModel
-from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, TableTop, _number, _support, rest_on_table
+from demo2prog.segmentation.actions import number_segments
+from demo2prog.segmentation.options import ObjectGeometry, SegmentationOptions, TableTop
+from demo2prog.segmentation.pick_place import rest_on_table, support_under
 from demo2prog.paths import MovementPrimitive, distance_to_segment, simplify
 
 GRIPPER_GRASP = "RobotGripper"
@@ -56,7 +58,7 @@ def segment_taught(
     result.primitives = _primitives(track)
     result.actions = _actions(track, via, features, geometry, options)
     rest_on_table(result.actions, geometry, table, SegmentationOptions())
-    _number(result)
+    number_segments(result)
     return result
 
 
@@ -248,8 +250,8 @@ def _pick_and_place(track: TcpTrack, close: int, open_frame: int, objects: list[
         primitives=[],
         grasp_type=GRIPPER_GRASP,
         pick_object=picked,
-        pick_support=_support(picked, pick_pose, t_close, objects, geometry, segmentation),
-        place_object=_support(picked, place_pose, t_open, objects, geometry, segmentation),
+        pick_support=support_under(picked, pick_pose, t_close, objects, geometry, segmentation),
+        place_object=support_under(picked, place_pose, t_open, objects, geometry, segmentation),
         acts_on=[],
         pick_pose=pick_pose.rounded(),
         place_pose=place_pose.rounded(),

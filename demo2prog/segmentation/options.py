@@ -1,0 +1,35 @@
+"""What segmentation needs to know of the objects and the cell, and its options."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ObjectGeometry:
+    size: tuple[float, float, float] | None
+    tip: tuple[float, float, float] | None  # working point of a hand tool, object frame
+
+
+@dataclass(frozen=True)
+class TableTop:
+    """The cell's work surface: what an object rests on when no tracked object is under it."""
+
+    id: str
+    height: float  # m, world-frame z of the top
+
+
+@dataclass(frozen=True)
+class SegmentationOptions:
+    velocity_threshold: float = 0.3  # m/s (the paper's epsilon): faster is Move
+    velocity_band: float = 0.05  # m/s below the threshold before a Move ends (hysteresis)
+    shortest_move: float = 0.1  # s; shorter bursts of speed are tracker noise
+    min_episode: float = 0.3  # s; shorter grasp episodes are tracker noise
+    release_time: float = 0.2  # s the Release state lasts at most after the hand reads as open
+    settle_time: float = 0.3  # s after the release at which the placed object's pose is read
+    support_gap: float = 0.02  # m between a placed object's bottom and its support's top
+    tool_contact: float = 0.01  # m from a tool's working point to the object it works on
+    grasp_distance: float = 0.03  # m from the grasp point to a picked object's box
+    moved_distance: float = 0.005  # m an object must move to count as carried
+    rest_window: float = 0.5  # s of tracked poses averaged for the pose a part was picked at
+    bimanual_overlap: float = 0.5  # share of the shorter grasp two hands hold one object together to carry it together
