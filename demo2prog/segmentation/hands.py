@@ -6,6 +6,7 @@ from __future__ import annotations
 from demo2prog.ir.features import Features
 from demo2prog.ir.segments import CompositeAction, Segments
 from demo2prog.segmentation.actions import join_bimanual, merge_motions, number_segments
+from demo2prog.segmentation.episodes import steady_grasp
 from demo2prog.segmentation.fsm import grasp_episodes, hand_states, primitives_of
 from demo2prog.segmentation.options import ObjectGeometry, SegmentationOptions, TableTop
 from demo2prog.segmentation.pick_place import pick_and_place, rest_on_table
@@ -25,6 +26,7 @@ def segment(
     options = options or SegmentationOptions()
     result = Segments(source=features.source, start_ns=features.start_ns, velocity_threshold=options.velocity_threshold)
     for hand in sorted(features.hands, key=lambda h: h.side):
+        hand = steady_grasp(hand, features, geometry, options)
         states = hand_states(hand, options, features.holding(hand))
         primitives = primitives_of(hand, states, features)
         hand_actions: list[CompositeAction] = []

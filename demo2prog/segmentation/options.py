@@ -25,6 +25,9 @@ class SegmentationOptions:
     velocity_band: float = 0.05  # m/s below the threshold before a Move ends (hysteresis)
     shortest_move: float = 0.1  # s; shorter bursts of speed are tracker noise
     min_episode: float = 0.3  # s; shorter grasp episodes are tracker noise
+    shortest_opening: float = 0.15  # s; a shorter opening of the hand between two grasp readings is flicker (episodes.py)
+    merge_gap: float = 0.5  # s; two episodes on one object this close are one unless the hand let go (episodes.py)
+    left_distance: float = 0.03  # m the palm moves in the object's frame when the hand lets go of it
     release_time: float = 0.2  # s the Release state lasts at most after the hand reads as open
     settle_time: float = 0.3  # s after the release at which the placed object's pose is read
     support_gap: float = 0.02  # m between a placed object's bottom and its support's top
