@@ -413,10 +413,11 @@ def _cycle_summary(programs) -> dict | None:
 @click.argument("demo")
 @compile_options
 @click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
-@click.option("--min-edit", type=float, default=None, help="Exit 1 if the action-level Edit score is below this.")
-@click.option("--min-f1", type=float, default=None, help="Exit 1 if the action-level F1@50 is below this.")
+@click.option("--min-edit", type=float, default=None, help="Exit 1 if the action-level Edit score is below this (or the level has no labels).")
+@click.option("--min-f1", type=float, default=None, help="Exit 1 if the action-level F1@50 is below this (or the level has no labels).")
 def eval_command(demo, as_json, min_edit, min_f1, **params):
-    """Score the segmentation of DEMO against its /demo/labels: Edit and F1@{10,25,50}."""
+    """Score the segmentation of DEMO against its /demo/labels: Edit and F1@{10,25,50}.
+    A level without labels says "no labels"."""
 
     def work():
         from demo2prog.evaluation import evaluate
@@ -425,7 +426,7 @@ def eval_command(demo, as_json, min_edit, min_f1, **params):
         options = _compile_options(params, target="pddl")
         result = compile_demo(demo, params["cell"], options)
         if not result.recording.labels:
-            raise DemoError(demo, f"no ground truth: the recording has no messages on {options.topics.labels}")
+            note(f"{demo}: no labels: the recording has no messages on {options.topics.labels}")
         return evaluate(result)
 
     scores = _guarded(work)
@@ -434,18 +435,33 @@ def eval_command(demo, as_json, min_edit, min_f1, **params):
     else:
         click.echo(f"{'level':<10} {'Edit':>7} {'F1@10':>7} {'F1@25':>7} {'F1@50':>7} {'segments':>9} {'truth':>6}")
         for s in scores:
-            click.echo(f"{s.level:<10} {s.edit:7.2f} {s.f1[10]:7.3f} {s.f1[25]:7.3f} {s.f1[50]:7.3f} {s.predicted:9d} {s.truth:6d}")
-    action = scores[0]
+            measured = f"{s.edit:7.2f} {s.f1[10]:7.3f} {s.f1[25]:7.3f} {s.f1[50]:7.3f}" if s.labelled else f"{'no labels':<31}"
+            click.echo(f"{s.level:<10} {measured} {s.predicted:9d} {s.truth:6d}")
+    _eval_exit(scores[0], min_edit, min_f1)
+
+
+def _eval_exit(action, min_edit: float | None, min_f1: float | None) -> None:
+    """Exit 1 if the action level is below a threshold given, or has no labels to meet it."""
+    if min_edit is None and min_f1 is None:
+        return
+    if not action.labelled:
+        click.echo("demo2prog: the action level has no labels: --min-edit/--min-f1 cannot be met", err=True)
+        sys.exit(1)
     if (min_edit is not None and action.edit < min_edit) or (min_f1 is not None and action.f1[50] < min_f1):
         click.echo(f"demo2prog: action-level scores below the thresholds (Edit {action.edit:.2f}, F1@50 {action.f1[50]:.3f})", err=True)
         sys.exit(1)
 
 
 def _scores_json(scores) -> dict:
+    """Scores rounded; null where the level has no labels ("truth": 0)."""
+
+    def rounded(value: float | None, digits: int) -> float | None:
+        return None if value is None else round(value, digits)
+
     return {
         "level": scores.level,
-        "edit": round(scores.edit, 3),
-        **{f"f1@{k}": round(v, 4) for k, v in scores.f1.items()},
+        "edit": rounded(scores.edit, 3),
+        **{f"f1@{k}": rounded(v, 4) for k, v in scores.f1.items()},
         "segments": scores.predicted,
         "truth": scores.truth,
         "per_hand": {h: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()} for h, d in scores.per_hand.items()},

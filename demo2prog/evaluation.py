@@ -9,6 +9,9 @@ background and takes no part, as in the reference implementations of these metri
   true segment of the same label is at least k/100 and that true segment was not matched
   before (each predicted segment takes the true segment it overlaps most); the others
   are false positives; unmatched true segments are false negatives.
+
+A level the recording has no labels at gets no scores (None), not the perfect score an
+empty truth and an empty prediction would give.
 """
 
 from __future__ import annotations
@@ -95,15 +98,22 @@ def _iou(a: Segment, b: Segment) -> float:
 class LevelScores:
     level: str
     hands: list[str]
-    edit: float  # mean over hands with segments
-    f1: dict[int, float]  # from counts summed over hands
+    edit: float | None  # mean over hands with segments; None: the level has no labels
+    f1: dict[int, float | None]  # from counts summed over hands; None: no labels
     predicted: int
-    truth: int
+    truth: int  # labels at this level
     per_hand: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def labelled(self) -> bool:
+        return self.truth > 0
 
 
 def score_level(level: str, predicted: dict[str, list[Segment]], truth: dict[str, list[Segment]]) -> LevelScores:
-    """Scores of one level over all hands (dicts hand -> segments)."""
+    """Scores of one level over all hands (dicts hand -> segments); None without labels."""
+    labels, segments = sum(len(v) for v in truth.values()), sum(len(v) for v in predicted.values())
+    if labels == 0:
+        return LevelScores(level, [], None, dict.fromkeys(OVERLAPS), segments, 0)
     hands = sorted(set(predicted) | set(truth))
     edits, totals, per_hand = [], {k: Counts() for k in OVERLAPS}, {}
     for hand in hands:
@@ -118,10 +128,10 @@ def score_level(level: str, predicted: dict[str, list[Segment]], truth: dict[str
     return LevelScores(
         level=level,
         hands=list(per_hand),
-        edit=float(np.mean(edits)) if edits else 100.0,
+        edit=float(np.mean(edits)),
         f1={k: totals[k].f1 for k in OVERLAPS},
-        predicted=sum(len(v) for v in predicted.values()),
-        truth=sum(len(v) for v in truth.values()),
+        predicted=segments,
+        truth=labels,
         per_hand=per_hand,
     )
 

@@ -60,3 +60,67 @@ def test_bundled_example_meets_the_action_level_targets(compiled):
     action, primitive = evaluate(compiled)
     assert action.edit >= 98 and action.f1[50] >= 0.90
     assert primitive.truth > action.truth
+
+
+def test_a_level_without_labels_has_no_scores_not_a_perfect_one():
+    scores = score_level("primitive", {"right": [S("Grasp", 0, 1), S("Move", 1, 2)]}, {})
+    assert (scores.edit, scores.f1, scores.labelled) == (None, {10: None, 25: None, 50: None}, False)
+    assert (scores.predicted, scores.truth) == (2, 0)
+    nothing = score_level("action", {}, {})
+    assert nothing.edit is None and not nothing.labelled
+
+
+def test_the_bundled_example_with_action_labels_only(compiled):
+    from dataclasses import replace
+
+    from demo2prog.evaluation import evaluate
+
+    actions_only = [label for label in compiled.recording.labels if label.level == "action"]
+    action, primitive = evaluate(replace(compiled, recording=replace(compiled.recording, labels=actions_only)))
+    full_action, _ = evaluate(compiled)
+    assert (action.edit, action.f1) == (full_action.edit, full_action.f1)
+    assert primitive.edit is None and primitive.f1[50] is None and primitive.truth == 0
+
+
+def _kitchen_labelled_at(level: str, path) -> tuple[str, int]:
+    """The kitchen demonstration with its labels at one level only; how many it has."""
+    from dataclasses import replace
+
+    from demo2prog.synth import SCENARIOS, generate, write_demonstration
+
+    demo = generate(SCENARIOS["kitchen"](), 1)
+    labels = [label for label in demo.labels if label.level == level]
+    write_demonstration(replace(demo, labels=labels), path)
+    return str(path), len(labels)
+
+
+def _eval(*args: str):
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    cell = ROOT / "examples" / "kitchen" / "cell.yaml"
+    return subprocess.run([sys.executable, "-m", "demo2prog.cli", "eval", *args, "--cell", str(cell)], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_eval_says_no_labels_for_a_level_without_them(tmp_path):
+    import json
+
+    demo, labels = _kitchen_labelled_at("action", tmp_path / "actions.mcap")
+    text = _eval(demo, "--min-edit", "50")
+    assert text.returncode == 0, text.stderr
+    action, primitive = text.stdout.splitlines()[1:]
+    assert float(action.split()[1]) >= 98 and int(action.split()[-1]) == labels
+    assert primitive.split()[:3] == ["primitive", "no", "labels"] and int(primitive.split()[-1]) == 0
+    scores = {s["level"]: s for s in json.loads(_eval(demo, "--json").stdout)}
+    assert scores["action"]["f1@50"] >= 0.9 and scores["action"]["truth"] == labels
+    assert [scores["primitive"][k] for k in ("edit", "f1@10", "f1@25", "f1@50", "truth")] == [None, None, None, None, 0]
+
+
+def test_thresholds_on_a_level_without_labels_fail(tmp_path):
+    demo, _ = _kitchen_labelled_at("primitive", tmp_path / "primitives.mcap")
+    done = _eval(demo, "--min-edit", "50")
+    assert done.returncode == 1
+    assert "the action level has no labels: --min-edit/--min-f1 cannot be met" in done.stderr
+    assert done.stdout.splitlines()[1].split()[:3] == ["action", "no", "labels"]
