@@ -423,7 +423,7 @@ def eval_command(demo, as_json, min_edit, min_f1, **params):
         from demo2prog.evaluation import evaluate
         from demo2prog.pipeline import compile_demo
 
-        options = _compile_options(params, target="pddl")
+        options = _compile_options(params, target="pddl", require_actions=False)
         result = compile_demo(demo, params["cell"], options)
         if not result.recording.labels:
             note(f"{demo}: no labels: the recording has no messages on {options.topics.labels}")
@@ -577,7 +577,7 @@ def report(demo, output, validation_dir, **params):
         from demo2prog.pipeline import compile_demo, write_file
         from demo2prog.report import ReportData, render
 
-        result = compile_demo(demo, params["cell"], _compile_options(params))
+        result = compile_demo(demo, params["cell"], _compile_options(params, require_actions=False))
         data = ReportData.from_result(demo, result.programs.cell or params["cell"], result)
         write_file(output, render(data, Path(validation_dir) if validation_dir else None))
 

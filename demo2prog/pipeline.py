@@ -17,7 +17,7 @@ import numpy as np
 
 from demo2prog import backends, ir
 from demo2prog.cell import Cell, load_cell
-from demo2prog.diagnostics import DemoError, Location, current_umask
+from demo2prog.diagnostics import CheckFailed, DemoError, Location, current_umask
 from demo2prog.frontend import TopicMap, read_recording
 from demo2prog.ir.actions import ClassifiedActions
 from demo2prog.ir.features import Features
@@ -33,6 +33,7 @@ from demo2prog.passes import PassContext, Pipeline
 from demo2prog.perception import PerceptionOptions, perceive
 from demo2prog.perception.markers import locate_marked_objects
 from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, TableTop, segment
+from demo2prog.segmentation.observed import observed
 
 TARGETS = ("rapid", "urscript", "pddl", "crcl")
 IR_FILES = ("recording", "features", "segments", "actions", "tasks", "program")
@@ -50,6 +51,7 @@ class CompileOptions:
     perception: PerceptionOptions = field(default_factory=PerceptionOptions)
     segmentation: SegmentationOptions = field(default_factory=SegmentationOptions)
     learned_segmentation: bool = True  # the shipped action segmenter on top of the FSM
+    require_actions: bool = True  # recognising no action fails the compile (exit 1); eval and report show what was seen
     kb_store: str | None = None  # an owlready2 SQLite quadstore shared by compiles
     emit_kb: bool = False  # keep the materialised KB as Turtle (CompileResult.kb_turtle)
     passes: tuple[str, ...] | None = None  # None: the default pipeline (docs/passes.md)
@@ -112,7 +114,7 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
     recording = timer.run("frontend", lambda: read_stage(demo, cell, options))
     taxonomy = taxonomy_stage(demo, recording, cell, kb)
     perceived = perception_stage(demo, recording, cell, taxonomy, options, timer)
-    segments = timer.run("segmentation", lambda: segmentation_stage(perceived, cell, taxonomy, options))
+    segments = timer.run("segmentation", lambda: segmentation_stage(demo, perceived, cell, taxonomy, options))
     classified = kb_stage(demo, perceived, segments, cell, kb, taxonomy, passes, options, timer)
     lowered = lowering_stage(demo, perceived, classified, cell, taxonomy, passes, timer)
     emitted = [timer.run(f"backend:{target}", lambda t=target: backend_stage(t, demo, cell, classified, lowered, options)) for target in targets]
@@ -208,12 +210,25 @@ def perception_stage(demo: str, recording: Recording, cell: Cell, taxonomy: Taxo
     return Perceived(later, features, marker_warnings)
 
 
-def segmentation_stage(perceived: Perceived, cell: Cell, taxonomy: Taxonomy, options: CompileOptions) -> Segments:
+def segmentation_stage(demo: str, perceived: Perceived, cell: Cell, taxonomy: Taxonomy, options: CompileOptions) -> Segments:
+    """The segments; a demonstration in which nothing is recognised fails the compile
+    (unless `options.require_actions` is off)."""
     specs = object_specs(cell, perceived.recording.objects, taxonomy)
     geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
     if perceived.features.tcp is None:  # a hand demonstration
-        return _segment(perceived.features, geometry, options, taxonomy, taxonomy.table)
-    return _segment_taught(perceived.features, geometry, cell, _robot_models(cell), taxonomy.table)
+        segments = _segment(perceived.features, geometry, options, taxonomy, taxonomy.table)
+    else:
+        segments = _segment_taught(perceived.features, geometry, cell, _robot_models(cell), taxonomy.table)
+    if options.require_actions and not segments.actions:
+        raise nothing_recognised(demo, perceived, segments, options)
+    return segments
+
+
+def nothing_recognised(demo: str, perceived: Perceived, segments: Segments, options: CompileOptions) -> CheckFailed:
+    """One line: how long the recording is and what was seen in it (exit 1: nothing to compile)."""
+    recording = perceived.recording
+    seen = observed(perceived.features, segments, options.segmentation.moved_distance)
+    return CheckFailed(demo, f"no action recognised in the {(recording.end_ns - recording.start_ns) / 1e9:.1f} s recording: {seen}")
 
 
 def kb_stage(

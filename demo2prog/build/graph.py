@@ -308,7 +308,7 @@ class JobGraph:
         if name == "perception":
             return pipeline.perception_stage(demo, self.value("recording"), cell, self.value("taxonomy"), options)
         if name == "segmentation":
-            return pipeline.segmentation_stage(self.value("perception"), cell, self.value("taxonomy"), options)
+            return pipeline.segmentation_stage(demo, self.value("perception"), cell, self.value("taxonomy"), options)
         if name == "kb":
             kb = self._kb()
             try:

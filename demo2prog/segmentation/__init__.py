@@ -1,10 +1,12 @@
 """Segmentation: Features -> Segments (docs/segmentation.md).
 
 - options.py: object geometry, the table, SegmentationOptions;
+- episodes.py: the grasp signal with perception's flicker bridged (robust episodes);
 - fsm.py: the hand-action state machine (Idle, Grasp, Move, Hold, Release);
 - pick_place.py: a grasp episode's PickAndPlace parameters;
 - actions.py: two-handed carries, the learned segmenter's motions folded in, ids;
 - hands.py: `segment`, a hand demonstration's segments;
+- observed.py: what a demonstration showed, for a compile that recognised nothing;
 - learned.py, training.py: the learned action segmenter; kinesthetic.py: a robot led by hand.
 """
 
