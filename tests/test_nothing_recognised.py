@@ -114,3 +114,26 @@ def test_a_taught_robot_whose_gripper_never_closes_fails_saying_what_it_did(tmp_
     assert travelled > 1.0  # it went to every brick and back
     assert "the gripper never closed" in line and f"{len(demo.scenario.objects)} objects tracked, none moved" in line
     assert not out.exists()
+
+
+def test_what_was_seen_names_closings_on_nothing_and_objects_that_moved_by_themselves():
+    from demo2prog.ir.features import Features, HandFeatures
+    from demo2prog.ir.recording import ObjectTrack
+    from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, segment
+    from demo2prog.segmentation.observed import observed
+
+    n = 90  # 3 s at 30 fps: the hand closes twice in the air, 30 cm from the only object
+    t = (np.arange(n) * 1e9 / 30).astype(np.int64)
+    grasp = np.zeros(n, dtype=np.int64)
+    grasp[20:50] = grasp[60:75] = 1
+    palm = np.tile([0.3, 0.0, 0.2], (n, 1))
+    hand = HandFeatures("right", t, palm, np.tile([0, 0, 0, 1.0], (n, 1)), np.zeros(n), palm, grasp, np.full(n, -1), frames_total=100)
+    rolling = ObjectTrack("ball", "Part", t, np.stack([np.linspace(0, 0.1, n), np.zeros(n), np.zeros(n)], axis=1), np.tile([0, 0, 0, 1.0], (n, 1)))
+    fixture = ObjectTrack("rail", "Rail", t[:1], [[0.5, 0, 0]], [[0, 0, 0, 1.0]], source="cell")
+    features = Features("x", 0, int(t[-1]), ["NoGrasp", "Tripod"], [False, True], ["ball", "rail"], [hand], [rolling, fixture])
+    segments = segment(features, {"ball": ObjectGeometry((0.04, 0.04, 0.04), None)})
+    assert not segments.actions
+    seen = observed(features, segments, SegmentationOptions().moved_distance)
+    shares = f"NoGrasp {np.mean(grasp == 0):.0%}, Tripod {np.mean(grasp == 1):.0%}"
+    assert seen.startswith(f"right hand in {n} of 100 frames ({shares}), closed 2 times; 1 object tracked, 1 moved (ball); ")
+    assert seen.endswith(f"{segments.warnings[0]} (and {len(segments.warnings) - 1} more)") and len(segments.warnings) == 2
