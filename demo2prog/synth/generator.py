@@ -73,10 +73,12 @@ class Demonstration:
     carries: list[BimanualCarry] = field(default_factory=list)  # two-handed carries, with their noise-free object paths
 
 
-def generate(scenario: Scenario, seed: int, noise: NoiseModel | None = None) -> Demonstration:
+def generate(scenario: Scenario, seed: int, noise: NoiseModel | None = None, hand_length: float | None = None) -> Demonstration:
+    """`hand_length` (m, wrist to middle-finger MCP): the operator's hand; default drawn from the seed."""
     noise = noise or NoiseModel()
     rng = np.random.default_rng(seed)
-    hand_length = float(rng.uniform(0.080, 0.100))  # wrist to middle-finger MCP
+    if hand_length is None:
+        hand_length = float(rng.uniform(0.080, 0.100))
     schedule = _Schedule(scenario, rng, hand_length)
     paths = schedule.render()
     t_ns = START_NS + np.round(paths["right"].t * 1e9).astype(np.int64)
@@ -105,9 +107,11 @@ class _Carry:
 class _Schedule:
     """The timelines of the hands: each hand's steps in order, synchronised at two-handed steps.
 
-    Single-hand steps of different hands run concurrently. A two-handed step starts when
-    both hands are free (the earlier one waits idle where it is), and a hand waits for an
-    object that the other hand moved in an earlier step until that hand has let go of it.
+    Single-hand steps of different hands run concurrently, unless the scenario works one
+    hand at a time: then a step starts when the other hand has finished its steps before.
+    A two-handed step starts when both hands are free (the earlier one waits idle where it
+    is), and a hand waits for an object that the other hand moved in an earlier step until
+    that hand has let go of it.
     A scenario whose steps are all right-handed is planned exactly as a one-hand scenario.
     """
 
@@ -152,6 +156,8 @@ class _Schedule:
         moved_by, free_at = self._moved.get(step.obj, (step.hand, 0.0))
         if moved_by != step.hand:
             planner.wait_until(free_at)
+        if self.scenario.one_hand_at_a_time:
+            planner.wait_until(max(other.time for other in self.planners.values()))
         if step.delay > 0:
             planner._pause(step.delay, step.delay)
         planner._step(index, step)

@@ -93,6 +93,7 @@ class Scenario:
     left_rest: Pose  # where the left hand lies on the table, palm down, fingers along this pose's x
     notes: list[str] = field(default_factory=list)
     marker_dictionary: str = "DICT_4X4_50"
+    one_hand_at_a_time: bool = False  # a hand starts a step once the other has finished its steps before
 
     def object(self, object_id: str) -> SceneObject:
         return next(o for o in self.objects if o.id == object_id)
@@ -115,6 +116,8 @@ HOLDER_TOP = 0.09
 TRAY_TOP = 0.02
 DUCT = (0.04, 0.40, 0.04)
 COVER = (0.045, 0.18, 0.006)
+RAIL_SCREW_OFFSET = 0.18  # m from a rail's middle to the screw near each of its ends
+RAIL_SCREWS = {"s1": ("rail1", -1.0), "s2": ("rail1", 1.0), "s3": ("rail2", -1.0), "s4": ("rail2", 1.0)}  # screw -> (rail, which end)
 
 
 def control_cabinet() -> Scenario:
@@ -129,7 +132,7 @@ def control_cabinet() -> Scenario:
     ]
     for rail, x in rails.items():
         objects.append(SceneObject(rail, "DinRail", _pose(x, 0.0, PLATE_TOP + RAIL_HEIGHT / 2), (0.035, 0.40, RAIL_HEIGHT)))
-    screws = {"s1": ("rail1", -0.18), "s2": ("rail1", 0.18), "s3": ("rail2", -0.18), "s4": ("rail2", 0.18)}
+    screws = {screw: (rail, end * RAIL_SCREW_OFFSET) for screw, (rail, end) in RAIL_SCREWS.items()}
     for screw, (rail, y) in screws.items():
         objects.append(SceneObject(screw, "Screw", _pose(rails[rail], y, RAIL_TOP + SCREW[2] / 2), SCREW))
 
