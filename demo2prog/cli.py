@@ -56,33 +56,74 @@ def main() -> None:
 )
 @click.option("--render", is_flag=True, help="Also render RGB-D images of the scene (objects with markers are then left off the object channel).")
 @click.option("--image-fps", default=3.0, show_default=True, type=click.FloatRange(min=0, min_open=True), help="Images per second with --render (divides 30).")
-def synth(scenario: str, output: str, seed: int, objects_on: str, render: bool, image_fps: float) -> None:
+@click.option(
+    "--layout",
+    type=click.Choice(["example", "random"]),
+    default="example",
+    show_default=True,
+    help="The bundled example's layout, or one drawn from the seed (positions, counts, order, hands, operator; docs/synth.md).",
+)
+def synth(scenario: str, output: str, seed: int, objects_on: str, render: bool, image_fps: float, layout: str) -> None:
     """Generate a demonstration of SCENARIO (e.g. control-cabinet) as an MCAP recording.
 
     The scenario charuco-board writes a camera calibration recording instead (rendered
     views of a ChArUco board, for `demo2prog calibrate`)."""
-    from demo2prog.synth import SCENARIOS, generate, write_demonstration
-
+    drawn = _drawn_layout(scenario, seed) if layout == "random" else None
     if scenario == "charuco-board":
-        from demo2prog.synth import render as rendering
-        from demo2prog.synth.writer import RenderedImages, write_board_recording
-
-        frames = rendering.render_board(rendering.charuco_board(), seed)
-        write_board_recording(RenderedImages(rendering.OVERHEAD_CAMERA, frames), output)
-        click.echo(f"{output}: {scenario}, seed {seed}, {len(frames)} images")
+        _synth_board(output, seed)
         return
-    from demo2prog.synth.kinesthetic import KINESTHETIC_SCENARIOS, generate_kinesthetic, write_kinesthetic
+    from demo2prog.synth import SCENARIOS
+    from demo2prog.synth.kinesthetic import KINESTHETIC_SCENARIOS
 
-    if scenario in KINESTHETIC_SCENARIOS:
-        taught = generate_kinesthetic(KINESTHETIC_SCENARIOS[scenario](), seed)
-        write_kinesthetic(taught, output)
-        steps = sum(1 for label in taught.labels if label.level == "action")
-        click.echo(f"{output}: {scenario} (kinesthetic), seed {seed}, {steps} actions, {(taught.t_ns[-1] - taught.t_ns[0]) / 1e9:.1f} s")
-        return
-    if scenario not in SCENARIOS:
+    if scenario not in SCENARIOS and scenario not in KINESTHETIC_SCENARIOS:
         known = sorted([*SCENARIOS, *KINESTHETIC_SCENARIOS, "charuco-board"])
         _fail(DemoError(scenario, f"unknown scenario; available: {', '.join(known)}"))
-    demo = generate(SCENARIOS[scenario](), seed)
+    try:
+        if scenario in KINESTHETIC_SCENARIOS:
+            _synth_kinesthetic(scenario, drawn or KINESTHETIC_SCENARIOS[scenario](), output, seed, drawn is not None)
+        else:
+            _synth_hands(scenario, drawn, output, seed, objects_on, render, image_fps)
+    except RuntimeError as problem:  # the generator cannot demonstrate this layout
+        _fail(DemoError(scenario, f"seed {seed}: {problem}"))
+
+
+def _drawn_layout(scenario: str, seed: int):
+    from demo2prog.synth.layouts import RANDOM_LAYOUTS, draw_layout
+
+    if scenario not in RANDOM_LAYOUTS:
+        _fail(DemoError(scenario, f"no random layout for this scenario; --layout random takes {', '.join(sorted(RANDOM_LAYOUTS))}"))
+    try:
+        return draw_layout(scenario, seed)
+    except RuntimeError as problem:
+        _fail(DemoError(scenario, f"seed {seed}: {problem}"))
+
+
+def _synth_board(output: str, seed: int) -> None:
+    from demo2prog.synth import render as rendering
+    from demo2prog.synth.writer import RenderedImages, write_board_recording
+
+    frames = rendering.render_board(rendering.charuco_board(), seed)
+    write_board_recording(RenderedImages(rendering.OVERHEAD_CAMERA, frames), output)
+    click.echo(f"{output}: charuco-board, seed {seed}, {len(frames)} images")
+
+
+def _synth_kinesthetic(name: str, scenario, output: str, seed: int, random_layout: bool) -> None:
+    from demo2prog.synth.kinesthetic import generate_kinesthetic, write_kinesthetic
+
+    taught = generate_kinesthetic(scenario, seed)
+    write_kinesthetic(taught, output)
+    steps = sum(1 for label in taught.labels if label.level == "action")
+    which = ", random layout" if random_layout else ""
+    click.echo(f"{output}: {name} (kinesthetic){which}, seed {seed}, {steps} actions, {(taught.t_ns[-1] - taught.t_ns[0]) / 1e9:.1f} s")
+
+
+def _synth_hands(name: str, drawn, output: str, seed: int, objects_on: str, render: bool, image_fps: float) -> None:
+    from demo2prog.synth import SCENARIOS, generate, write_demonstration
+
+    if drawn is None:
+        demo = generate(SCENARIOS[name](), seed)
+    else:
+        demo = generate(drawn.scenario, seed, drawn.operator.noise, hand_length=drawn.operator.hand_length)
     images = None
     if render:
         from demo2prog.synth import render as rendering
@@ -96,7 +137,8 @@ def synth(scenario: str, output: str, seed: int, objects_on: str, render: bool, 
     actions = sum(1 for label in demo.labels if label.level == "action")
     duration = (demo.end_ns - int(demo.hands[0].t_ns[0])) / 1e9
     rendered = f", {len(images.frames)} RGB-D images" if images else ""
-    click.echo(f"{output}: {scenario}, seed {seed}, {actions} actions, {duration:.1f} s{rendered}")
+    which = ", random layout" if drawn is not None else ""
+    click.echo(f"{output}: {name}{which}, seed {seed}, {actions} actions, {duration:.1f} s{rendered}")
 
 
 # ------------------------------------------------------------------------- train
@@ -416,14 +458,17 @@ def _cycle_summary(programs) -> dict | None:
 @click.option("--min-edit", type=float, default=None, help="Exit 1 if the action-level Edit score is below this.")
 @click.option("--min-f1", type=float, default=None, help="Exit 1 if the action-level F1@50 is below this.")
 def eval_command(demo, as_json, min_edit, min_f1, **params):
-    """Score the segmentation of DEMO against its /demo/labels: Edit and F1@{10,25,50}."""
+    """Score the segmentation of DEMO against its /demo/labels: Edit and F1@{10,25,50}.
+
+    Runs the compile up to the classification of the actions, not the tasks, lowering or
+    backends: what the recognition is worth, whatever the robots can make of it."""
 
     def work():
         from demo2prog.evaluation import evaluate
-        from demo2prog.pipeline import compile_demo
+        from demo2prog.pipeline import recognise
 
         options = _compile_options(params, target="pddl")
-        result = compile_demo(demo, params["cell"], options)
+        result = recognise(demo, params["cell"], options)
         if not result.recording.labels:
             raise DemoError(demo, f"no ground truth: the recording has no messages on {options.topics.labels}")
         return evaluate(result)
