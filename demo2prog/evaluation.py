@@ -127,7 +127,7 @@ def score_level(level: str, predicted: dict[str, list[Segment]], truth: dict[str
 
 
 def evaluate(result) -> list[LevelScores]:
-    """Action- and primitive-level scores of a compile against the recording's labels."""
+    """Action- and primitive-level scores of a compile (or `pipeline.recognise`) against the recording's labels."""
     recording = result.recording
     start = recording.start_ns
 

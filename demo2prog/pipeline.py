@@ -130,6 +130,34 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
     return result
 
 
+@dataclass
+class Recognised:
+    """What a demonstration shows, before any task goes to a robot."""
+
+    recording: Recording
+    segments: Segments
+    actions: ClassifiedActions
+
+
+def recognise(demo: str, cell_path: str, options: CompileOptions | None = None) -> Recognised:
+    """The stages up to and with the classification of the actions: what `eval` scores,
+    whatever tasks, lowering and the backends would make of it."""
+    options = options or CompileOptions()
+    cell = load_cell(cell_path)
+    Pipeline.build(options.passes, options.pass_options)  # the same diagnostics for the options as a compile
+    kb = _knowledge_base(demo, cell, options)
+    try:
+        recording = read_stage(demo, cell, options)
+        taxonomy = taxonomy_stage(demo, recording, cell, kb)
+        perceived = perception_stage(demo, recording, cell, taxonomy, options)
+        segments = segmentation_stage(perceived, cell, taxonomy, options)
+        actions = classify_stage(demo, perceived, segments, cell, kb, taxonomy, options)
+        kb.save()
+        return Recognised(recording, segments, actions)
+    finally:
+        kb.close()
+
+
 # ------------------------------------------------------------------------ stages
 #
 # Each stage is a function from the IR of the stages before it (and the cell, the
@@ -223,6 +251,20 @@ def kb_stage(
     """The actions into the KB, one reasoner run, then tasks by SPARQL and the task passes."""
     timer = timer or _Timer()
     recording = perceived.recording
+    actions = classify_stage(demo, perceived, segments, cell, kb, taxonomy, options, timer)
+    context = _pass_context(demo, cell, recording, object_specs(cell, recording.objects, taxonomy))
+    tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording))
+    tasks = timer.run("task passes", lambda: passes.run_tasks(tasks, context))
+    return Classified(actions, tasks, context.warnings)
+
+
+def classify_stage(
+    demo: str, perceived: Perceived, segments: Segments, cell: Cell, kb: KnowledgeBase, taxonomy: Taxonomy,
+    options: CompileOptions, timer: _Timer | None = None,
+) -> ClassifiedActions:
+    """The objects, the cell's capabilities and the actions into the KB; one reasoner run."""
+    timer = timer or _Timer()
+    recording = perceived.recording
     specs = object_specs(cell, recording.objects, taxonomy)
 
     def populate_and_classify() -> ClassifiedActions:
@@ -234,11 +276,7 @@ def kb_stage(
         except Inconsistent as problem:
             raise _inconsistency(demo, problem, segments, recording) from None
 
-    actions = timer.run("kb", populate_and_classify)
-    context = _pass_context(demo, cell, recording, specs)
-    tasks = timer.run("tasks", lambda: _tasks(demo, kb, actions, cell, segments, recording))
-    tasks = timer.run("task passes", lambda: passes.run_tasks(tasks, context))
-    return Classified(actions, tasks, context.warnings)
+    return timer.run("kb", populate_and_classify)
 
 
 def lowering_stage(demo: str, perceived: Perceived, classified: Classified, cell: Cell, taxonomy: Taxonomy, passes: Pipeline, timer: _Timer | None = None) -> Lowered:
