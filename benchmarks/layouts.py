@@ -17,11 +17,13 @@ Prints the table and the groups; `--json FILE` writes each seed's result. Progre
 to stderr. The recordings and outputs live in a temporary directory (`--keep DIR` keeps them).
 
     python benchmarks/layouts.py [--scenario NAME ...] [--seeds 50] [--first-seed 1] [-j 2] [--json FILE] [--keep DIR]
+    python benchmarks/layouts.py --table FILE   # the table of an earlier run's --json FILE
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -59,12 +61,16 @@ class SeedResult:
 
 def main() -> None:
     args = _arguments()
-    seeds = range(args.first_seed, args.first_seed + args.seeds)
-    jobs = [(scenario, seed) for scenario in args.scenario for seed in seeds]
-    with tempfile.TemporaryDirectory(prefix="layouts-") as scratch:
-        folder = Path(args.keep) if args.keep else Path(scratch)
-        results = _run_all(jobs, folder, args.jobs)
-    print(f"random layouts: seeds {seeds.start}-{seeds.stop - 1} per scenario, `compile --validate` against the examples' cells unchanged, -j {args.jobs}")
+    if args.table:
+        results = [regrouped(SeedResult(**row)) for row in json.loads(Path(args.table).read_text(encoding="utf-8"))]
+        args.scenario = [s for s in CELLS if any(r.scenario == s for r in results)]
+        print(f"random layouts: the results in {args.table}")
+    else:
+        seeds = range(args.first_seed, args.first_seed + args.seeds)
+        jobs = [(scenario, seed) for scenario in args.scenario for seed in seeds]
+        with tempfile.TemporaryDirectory(prefix="layouts-") as scratch:
+            results = _run_all(jobs, Path(args.keep) if args.keep else Path(scratch), args.jobs)
+        print(f"random layouts: seeds {seeds.start}-{seeds.stop - 1} per scenario, `compile --validate` against the examples' cells unchanged, -j {args.jobs}")
     print()
     _print_table(results, args.scenario)
     for scenario in args.scenario:
@@ -81,6 +87,7 @@ def _arguments() -> argparse.Namespace:
     parser.add_argument("-j", "--jobs", type=int, default=2, help="seeds at a time (default 2)")
     parser.add_argument("--json", metavar="FILE", help="write each seed's result here")
     parser.add_argument("--keep", metavar="DIR", help="keep the recordings and outputs here")
+    parser.add_argument("--table", metavar="FILE", help="print the table of an earlier run's --json FILE instead of running")
     args = parser.parse_args()
     args.scenario = args.scenario or list(CELLS)
     if args.seeds < 1 or args.jobs < 1:
@@ -103,7 +110,7 @@ def _run_all(jobs: list[tuple[str, int]], folder: Path, workers: int) -> list[Se
 def run_seed(scenario: str, seed: int, folder: Path) -> SeedResult:
     """synth, then compile --validate; the result read from the exit status and output."""
     demo, out = folder / f"{scenario}-{seed}.mcap", folder / f"{scenario}-{seed}"
-    classes, actions = _layout_facts(scenario, seed)
+    _, actions = _layout_facts(scenario, seed)
     made = _demo2prog("synth", scenario, "--layout", "random", "--seed", str(seed), "-o", str(demo))
     if made.returncode != 0:
         return SeedResult(scenario, seed, "error", made.returncode, actions, "synth failed", message=_last_line(made.stderr))
@@ -113,11 +120,11 @@ def run_seed(scenario: str, seed: int, folder: Path) -> SeedResult:
         return SeedResult(scenario, seed, "validated", 0, actions)
     if done.returncode == 2:
         message = _last_line(done.stderr).removeprefix("demo2prog: error: ")
-        return SeedResult(scenario, seed, "refused", 2, actions, refusal_reason(message, classes), message=message)
+        return regrouped(SeedResult(scenario, seed, "refused", 2, actions, message=message))
     failure = _first_failure(done.stdout)
     if done.returncode == 1 and failure is not None:
         check, text = failure
-        return SeedResult(scenario, seed, "failed", 1, actions, check, collision_bodies(text, classes) if check == "collision" else "", text)
+        return regrouped(SeedResult(scenario, seed, "failed", 1, actions, check, message=text))
     return SeedResult(scenario, seed, "error", done.returncode, actions, f"exit {done.returncode}", message=_last_line(done.stderr))
 
 
@@ -150,21 +157,34 @@ def _first_failure(stdout: str) -> tuple[str, str] | None:
 
 def refusal_reason(message: str, classes: dict[str, str]) -> str:
     """The diagnostic without its place in the recording, its numbers and its part ids:
-    `<file>:a03 21.60-23.93s: target ... 'tb3' ... 1.6 mm` -> `target ... 'FeedThroughTerminalBlock' ... # mm`."""
-    reason = re.sub(r"^[^:]*:a\d+ [\d.]+-[\d.]+s: ", "", message)
-    reason = re.sub(r"^[^ ]*\.(mcap|yaml): ", "", reason)
+    `<file>:a03 21.60-23.93s: ... 'tb3' ... 1.6 mm` -> `... 'FeedThroughTerminalBlock' ... # mm`."""
+    reason = re.sub(r"^\S*:a\d+ [\d.]+-[\d.]+s: ", "", message)
+    reason = re.sub(r"^\S*\.(mcap|yaml): ", "", reason)
     return _general(reason, classes)
 
 
 def collision_bodies(message: str, classes: dict[str, str]) -> str:
     """`tool 'gripper' hits 'tb3' (2.0 mm deep) with the TCP ...` -> `tool 'gripper' hits 'FeedThroughTerminalBlock'`."""
-    found = re.match(r"(?:self-collision: )?(.*?) hits (.*?) \(", message)
-    return _general(f"{found.group(1)} hits {found.group(2)}", classes) if found else _general(message, classes)
+    found = re.match(r"(.*?) hits (.*?) \(", message)
+    return _general(f"{found.group(1)} hits {found.group(2)}" if found else message, classes)
 
 
 def _general(text: str, classes: dict[str, str]) -> str:
-    text = re.sub(r"'([^']+)'", lambda m: f"'{classes.get(m.group(1), m.group(1))}'", text)
-    return re.sub(r"-?\d+(\.\d+)?", "#", text)
+    """Object ids as their classes, numbers (not those inside names such as wrist_3_link) as #."""
+    if classes:
+        ids = "|".join(re.escape(i) for i in sorted(classes, key=len, reverse=True))
+        text = re.sub(rf"\b({ids})\b", lambda m: classes[m.group(1)], text)
+    return re.sub(r"(?<![\w.])-?\d+(\.\d+)?(?![\w.])", "#", text)
+
+
+def regrouped(result: SeedResult) -> SeedResult:
+    """The result's kind and detail by the rules above, from its message."""
+    classes, _ = _layout_facts(result.scenario, result.seed)
+    if result.outcome == "refused":
+        return dataclasses.replace(result, kind=refusal_reason(result.message, classes))
+    if result.outcome == "failed" and result.kind == "collision":
+        return dataclasses.replace(result, detail=collision_bodies(result.message, classes))
+    return result
 
 
 def _print_table(results: list[SeedResult], scenarios: list[str]) -> None:
