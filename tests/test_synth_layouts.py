@@ -254,6 +254,16 @@ def test_duplo_bricks_stack_on_studs():
         assert np.allclose(heights, heights[0]), f"seed {seed}: a level skipped"
 
 
+def test_kitchen_sponge_scrubs_inside_the_pan():
+    for seed in SEEDS:
+        scenario = draw_layout("kitchen", seed).scenario
+        pan, sponge = scenario.object("pan1"), scenario.object("sponge1")
+        scratch = next(s for s in scenario.steps if s.scrub is not None)
+        for sign in (-1.0, 1.0):  # the two ends of the stroke
+            moved = Pose(tuple(scratch.place.p + sign * np.array(scratch.scrub)), scratch.place.orientation)
+            assert _inside(_corners(moved, sponge.size), pan.pose, pan.size).all(), f"seed {seed}"
+
+
 def test_lid_box_toys_go_in_by_the_hand_on_their_side():
     for seed in SEEDS:
         scenario = draw_layout("lid-box", seed).scenario

@@ -23,6 +23,7 @@ PART_YAW_DEG = 25.0
 TRAY_RIM = 0.005  # m
 CONTAINER_WALL = 0.01  # m: the sponge stays this far inside the basin's and the pan's outline
 ON_COUNTER = ("basin1", "pan1", "tray1", "bottle1", "mug1", "spoon1")  # the largest first
+ON_TRAY = ("teabag1", "lid1", "spoon1")  # at the start, or put there
 
 
 def random_kitchen(rng: np.random.Generator) -> RandomLayout:
@@ -33,11 +34,12 @@ def _draw(rng: np.random.Generator, example: Scenario, operator: Operator) -> Sc
     parts = {o.id: o for o in example.objects}
     actions = {s.label: s for s in example.steps}
     counter = work_table(example)
+    tray_top = parts["tray1"].size[2] + max(parts[t].size[2] for t in ON_TRAY)
+    heights = {"bottle1": parts["bottle1"].size[2] + parts["lid1"].size[2], "tray1": tray_top}  # with what goes on them
     footprints = {}
     for thing in ON_COUNTER:
         yaw = (-PART_YAW_DEG, PART_YAW_DEG) if parts[thing].movable else (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG)
-        tall = parts["bottle1"].size[2] + parts["lid1"].size[2] if thing == "bottle1" else None  # with its lid on
-        footprints[thing] = counter.place(rng, parts[thing].size, yaw, height=tall)
+        footprints[thing] = counter.place(rng, parts[thing].size, yaw, height=heights.get(thing))
     poses = {thing: footprint.pose(parts[thing].pose.p[2]) for thing, footprint in footprints.items()}
 
     tray = Surface(footprints["tray1"], inset=TRAY_RIM)
@@ -53,7 +55,7 @@ def _draw(rng: np.random.Generator, example: Scenario, operator: Operator) -> Sc
         redo("PutTeabag", _onto(poses["mug1"], poses["teabag1"], actions["PutTeabag"].place.p[2])),
         redo("CloseMilk", _onto(poses["bottle1"], poses["lid1"], actions["CloseMilk"].place.p[2])),
         redo("SqueezeSponge", _inside(rng, footprints["basin1"], parts["sponge1"].size, actions["SqueezeSponge"].place.p[2])),
-        redo("ScratchSponge", _inside(rng, footprints["pan1"], parts["sponge1"].size, actions["ScratchSponge"].place.p[2])),
+        redo("ScratchSponge", _inside(rng, footprints["pan1"], parts["sponge1"].size, actions["ScratchSponge"].place.p[2], actions["ScratchSponge"].scrub)),
         redo("PickAndPlace", spoon_place.pose(actions["PickAndPlace"].place.p[2])),
     ]
     steps = [steps[k] for k in rng.permutation(len(steps))]
@@ -66,6 +68,7 @@ def _onto(target: Pose, thing: Pose, z: float) -> Pose:
     return upright(float(target.p[0]), float(target.p[1]), z, Footprint.of(thing, (0.0, 0.0)).yaw)
 
 
-def _inside(rng: np.random.Generator, container: Footprint, size: tuple[float, ...], z: float) -> Pose:
-    """Somewhere inside an open container, clear of its walls."""
-    return Surface(container, inset=CONTAINER_WALL).place(rng, size, (-PART_YAW_DEG, PART_YAW_DEG)).pose(z)
+def _inside(rng: np.random.Generator, container: Footprint, size: tuple[float, ...], z: float, scrub: tuple[float, ...] | None = None) -> Pose:
+    """Somewhere inside an open container, clear of its walls also while it is scrubbed back and forth."""
+    reach = float(np.max(np.abs(scrub))) if scrub is not None else 0.0
+    return Surface(container, inset=CONTAINER_WALL + reach).place(rng, size, (-PART_YAW_DEG, PART_YAW_DEG)).pose(z)
