@@ -60,3 +60,18 @@ def test_bundled_example_meets_the_action_level_targets(compiled):
     action, primitive = evaluate(compiled)
     assert action.edit >= 98 and action.f1[50] >= 0.90
     assert primitive.truth > action.truth
+
+
+def test_recognition_alone_scores_as_the_whole_compile(compiled):
+    """`eval` stops after classifying the actions (pipeline.recognise): the same actions
+    and scores as the full compile, which goes on to tasks and programs."""
+    from demo2prog.evaluation import evaluate
+    from demo2prog.pipeline import recognise
+
+    from conftest import CELL, DEMO
+
+    recognised = recognise(str(DEMO), str(CELL))
+    assert [(a.owl_class, a.action.start_ns, a.action.end_ns) for a in recognised.actions.actions] == [
+        (a.owl_class, a.action.start_ns, a.action.end_ns) for a in compiled.actions.actions
+    ]
+    assert [(s.level, s.edit, s.f1) for s in evaluate(recognised)] == [(s.level, s.edit, s.f1) for s in evaluate(compiled)]
