@@ -11,7 +11,7 @@ each seed in fresh `demo2prog` processes, JOBS seeds at a time. A seed ends one 
   collision, what hit what;
 - validated;
 - error: anything else (the generator failed, a check exited 1 without a validation
-  report, a crash), with its exit status and last line.
+  report, a crash with a traceback), with its exit status and last line.
 
 Prints the table and the groups; `--json FILE` writes each seed's result. Progress goes
 to stderr. The recordings and outputs live in a temporary directory (`--keep DIR` keeps them).
@@ -125,7 +125,8 @@ def run_seed(scenario: str, seed: int, folder: Path) -> SeedResult:
     if done.returncode == 1 and failure is not None:
         check, text = failure
         return regrouped(SeedResult(scenario, seed, "failed", 1, actions, check, message=text))
-    return SeedResult(scenario, seed, "error", done.returncode, actions, f"exit {done.returncode}", message=_last_line(done.stderr))
+    crashed = "Traceback (most recent call last)" in done.stderr
+    return SeedResult(scenario, seed, "error", done.returncode, actions, "crash (a traceback)" if crashed else f"exit {done.returncode}", message=_last_line(done.stderr))
 
 
 def _demo2prog(*arguments: str) -> subprocess.CompletedProcess:
