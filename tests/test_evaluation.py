@@ -124,3 +124,18 @@ def test_thresholds_on_a_level_without_labels_fail(tmp_path):
     assert done.returncode == 1
     assert "the action level has no labels: --min-edit/--min-f1 cannot be met" in done.stderr
     assert done.stdout.splitlines()[1].split()[:3] == ["action", "no", "labels"]
+
+
+def test_recognition_alone_scores_as_the_whole_compile(compiled):
+    """`eval` stops after classifying the actions (pipeline.recognise): the same actions
+    and scores as the full compile, which goes on to tasks and programs."""
+    from demo2prog.evaluation import evaluate
+    from demo2prog.pipeline import recognise
+
+    from conftest import CELL, DEMO
+
+    recognised = recognise(str(DEMO), str(CELL))
+    assert [(a.owl_class, a.action.start_ns, a.action.end_ns) for a in recognised.actions.actions] == [
+        (a.owl_class, a.action.start_ns, a.action.end_ns) for a in compiled.actions.actions
+    ]
+    assert [(s.level, s.edit, s.f1) for s in evaluate(recognised)] == [(s.level, s.edit, s.f1) for s in evaluate(compiled)]
