@@ -13,7 +13,9 @@ each seed in fresh `demo2prog` processes, JOBS seeds at a time. A seed ends one 
 - error: anything else (the generator failed, a check exited 1 without a validation
   report, a crash with a traceback), with its exit status and last line.
 
-Prints the table and the groups; `--json FILE` writes each seed's result. Progress goes
+Prints the table and the groups, and for the compiled seeds the cycle time against its
+time-optimal bound along the same (collision-free) paths and the cost of the detours
+plan-motions planned; `--json FILE` writes each seed's result. Progress goes
 to stderr. The recordings and outputs live in a temporary directory (`--keep DIR` keeps them).
 
     python benchmarks/layouts.py [--scenario NAME ...] [--seeds 50] [--first-seed 1] [-j 2] [--json FILE] [--keep DIR]
@@ -53,6 +55,10 @@ class SeedResult:
     kind: str = ""  # failed: the first failure's check; refused / error: the grouped reason
     detail: str = ""  # failed collision: what hit what
     message: str = ""  # the diagnostic or failure as printed
+    cycle_s: float | None = None  # compiled: the cell's estimated cycle time
+    bound_s: float | None = None  # and its time-optimal bound along the same paths
+    detours: int = 0  # joint moves plan-motions sent round something
+    detour_extra_s: float = 0.0  # what they cost over the straight joint moves
 
     @property
     def compiled(self) -> bool:
@@ -73,6 +79,7 @@ def main() -> None:
         print(f"random layouts: seeds {seeds.start}-{seeds.stop - 1} per scenario, `compile --validate` against the examples' cells unchanged, -j {args.jobs}")
     print()
     _print_table(results, args.scenario)
+    _print_cycle_times(results, args.scenario)
     for scenario in args.scenario:
         _print_groups(scenario, [r for r in results if r.scenario == scenario])
     if args.json:
@@ -116,15 +123,16 @@ def run_seed(scenario: str, seed: int, folder: Path) -> SeedResult:
         return SeedResult(scenario, seed, "error", made.returncode, actions, "synth failed", message=_last_line(made.stderr))
     cell = ROOT / "examples" / CELLS[scenario] / "cell.yaml"
     done = _demo2prog("compile", str(demo), "--cell", str(cell), "-o", str(out), "--validate", "--json")
+    timing = _timing(done.stdout)
     if done.returncode == 0:
-        return SeedResult(scenario, seed, "validated", 0, actions)
+        return SeedResult(scenario, seed, "validated", 0, actions, **timing)
     if done.returncode == 2:
         message = _last_line(done.stderr).removeprefix("demo2prog: error: ")
         return regrouped(SeedResult(scenario, seed, "refused", 2, actions, message=message))
     failure = _first_failure(done.stdout)
     if done.returncode == 1 and failure is not None:
         check, text = failure
-        return regrouped(SeedResult(scenario, seed, "failed", 1, actions, check, message=text))
+        return regrouped(SeedResult(scenario, seed, "failed", 1, actions, check, message=text, **timing))
     crashed = "Traceback (most recent call last)" in done.stderr
     return SeedResult(scenario, seed, "error", done.returncode, actions, "crash (a traceback)" if crashed else f"exit {done.returncode}", message=_last_line(done.stderr))
 
@@ -146,6 +154,21 @@ def _layout_facts(scenario: str, seed: int) -> tuple[dict[str, str], int]:
 def _last_line(text: str) -> str:
     lines = [line for line in text.strip().splitlines() if line.strip()]
     return lines[-1] if lines else ""
+
+
+def _timing(stdout: str) -> dict:
+    """Cycle time, bound and detours from `compile --json`, when it printed them."""
+    try:
+        cycle = json.loads(stdout)["cycle_time"]
+    except (ValueError, KeyError, TypeError):
+        return {}
+    if not cycle:
+        return {}
+    programs = cycle["programs"].values()
+    return {
+        "cycle_s": cycle["cell_s"], "bound_s": cycle["bound_s"],
+        "detours": sum(p.get("detours", 0) for p in programs), "detour_extra_s": round(sum(p.get("detour_extra_s", 0.0) for p in programs), 3),
+    }  # fmt: skip
 
 
 def _first_failure(stdout: str) -> tuple[str, str] | None:
@@ -197,6 +220,21 @@ def _print_table(results: list[SeedResult], scenarios: list[str]) -> None:
         errors = sum(r.outcome == "error" for r in rows)
         share = f"{validated}/{compiled}" + (f" ({validated / compiled:.0%})" if compiled else "")
         print(f"{scenario:<16} {len(rows):>5} {_count(compiled, len(rows)):>14} {_count(validated, len(rows)):>14} {share:>19} {errors:>6}")
+
+
+def _print_cycle_times(results: list[SeedResult], scenarios: list[str]) -> None:
+    """Cycle time against the time-optimal bound along the same (collision-free) paths, and
+    what the detours cost, over the compiled seeds."""
+    print(f"\n{'scenario':<16} {'compiled':>8} {'cycle/bound median':>19} {'max':>6} {'detours':>8} {'seeds with one':>15} {'detour cost':>12}")
+    for scenario in scenarios:
+        rows = [r for r in results if r.scenario == scenario and r.cycle_s and r.bound_s]
+        if not rows:
+            continue
+        ratios = sorted(r.cycle_s / r.bound_s for r in rows)
+        detours = sum(r.detours for r in rows)
+        cost = sum(r.detour_extra_s for r in rows)
+        share = cost / sum(r.cycle_s for r in rows)
+        print(f"{scenario:<16} {len(rows):>8} {ratios[len(ratios) // 2]:>19.3f} {ratios[-1]:>6.3f} {detours:>8} {sum(r.detours > 0 for r in rows):>15} {cost:>7.1f} s ({share:.1%})")
 
 
 def _count(part: int, whole: int) -> str:

@@ -93,6 +93,7 @@ class EndEffector:
     signals: dict[str, SignalSpec]
     line: int
     fingers: Any = None  # collision.tools.Fingers: the real finger dimensions, if the cell gives them
+    bit: Any = None  # collision.tools.Bit: a powered tool's bit, if the cell gives it
     body_radius: float = 0.0  # m, the palm or tool shaft; 0: the collision model's default
 
 
@@ -579,25 +580,28 @@ def _end_effector(reader: _Reader, device_id: str, node: _Mapping) -> EndEffecto
         actuation_time=reader.positive(node, "actuation_time", 0.5),
         signals=reader.signals(node),
         line=node.line,
-        fingers=_fingers(reader, node),
+        fingers=_dimensions(reader, node, "fingers", ("length", "thickness", "depth")),
+        bit=_dimensions(reader, node, "bit", ("length", "radius")),
         body_radius=reader.positive(node, "body_radius", 0.0),
     )
 
 
-def _fingers(reader: _Reader, node: _Mapping):
-    """`fingers: {length, thickness, depth}` (m), each defaulting to the collision model's."""
-    from demo2prog.collision.tools import Fingers
+def _dimensions(reader: _Reader, node: _Mapping, key: str, names: tuple[str, ...]):
+    """`fingers: {length, thickness, depth}` or `bit: {length, radius}` (m), each defaulting
+    to the collision model's (collision.tools.Fingers, Bit)."""
+    from demo2prog.collision.tools import Bit, Fingers
 
-    if "fingers" not in node:
+    if key not in node:
         return None
-    spec = reader.mapping(node, "fingers")
-    reader.only(spec, ("length", "thickness", "depth"), "under 'fingers'")
-    default = Fingers()
-    values = {name: reader.positive(spec, name, getattr(default, name)) for name in ("length", "thickness", "depth")}
+    spec = reader.mapping(node, key)
+    reader.only(spec, names, f"under '{key}'")
+    kind = {"fingers": Fingers, "bit": Bit}[key]
+    default = kind()
+    values = {name: reader.positive(spec, name, getattr(default, name)) for name in names}
     for name, value in values.items():
         if value <= 0:
-            raise reader.fail(reader.mark(spec, name), f"finger '{name}' must be positive (metres)")
-    return Fingers(**values)
+            raise reader.fail(reader.mark(spec, name), f"{key} '{name}' must be positive (metres)")
+    return kind(**values)
 
 
 def _marker(reader: _Reader, parent: _Mapping, object_level: bool, dictionary: str) -> MarkerSpec | None:

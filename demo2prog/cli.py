@@ -442,7 +442,10 @@ def _cycle_summary(programs) -> dict | None:
         "cell_s": programs.cycle_time,
         "bound_s": programs.optimal_cycle_time,
         "programs": {
-            p.name: {"cycle_s": p.cycle_time, "motion_s": p.timing.motion, "bound_motion_s": p.timing.optimal_motion, "dwell_s": p.timing.dwell, "waiting_s": p.timing.waiting}
+            p.name: {
+                "cycle_s": p.cycle_time, "motion_s": p.timing.motion, "bound_motion_s": p.timing.optimal_motion, "dwell_s": p.timing.dwell,
+                "waiting_s": p.timing.waiting, "detours": len(p.detours), "detour_extra_s": round(sum(d.extra_s for d in p.detours), 3),
+            }  # fmt: skip
             for p in programs.programs
         },
     }

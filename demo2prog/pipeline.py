@@ -27,6 +27,7 @@ from demo2prog.ir.recording import ObjectTrack, Recording
 from demo2prog.ir.segments import Segments
 from demo2prog.ir.tasks import Tasks
 from demo2prog.kb import NS, Inconsistent, KnowledgeBase, OntologySource, UnknownName, classify_actions
+from demo2prog.lowering.allocation import allocate
 from demo2prog.lowering.motions import expand
 from demo2prog.lowering.tasks import Unreproducible, construct_tasks
 from demo2prog.passes import PassContext, Pipeline
@@ -119,7 +120,7 @@ def _compile(demo: str, cell: Cell, targets: list[str], kb: KnowledgeBase, passe
     lowered = lowering_stage(demo, perceived, classified, cell, taxonomy, passes, timer)
     emitted = [timer.run(f"backend:{target}", lambda t=target: backend_stage(t, demo, cell, classified, lowered, options)) for target in targets]
     artifacts = {path: text for e in emitted for path, text in e.files.items()}
-    actions, tasks, programs = classified.actions, classified.tasks, lowered.programs
+    actions, tasks, programs = classified.actions, lowered.tasks or classified.tasks, lowered.programs
     warnings = compile_warnings(perceived, segments, classified, lowered, emitted)
     result = CompileResult(recording, perceived.features, segments, actions, tasks, programs, artifacts, warnings, recording.notes, timer.seconds)
     if options.emit_kb:
@@ -205,6 +206,7 @@ class Lowered:
 
     programs: Programs
     warnings: list[str] = field(default_factory=list)  # of the program passes
+    tasks: Tasks | None = None  # the tasks as allocated: a task its robot could not make may have gone to another
 
 
 def read_stage(demo: str, cell: Cell, options: CompileOptions) -> Recording:
@@ -301,12 +303,17 @@ def lowering_stage(demo: str, perceived: Perceived, classified: Classified, cell
     objects = perceived.recording.objects
     specs = object_specs(cell, objects, taxonomy)
     context = _pass_context(demo, cell, perceived.recording, specs, classified.tasks)
+    tracks = {o.id: o for o in objects}
+
+    def lower(tasks: Tasks) -> Programs:
+        programs = timer.run("lowering", lambda: expand(tasks, cell, tracks, specs, demo, context.collision_world()))
+        return timer.run("program passes", lambda: passes.run_programs(programs, context))
+
     try:
-        programs = timer.run("lowering", lambda: expand(classified.tasks, cell, {o.id: o for o in objects}, specs, demo, context.collision_world()))
-        programs = timer.run("program passes", lambda: passes.run_programs(programs, context))
+        programs, tasks = allocate(classified.tasks, context, lower)
     finally:
         context.close()
-    return Lowered(programs, context.warnings)
+    return Lowered(programs, context.warnings, tasks)
 
 
 @dataclass
@@ -319,7 +326,7 @@ class Emitted:
 
 def backend_stage(target: str, demo: str, cell: Cell, classified: Classified, lowered: Lowered, options: CompileOptions) -> Emitted:
     emit = backends.EmitContext(
-        demo=demo, cell=cell, programs=lowered.programs, tasks=classified.tasks,
+        demo=demo, cell=cell, programs=lowered.programs, tasks=lowered.tasks or classified.tasks,
         options={"crcl_xml": str(options.crcl_xml), "unsupported": options.unsupported},
     )  # fmt: skip
     files = backends.load(target).emit(emit)

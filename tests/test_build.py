@@ -251,17 +251,20 @@ def test_manifest_demonstrations_times_cells(tmp_path):
 
 
 SWITCH = ROOT / "examples" / "switch_panel"
-# A post above the UR5e, where its forearm swings: the compiler's clearance model looks at
-# the TCP's path and fingers, not the arm's links, so only the simulation sees it.
+# A post above the UR5e, where its forearm is at home. A compile rehearses its programs in
+# the collision model (plan-motions) and refuses; without that pass, only the build's
+# validation sees it.
 POST = "\nobjects:\n  post: {class: ToolHolder, size: [0.08, 0.08, 0.3], pose: {position: [0.0, 0.0, 0.72]}}\n"
+UNREHEARSED = '["batch-picks", "merge-moves", "simplify-paths", "check-cell-limits", "solve-kinematics", "time-motions", "split-programs"]'
 
 
-def _switch_project(folder: Path, cell_extra: str = "") -> Path:
+def _switch_project(folder: Path, cell_extra: str = "", passes: str | None = None) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "cell.yaml").write_text((SWITCH / "cell.yaml").read_text() + cell_extra)
     shutil.copy(SWITCH / "demo.mcap", folder / "panel.mcap")
     manifest = folder / "demo2prog.toml"
-    manifest.write_text('[build]\noutput = "out/{demo}"\ncache = "cache"\n\n[[demo]]\nfile = "panel.mcap"\ncell = "cell.yaml"\n')
+    chosen = f"\n[options]\npasses = {passes}\n" if passes else ""
+    manifest.write_text(f'[build]\noutput = "out/{{demo}}"\ncache = "cache"\n{chosen}\n[[demo]]\nfile = "panel.mcap"\ncell = "cell.yaml"\n')
     return manifest
 
 
@@ -284,8 +287,16 @@ def test_the_validate_stage_writes_what_compile_validate_writes(tmp_path):
     assert [r.status for r in again.results] == ["up-to-date"] and again.results[0].built == []
 
 
-def test_a_job_whose_programs_fail_validation_fails_with_its_files_written(tmp_path):
+def test_a_compile_that_would_hit_a_fixture_is_refused_at_the_motion(tmp_path):
     manifest = _switch_project(tmp_path / "p", POST)
+    done = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--json"])
+    assert done.exit_code == 2, done.output
+    (job,) = json.loads(done.stdout)["jobs"]
+    assert job["status"] == "failed" and "collision: ur5e forearm_link hits 'post'" in job["error"], job["error"]
+
+
+def test_a_job_whose_programs_fail_validation_fails_with_its_files_written(tmp_path):
+    manifest = _switch_project(tmp_path / "p", POST, passes=UNREHEARSED)
     first = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--validate", "--json"])
     assert first.exit_code == 1, first.output
     (job,) = json.loads(first.stdout)["jobs"]
@@ -297,7 +308,7 @@ def test_a_job_whose_programs_fail_validation_fails_with_its_files_written(tmp_p
     again = CliRunner().invoke(main, ["build", "--manifest", str(manifest), "--validate", "--json"])
     (rerun,) = json.loads(again.stdout)["jobs"]
     assert again.exit_code == 1 and rerun["built"] == [] and rerun["error"] == job["error"]  # from the cache, still failing
-    without_post = _switch_project(tmp_path / "p", "")
+    without_post = _switch_project(tmp_path / "p", "", passes=UNREHEARSED)
     fixed = CliRunner().invoke(main, ["build", "--manifest", str(without_post), "--validate", "--json"])
     assert fixed.exit_code == 0, fixed.output
     assert json.loads((out / "validation" / "report.json").read_text())["ok"]

@@ -154,10 +154,13 @@ def test_mirrored_pose_is_a_proper_reflection():
     assert np.allclose(mirrored(pose, normal, point).position, (0.3, -0.2, 0.1))
 
 
-def test_elbow_constraint_is_kept_or_reported():
-    with pytest.raises(DemoError, match="elbow down"):
-        _compile(pass_options={"solve-kinematics": {"elbow": "down"}})
+def test_elbow_preference_is_kept_or_reported():
+    """The elbow option is a preference: kept where a configuration with it serves, else
+    given up for the segments it cannot, with a warning."""
+    downward = _compile(pass_options={"solve-kinematics": {"elbow": "down"}})
+    assert any("the elbow down (solve-kinematics options) is not kept from" in w for w in downward.warnings)
     upright = _compile(pass_options={"solve-kinematics": {"elbow": "up"}})
+    assert not any("is not kept from" in w for w in upright.warnings)
     from demo2prog.robots import ik
 
     model = load_robot(str(load_cell(CELL).robot("rob_l").urdf))

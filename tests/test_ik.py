@@ -106,8 +106,10 @@ def test_ur5e_finds_shifted_copies_and_eight_classes():
     found = solutions(model, target)
     classes = {configuration(model, s) for s in found}
     assert len(classes) == 8
-    # UR joints turn +-360 deg: every base solution comes with 2^6 shifted copies
-    assert len(found) == 8 * 64
+    # UR joints turn +-360 deg but the elbow +-180 deg: every base solution comes with 2^5
+    # shifted copies (the elbow has none)
+    assert len(found) == 8 * 32
+    assert all(abs(s[2]) <= math.pi + 1e-9 for s in found)
     # sorted by distance from the first seed
     seeded = solutions(model, target, seeds=[READY["ur5e"]])
     assert np.allclose(seeded[0], READY["ur5e"], atol=1e-7)

@@ -116,7 +116,11 @@ def test_a_gripper_too_narrow_for_a_part_is_reported_at_the_action(tmp_path):
     block = next(a for a in compile_demo(str(DEMO), str(CELL), CompileOptions(targets=PDDL_ONLY)).segments.actions if a.pick_object == "tb1")
     with pytest.raises(DemoError) as error:  # the first part wider than 40 mm across the fingers: a 45 mm terminal block
         compile_demo(str(DEMO), str(cell), CompileOptions(targets=PDDL_ONLY))
-    assert re.fullmatch(rf".*demo\.mcap:{block.id} [\d.]+-[\d.]+s: no device of the cell can reproduce this InsertTerminalBlock \(gripper does not handle tb1\)", str(error.value))
+    assert re.fullmatch(
+        rf".*demo\.mcap:{block.id} [\d.]+-[\d.]+s: no device of the cell can reproduce this InsertTerminalBlock: ur5e with gripper for InsertTerminalBlock: "
+        r"gripper does not handle tb1: the part is 45\.0 mm across the fingers, they open 40\.0 mm; .*irb120 offers none of InsertTerminalBlock, PickAndPlace",
+        str(error.value),
+    )
 
 
 def test_a_robot_that_cannot_reach_the_rails_is_not_given_the_insertions(tmp_path):
@@ -124,7 +128,7 @@ def test_a_robot_that_cannot_reach_the_rails_is_not_given_the_insertions(tmp_pat
     the tray, but nothing of the cell can insert the blocks."""
     cell = tmp_path / "cell.yaml"
     cell.write_text(CELL.read_text().replace("max: [0.85, 0.6, 0.6]", "max: [0.30, 0.6, 0.6]"))
-    with pytest.raises(DemoError, match=r"a\d\d [\d.]+-[\d.]+s: no device of the cell can reproduce this InsertTerminalBlock \(.*ur5e does not reach rail\d"):
+    with pytest.raises(DemoError, match=r"a\d\d [\d.]+-[\d.]+s: no device of the cell can reproduce this InsertTerminalBlock: .*ur5e does not reach rail\d: it lies at \(.*\) m, outside the workspace box \(x = [\d.]+ > 0\.3\)"):
         compile_demo(str(DEMO), str(cell), CompileOptions(targets=PDDL_ONLY))
 
 

@@ -279,6 +279,8 @@ class World:
         if geometry.has_fingers:
             shapes += geometry.finger_shapes(device.max_width)
             fingers = (1, 2)
+        elif geometry.bit_shape() is not None:
+            shapes.append(geometry.bit_shape())
         tool = ToolBodies(device, geometry, [self._shape(s) for s in shapes], [(s.pose.position, s.pose.orientation) for s in shapes], fingers)
         tool.opening = device.max_width
         return tool

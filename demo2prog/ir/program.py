@@ -354,6 +354,18 @@ class ProgramTiming:
 
 
 @dataclass
+class Detour:
+    """A joint move plan-motions sent round what it would have hit: where it goes, through
+    how many via points, and the time it costs over the straight joint move (both at the
+    arm's joint limits, time-optimal along each straight piece)."""
+
+    target: str  # the motion's target, or "home" for a move to joint positions
+    task: str
+    vias: int
+    extra_s: float
+
+
+@dataclass
 class Routine:
     name: str
     instructions: list[Instruction] = field(default_factory=list)
@@ -374,6 +386,7 @@ class Program:
     routines: list[Routine] = field(default_factory=list)  # called from it
     cycle_time: float | None = None  # s, estimated by the timing pass
     timing: ProgramTiming | None = None
+    detours: list[Detour] = field(default_factory=list)  # plan-motions
 
     def all_instructions(self) -> list[Instruction]:
         """Every instruction in the order the controller runs them (routines inlined)."""

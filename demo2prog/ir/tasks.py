@@ -47,6 +47,7 @@ class Task:
     partner: str | None = None  # a two-arm task: the arm that follows `robot` (dual-arm cells)
     partner_device: str | None = None
     alternatives: list[Assignment] = field(default_factory=list)  # other able robots, in preference order
+    refusals: list[str] = field(default_factory=list)  # why the cell's other robots cannot do it
 
     def parameter(self, name: str) -> str | None:
         return next((p.value for p in self.parameters if p.name == name), None)

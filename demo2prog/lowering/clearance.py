@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from demo2prog.collision.tools import opening_steps
 from demo2prog.ir.geometry import Pose
 from demo2prog.paths import step_count
 
@@ -72,6 +73,7 @@ class Grip:
     part_width: float  # m across the fingers
     releasing: bool  # letting go (at the place) rather than taking
     destination: str | None = None  # what the part is put on (the fingers may touch it backing off)
+    recorded: bool = True  # False: a pass moved the task (mirror-tasks): the recorded neighbours are not there
 
 
 @dataclass(frozen=True)
@@ -101,7 +103,7 @@ def openings(least: float, wanted: float, most: float, commands_width: bool) -> 
     return [round(float(o), 4) for o in [*narrower, *wider]]
 
 
-def finger_opening(world, grip: Grip, max_width: float, commands_width: bool, margin: float) -> float | NoOpening:
+def finger_opening(world, grip: Grip, max_width: float, commands_width: bool, margin: float, thickness: float) -> float | NoOpening:
     """The opening (m) for a grasp or release that the collision world lets the fingers
     open to and move through, keeping NEIGHBOUR_MARGIN from everything when some opening
     can, else within `margin` (the tool's clearance of a compiled motion); or why none fits."""
@@ -114,7 +116,7 @@ def finger_opening(world, grip: Grip, max_width: float, commands_width: bool, ma
     first_contact = None
     for keep in (max(NEIGHBOUR_MARGIN, margin), margin):
         for opening in candidates:
-            contact = _grip_contact(world, grip, opening, keep)
+            contact = _grip_contact(world, grip, opening, keep, thickness)
             if contact is None:
                 return opening
             if keep == margin:
@@ -123,18 +125,28 @@ def finger_opening(world, grip: Grip, max_width: float, commands_width: bool, ma
     return NoOpening(least, largest, str(contact))
 
 
-def _grip_contact(world, grip: Grip, opening: float, margin: float):
+def _grip_contact(world, grip: Grip, opening: float, margin: float, thickness: float):
     """The first contact of the fingers at `opening` along the grasp's way, or None."""
     above = grip.tcp.compose(Pose((0.0, 0.0, -grip.stand_off)))
     if grip.releasing:
-        hit = world.probe(grip.device, grip.tcp, opening, set(), margin)  # opening at the place
+        hit = _opening(world, grip, grip.tcp, opening, margin, thickness)  # opening at the place
         if hit is not None:
             return hit
         return _sweep(world, grip, opening, {grip.destination} - {None}, margin)
-    hit = world.probe(grip.device, above, opening, set(), margin)  # opening at the stand-off
+    hit = _opening(world, grip, above, opening, margin, thickness)  # opening at the stand-off
     if hit is not None:
         return hit
     return _sweep(world, grip, opening, {grip.part}, margin)
+
+
+def _opening(world, grip: Grip, tcp: Pose, opening: float, margin: float, thickness: float):
+    """The fingers opening out from the part's width to `opening` with the TCP at `tcp`,
+    in the steps the validator checks them (collision.tools.opening_steps)."""
+    for width in opening_steps(grip.part_width, opening, thickness):
+        hit = world.probe(grip.device, tcp, width, set(), margin)
+        if hit is not None:
+            return hit
+    return None
 
 
 def _sweep(world, grip: Grip, opening: float, allowed: set[str], margin: float):

@@ -54,6 +54,7 @@ from demo2prog.paths import simplify
 from demo2prog.ir.tasks import Task, Tasks
 
 INSERT_STRETCH = 0.005  # m of the final approach of PickInsert taken at half the approach speed
+STAND_OFF_STEP = 0.01  # m a raised stand-off the arm cannot reach is lowered by at a time
 MOVED_TASK = 0.01  # m between a task's part pose and the recording's beyond which the task was moved
 SPLIT_STAND_OFF = 0.03  # m a stand-off raised over a rim by more than this is reached in two moves
 
@@ -74,6 +75,7 @@ class _Builder:
     near: dict[str, str] = field(default_factory=dict)  # raised stand-off -> the grasp's own stand-off below it
     world: object | None = None  # collision.world.World: the cell's collision model, for free space
     openings: dict = field(default_factory=dict)  # (Grip, t_ns) -> finger opening found (or NoOpening)
+    fingers: dict[str, float] = field(default_factory=dict)  # gripper -> the opening last commanded (at first: fully open)
     notes: list[str] = field(default_factory=list)  # what lowering chose that a user should know
 
     def wobj(self, object_id: str, recorded: Pose) -> str:
@@ -106,6 +108,8 @@ class _Builder:
 
     def emit(self, instruction: Instruction) -> None:
         self.program.instructions.append(instruction)
+        if isinstance(instruction, (GripperOpen, GripperClose)):
+            self.fingers[instruction.device] = instruction.width
         if isinstance(instruction, (JointMove, LinearMove, CircularMove)):
             target = self.program.target(instruction.target)
             self.last_position = self.robot.base.compose(self.program.wobj(target.wobj).pose).compose(target.pose).p
@@ -119,8 +123,7 @@ class _Builder:
         """The boxes of the objects with a size (but `exclude`) where they are at `t_ns`; none
         if the task has `part` at `pose` elsewhere than the recording (a pass moved the
         task, mirror-tasks: the recorded neighbours are not the ones there)."""
-        track = self.objects.get(part) if part else None
-        if track is not None and pose is not None and np.linalg.norm(track.pose_at(t_ns).p - pose.p) > MOVED_TASK:
+        if self.moved(part, t_ns, pose):
             return []
         out = []
         for object_id, track in sorted(self.objects.items()):
@@ -128,6 +131,12 @@ class _Builder:
             if object_id not in exclude and spec is not None and spec.size is not None:
                 out.append(Box(object_id, self.production_pose(object_id, track.pose_at(t_ns)), spec.size))
         return out
+
+    def moved(self, part: str | None, t_ns: int, pose: Pose | None) -> bool:
+        """Whether a task has `part` at `pose` elsewhere than the recording at `t_ns` (a pass
+        moved the task, mirror-tasks: the recorded neighbours are not the ones there)."""
+        track = self.objects.get(part) if part else None
+        return track is not None and pose is not None and float(np.linalg.norm(track.pose_at(t_ns).p - pose.p)) > MOVED_TASK
 
     def world_at(self, t_ns: int):
         """The collision world with every object where it is at `t_ns` (its production pose)."""
@@ -230,7 +239,7 @@ def _new_builder(robot: Robot, cell: Cell) -> _Builder:
         tools=[_tool_frame(t) for t in tools],
         signals=_signals(robot, tools),
     )
-    return _Builder(robot, cell, program)
+    return _Builder(robot, cell, program, fingers={t.id: t.max_width for t in tools if t.max_width})
 
 
 def _tool_frame(tool: EndEffector) -> ToolFrame:
@@ -317,13 +326,17 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     boxes = builder.boxes(task.start_ns, {object_id}, object_id, task.pick_pose)
     part = Box(object_id, frame, spec.size) if spec.size else None
     tcp = frame.compose(grasp.offset)
-    grip = Grip(gripper.id, tcp, grasp.approach, object_id, grasp.width, releasing=False)
+    grip = Grip(gripper.id, tcp, grasp.approach, object_id, grasp.width, releasing=False, recorded=not builder.moved(object_id, task.start_ns, task.pick_pose))
     opening, approach = _room(builder, gripper, spec, grip, part, boxes, source, f"taking '{object_id}'", task.place_pose.p, task.start_ns)
     above = _stand_off(builder, f"{task.id}_pick_above", wobj, grasp.offset, approach, grasp.approach)
     on = builder.target(f"{task.id}_pick", wobj, grasp.offset)
     inside = above in builder.near and _previous_inside(builder, tcp.p, boxes)
+    open_early = opening < builder.fingers.get(gripper.id, 0.0) - 1e-9 and commands_width(builder.robot, gripper)
+    if open_early:  # narrower than the fingers are: before the transfer, so that they arrive as they will go down
+        builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     _transfer(builder, builder.near[above] if inside else above, tool, source)
-    builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
+    if not open_early:
+        builder.emit(GripperOpen(gripper.id, opening, gripper.actuation_time, source))
     if not inside:
         _descend(builder, above, tool, source)
     builder.emit(LinearMove(on, tool, speeds.approach, 0.0, source))
@@ -429,17 +442,28 @@ def _clearances(
     fingers = tool_geometry(gripper).fingers
     left = [b for b in boxes if not (b.holds(grip.tcp.p) and b.holds(other_end))]
     footprint = finger_footprint(grip.tcp, wanted / 2, fingers.thickness, fingers.depth) if fingers else grip.tcp.p[None]
-    approach = round(stand_off(grip.tcp, part, footprint, left, grasp.approach), 4)
-    if builder.world is None:
+    approach = _reachable_stand_off(builder, gripper, grip.tcp, round(stand_off(grip.tcp, part, footprint, left, grasp.approach), 4), grasp.approach)
+    if builder.world is None or not grip.recorded:
         return round(wanted, 4), approach, None
     grip = replace(grip, stand_off=approach, tcp=grip.tcp.rounded(9))
     key = (grip, t_ns, commands_width(builder.robot, gripper))
     if key not in builder.openings:
-        builder.openings[key] = finger_opening(builder.world_at(t_ns), grip, gripper.max_width, key[2], COMPILED.tool)
+        builder.openings[key] = finger_opening(builder.world_at(t_ns), grip, gripper.max_width, key[2], COMPILED.tool, fingers.thickness if fingers else 0.0)
     found = builder.openings[key]
     if isinstance(found, NoOpening):
         return 0.0, approach, found
     return round(found, 4), approach, None
+
+
+def _reachable_stand_off(builder: _Builder, gripper: EndEffector, tcp: Pose, raised: float, own: float) -> float:
+    """A stand-off raised over a rim, lowered (1 cm steps, at most to the grasp's own)
+    until the arm reaches it; plan-motions takes the arm over the rim then."""
+    if raised <= own + 1e-9:
+        return raised
+    height = raised
+    while height > own + 1e-9 and not _reaches(builder, gripper, tcp.compose(Pose((0.0, 0.0, -height)))):
+        height = max(own, round(height - STAND_OFF_STEP, 4))
+    return height
 
 
 def _room(
@@ -488,7 +512,7 @@ def _grasp_problem(builder: _Builder, task: Task, objects, part: str, spec: Obje
     grasp = spec.grasp
     pick_tcp = builder.production_pose(part, task.pick_pose).compose(grasp.offset)
     poses = []
-    grip = Grip(gripper.id, pick_tcp, grasp.approach, part, grasp.width, releasing=False)
+    grip = Grip(gripper.id, pick_tcp, grasp.approach, part, grasp.width, releasing=False, recorded=not builder.moved(part, task.start_ns, task.pick_pose))
     part_box = Box(part, builder.production_pose(part, task.pick_pose), spec.size) if spec.size else None
     _, approach, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.start_ns, {part}, part, task.pick_pose), task.place_pose.p, task.start_ns)
     if problem is not None:
@@ -497,7 +521,7 @@ def _grasp_problem(builder: _Builder, task: Task, objects, part: str, spec: Obje
     if task.motion_pattern in ("PickPlace", "PickInsert", "GraspSlide"):
         destination = task.parameter("destination")
         place_tcp = _place_tcp(builder, objects, task, destination, grasp)
-        grip = Grip(gripper.id, place_tcp, grasp.approach, part, grasp.width, releasing=True, destination=destination)
+        grip = Grip(gripper.id, place_tcp, grasp.approach, part, grasp.width, releasing=True, destination=destination, recorded=not builder.moved(part, task.end_ns, task.place_pose))
         part_box = Box(part, place_tcp.compose(grasp.offset.inverse()), spec.size) if spec.size else None
         _, approach, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.end_ns, {part}, part, task.place_pose), task.pick_pose.p, task.end_ns)
         if problem is not None:
@@ -510,8 +534,8 @@ def _grasp_problem(builder: _Builder, task: Task, objects, part: str, spec: Obje
 
 
 def _place_tcp(builder: _Builder, objects, task: Task, destination: str | None, grasp) -> Pose:
-    """The TCP (world) where the task lets go of its part, taken with `grasp`."""
-    _, frame_pose = place_frame(builder, objects, task, destination)
+    """The TCP (world) where the task lets go of its part, taken with `grasp` (as _place has it)."""
+    frame_pose = objects[destination].pose_at(task.end_ns) if destination in objects else Pose()
     relative = task.place_pose.compose(grasp.offset).relative_to(frame_pose)
     return builder.production_pose(destination if destination in objects else None, frame_pose).compose(relative)
 
@@ -519,7 +543,7 @@ def _place_tcp(builder: _Builder, objects, task: Task, destination: str | None, 
 def _reaches(builder: _Builder, gripper: EndEffector, tcp: Pose) -> bool:
     """Whether the arm has a joint solution within its limits for the TCP pose (world)."""
     from demo2prog.robots import load_robot
-    from demo2prog.robots.ik import joint_limits, solutions
+    from demo2prog.robots.ik import joint_limits, unreachable_reason
 
     robot = builder.robot
     if robot.urdf is None:
@@ -527,7 +551,7 @@ def _reaches(builder: _Builder, gripper: EndEffector, tcp: Pose) -> bool:
     model = load_robot(str(robot.urdf))
     lower, upper = joint_limits(model, robot.limits.joints_min, robot.limits.joints_max)
     flange = robot.base.inverse().compose(tcp).compose(gripper.tcp.inverse())
-    return bool(solutions(model, flange, lower=lower, upper=upper))
+    return unreachable_reason(model, flange, lower, upper) is None
 
 
 def _transfer(builder: _Builder, target: str, tool: str, source: SourceRef) -> None:
@@ -563,7 +587,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
     world_tcp = builder.production_pose(destination if destination in objects else None, place_frame_pose).compose(place_tcp)
     boxes = builder.boxes(task.end_ns, {part}, part, task.place_pose)
     part_box = Box(part, world_tcp.compose(spec.grasp.offset.inverse()), spec.size) if spec.size else None
-    grip = Grip(gripper.id, world_tcp, spec.grasp.approach, part, spec.grasp.width, releasing=True, destination=destination)
+    grip = Grip(gripper.id, world_tcp, spec.grasp.approach, part, spec.grasp.width, releasing=True, destination=destination, recorded=not builder.moved(part, task.end_ns, task.place_pose))
     opening, approach = _room(builder, gripper, spec, grip, part_box, boxes, source, f"letting go of '{part}'", task.pick_pose.p, task.end_ns)
     if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)

@@ -115,7 +115,7 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
         choice = _choose(candidates, offers, capable, bindings.get(item.individual, {}), needed, result.warnings, action.id, item.owl_class, preferred, cell)
         if choice is None:
             continue
-        match, (device, robot), partner, others = choice
+        match, (device, robot), partner, others, refusals = choice
         values = bindings[item.individual][match.template]
         parameters = [
             TaskParameter(name, values[name], kb.object_class(values[name]))
@@ -143,6 +143,7 @@ def construct_tasks(kb: KnowledgeBase, classified: ClassifiedActions, cell: Cell
                 partner=partner[1] if partner else None,
                 partner_device=partner[0] if partner else None,
                 alternatives=[Assignment(r, d) for d, r in others],
+                refusals=refusals,
             )
         )
     result.initial_state, result.final_state = world_states(classified, result.tasks)
@@ -300,10 +301,10 @@ def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings,
         if match.pattern in TWO_ARM_PATTERNS:
             pairs = [(a, b) for a in able for b in able if (a[1], b[1]) in capable.partners]
             if pairs:
-                return (match, *pairs[0], [])
+                return (match, *pairs[0], [], [])
             reasons = {pair: missing or ["no arm partner can take part too"] for pair, missing in reasons.items()}
         elif able:
-            return match, able[0], None, able[1:]
+            return match, able[0], None, able[1:], _refusals(reasons, match, cell)
         attempts += [f"{r} with {d} for {_skill_name(match.skill)}: {'; '.join(missing)}" for (d, r), missing in reasons.items()]
         if match.skill == GENERAL_SKILL:
             if reasons:  # the cell lacks a capability the demonstration needs
@@ -315,6 +316,16 @@ def _choose(candidates, offers, capable: _Capabilities, bound, needed, warnings,
         warnings.append(f"{action_id}: {what}; reproducing it as a general PickAndPlace")
     warnings.append(f"{action_id}: no robot task can reproduce this {action_class}; it is left out of the program")
     return None
+
+
+def _refusals(reasons: dict, match, cell: Cell | None) -> list[str]:
+    """Why the robots other than the able ones cannot do the task: what their devices
+    lack, or that none of them offers the skill."""
+    out = [f"{r} with {d}: {'; '.join(missing)}" for (d, r), missing in reasons.items() if missing]
+    offering = {r for _, r in reasons}
+    if cell is not None:
+        out += [f"{r.id} offers no {_skill_name(match.skill)}" for r in cell.robots if r.id not in offering]
+    return out
 
 
 def _skill_name(skill: str) -> str:

@@ -15,9 +15,26 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Protocol
 
 from demo2prog.cell import Cell
-from demo2prog.diagnostics import DemoError
+from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.program import Program, Programs
 from demo2prog.ir.tasks import Tasks
+
+
+class TaskFailure(DemoError):
+    """A task its robot cannot make as lowered: a target out of reach, a motion no detour
+    mends. The lowering stage may choose another configuration for the segment it
+    happened in (`segment`: the robot's program and the segment's first target), or give
+    the task to another able robot (lowering_stage)."""
+
+    def __init__(
+        self, file: str, message: str, where: Location | None, task: str, robot: str, segment: tuple[str, str] | None = None, configuration=None,
+        remedies: list | None = None,
+    ):  # fmt: skip
+        super().__init__(file, message, where)
+        self.task, self.robot, self.segment, self.configuration = task, robot, segment, configuration
+        # (segment, configuration) to exclude, best first: the failure's own, or for a joint
+        # move between two configurations the one it comes from
+        self.remedies = remedies if remedies is not None else ([(segment, configuration)] if segment and configuration else [])
 
 
 @dataclass
@@ -31,6 +48,7 @@ class PassContext:
     warnings: list[str] = field(default_factory=list)  # the passes' warnings, reported with the compile's
     recording: Any = None  # ir.Recording (objects only), for the collision model
     tasks: Tasks | None = None  # the tasks the programs come from (program passes)
+    excluded: dict = field(default_factory=dict)  # (robot, first target of a segment) -> configurations found not to serve it
     _world: Any = None
 
     def collision_world(self):

@@ -8,8 +8,8 @@ its confdata (cf1, cf4, cf6, cfx). A target out of reach or outside the joint li
 so is a linear move that would pass a singularity or leave the limits on its way.
 
 The arm configuration (shoulder, elbow, wrist: eight classes) is chosen per segment of
-the program — a joint move and the linear moves chained after it, which cannot change
-configuration — over all segments at once (dynamic programming), with the cell's
+the program — a joint move to an object's frame and the motions after it in that frame,
+which keep the configuration — over all segments at once (dynamic programming), with the cell's
 collision model: a configuration whose arm links hit anything at a target of the
 segment (the fixtures, the table, the other robots at home, the parts where they
 start) does not serve it. Among those that serve, the `shoulder`/`elbow` preferences
@@ -28,7 +28,7 @@ import numpy as np
 from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import CARTESIAN_MOTIONS, AbsJointMove, CircularMove, ForceControlledMove, GuardedSearch, JointMove, LinearMove, Program, Programs, SyncMoveOff, SyncMoveOn
-from demo2prog.passes import PassContext
+from demo2prog.passes import PassContext, TaskFailure
 
 LINEAR = (LinearMove, GuardedSearch, ForceControlledMove)
 TAUGHT_TOLERANCE = 0.01  # rad: a line ending this close to the taught joints reproduces them
@@ -81,6 +81,10 @@ class _Preference:
     def mismatch(self, configuration) -> int:
         return int(self.shoulder not in ("any", configuration.shoulder)) + int(self.elbow not in ("any", configuration.elbow))
 
+    def __str__(self) -> str:
+        wanted = [f"the shoulder {self.shoulder}"] * (self.shoulder != "any") + [f"the elbow {self.elbow}"] * (self.elbow != "any")
+        return " and ".join(wanted) + " (solve-kinematics options)"
+
 
 RECONFIGURATION = 1.0  # s at full joint speed a change of configuration between segments costs besides its own travel
 
@@ -102,6 +106,7 @@ class _Solver:
         self.by_target: dict[str, object] = {}  # target -> the configuration of its segment
         self.solved: dict[str, np.ndarray] = {}
         self.preference = preference or _Preference()
+        self._solved_classes: dict | None = None  # configuration -> the program's goals solved in it
         self.elbow = self.preference.elbow
         self.world = world
         self.carried = carried or {}  # (robot, synchronised block, sync id) -> the flange of that arm in the world there
@@ -207,31 +212,18 @@ class _Solver:
 
     def _solutions(self, goals) -> dict:
         """Per configuration class, the goals solved in it from home, one after the other."""
-        flanges = [goal for _, goal, _ in goals]
-        out = {}
-        for index in range(8):
-            wanted = self.ik.Configuration.from_index(index)
-            out[wanted] = self.ik.solve_path(self.model, flanges, self._home(), configuration=wanted, lower=self.lower, upper=self.upper)
-        return out
+        if self._solved_classes is None:
+            flanges = [goal for _, goal, _ in goals]
+            self._solved_classes = {}
+            for index in range(8):
+                wanted = self.ik.Configuration.from_index(index)
+                self._solved_classes[wanted] = self.ik.solve_path(self.model, flanges, self._home(), configuration=wanted, lower=self.lower, upper=self.upper)
+        return self._solved_classes
 
     # -- configurations per segment, collision-aware
 
     def _segments(self) -> list[tuple[list[str], np.ndarray | None]]:
-        """The targets the arm goes to, in segments: a joint move (or the start) opens one,
-        the linear and circular moves chained after it stay in it. With each segment the
-        joints of the absolute joint move (home) just before it, if there is one."""
-        segments: list[tuple[list[str], np.ndarray | None]] = [([], self._home())]
-        for instruction in self.program.all_instructions():
-            if isinstance(instruction, AbsJointMove):
-                segments.append(([], np.array(instruction.joints, dtype=float)))
-                continue
-            if not isinstance(instruction, CARTESIAN_MOTIONS) or self.program.wobj(self.program.target(instruction.target).wobj).moved_by:
-                continue
-            if isinstance(instruction, JointMove) and segments[-1][0]:
-                segments.append(([], None))
-            names = [instruction.via, instruction.target] if isinstance(instruction, CircularMove) else [instruction.target]
-            segments[-1][0].extend(n for n in names if n not in segments[-1][0])
-        return segments
+        return segments(self.program)
 
     def _configurations_by_segment(self) -> dict[str, object]:
         """target -> configuration: the plan over all segments that leaves the fewest
@@ -246,8 +238,18 @@ class _Solver:
         configurations = list(solutions)
         clear = {c: self._clear(c, solutions[c]) for c in configurations}
         segments = [_Segment([index_of[n] for n in names if n in index_of], anchor) for names, anchor in self._segments()]
+        for segment in segments:  # configurations a rehearsal found not to serve a segment
+            for c in self.context.excluded.get((self.robot.id, goals[segment.goals[0]][0]) if segment.goals else None, ()):
+                clear[c][segment.goals] = False
         plan = _cheapest_plan(segments, configurations, solutions, clear, self.preference, self.model.velocity)
-        return {goals[k][0]: c for segment, c in zip([s for s in segments if s.goals], plan) for k in segment.goals}
+        served = [s for s in segments if s.goals]
+        against = [goals[s.goals[0]][0] for s, c in zip(served, plan) if self.preference.mismatch(c)]
+        if against:
+            self.program_warning(
+                f"robot '{self.robot.id}': {self.preference} is not kept from {len(against)} of {len(served)} segments (from {', '.join(against[:3])}"
+                f"{', ...' if len(against) > 3 else ''}): no configuration that keeps it reaches them clear of the cell"
+            )
+        return {goals[k][0]: c for segment, c in zip(served, plan) for k in segment.goals}
 
     def _clear(self, configuration, solution) -> np.ndarray:
         """Per goal: reached in `configuration` with the arm's links clear of the cell."""
@@ -275,7 +277,7 @@ class _Solver:
             solution = self.ik.solve_path(self.model, [goal], previous, configuration=wanted, lower=self.lower, upper=self.upper)
             if solution.unreachable:
                 reason = solution.unreachable[0]
-                raise DemoError(self.context.demo, f"target {name} of robot '{self.robot.id}' cannot be reached ({reason})", Location(detail=instruction.source.describe()))
+                raise TaskFailure(self.context.demo, f"target {name} of robot '{self.robot.id}' cannot be reached ({reason})", Location(detail=instruction.source.describe()), instruction.source.task, self.robot.id)
             if solution.configuration_changes:
                 self.program_warning(f"{instruction.source.describe()}: robot '{self.robot.id}' changes its arm configuration at {name} ({wanted} -> {solution.configurations[0]})")
             q = solution.joints[0]
@@ -335,10 +337,11 @@ class _Solver:
         try:
             return self.ik.interpolate_linear(self.model, start, goal, q, lower=self.lower, upper=self.upper)[-1]
         except self.ik.CartesianMoveError as error:
-            raise DemoError(
+            raise TaskFailure(
                 self.context.demo,
                 f"{instruction.OP} of robot '{self.robot.id}' to {instruction.target} cannot be made in a straight line: {error.reason}",
-                Location(detail=instruction.source.describe()),
+                Location(detail=instruction.source.describe()), instruction.source.task, self.robot.id,
+                (self.robot.id, segment_of(self.program, instruction.target)), self.ik.configuration(self.model, q),
             ) from None
 
     def program_warning(self, message: str) -> None:
@@ -392,3 +395,31 @@ def _cheapest_plan(segments: list[_Segment], configurations: list, solutions: di
             step[c] = min(options, key=lambda option: option[0])
         best = step
     return min(best.values(), key=lambda option: option[0])[1]
+
+
+def segments(program: Program) -> list[tuple[list[str], np.ndarray | None]]:
+    """The targets the arm goes to, in segments: a joint move to another object's frame
+    (or the start) opens one; the linear and circular moves after it, and joint moves
+    within that object's frame (down to a stand-off inside a container), stay in it. With
+    each segment the joints of the absolute joint move (home) just before it, if any."""
+    out: list[tuple[list[str], np.ndarray | None]] = [([], np.array(program.home, dtype=float))]
+    frame = None
+    for instruction in program.all_instructions():
+        if isinstance(instruction, AbsJointMove):
+            out.append(([], np.array(instruction.joints, dtype=float)))
+            frame = None
+            continue
+        if not isinstance(instruction, CARTESIAN_MOTIONS) or program.wobj(program.target(instruction.target).wobj).moved_by:
+            continue
+        wobj = program.target(instruction.target).wobj
+        if isinstance(instruction, JointMove) and out[-1][0] and wobj != frame:
+            out.append(([], None))
+        frame = wobj
+        names = [instruction.via, instruction.target] if isinstance(instruction, CircularMove) else [instruction.target]
+        out[-1][0].extend(n for n in names if n not in out[-1][0])
+    return out
+
+
+def segment_of(program: Program, target: str) -> str | None:
+    """The first target of the segment a target is in."""
+    return next((names[0] for names, _ in segments(program) if target in names), None)

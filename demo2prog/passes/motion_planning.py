@@ -23,22 +23,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from demo2prog.diagnostics import DemoError, Location
+from demo2prog.diagnostics import Location
 from demo2prog.ir.geometry import Pose
-from demo2prog.ir.program import AbsJointMove, JointMove, Program, Programs, Target, WorkObject
-from demo2prog.passes import PassContext
+from demo2prog.ir.program import AbsJointMove, Detour, JointMove, Program, Programs, Target, WorkObject
+from demo2prog.passes import PassContext, TaskFailure
 
 VIA_ZONE = 0.005  # m, the largest blend through a planned via point
 WORLD_FRAME = "world"
-
-
-class Unrepairable(DemoError):
-    """A rehearsed program fails in a way no detour mends (linear moves, targets, grasps)."""
-
-    def __init__(self, path: str, message: str, location: Location, program: str, task: str):
-        super().__init__(path, message, location)
-        self.program = program
-        self.task = task
 
 
 @dataclass(frozen=True)
@@ -54,14 +45,40 @@ class PlanMotions:
         run = rehearse(programs, context, self.detours)
         failure = next(((r, f) for r in run.results for f in r.failures), None)
         if failure is not None:
-            result, problem = failure
-            raise Unrepairable(
-                context.demo, f"{result.what} of program {result.program}: {problem.check}: {problem.message}",
-                Location(detail=f"{result.source.describe()} {result.source.task}"), result.program, result.source.task,
-            )  # fmt: skip
+            raise _unrepairable(programs, context, *failure)
         for program in programs.programs:
             _insert_detours(program, run.detours, context)
         return programs
+
+
+def _unrepairable(programs: Programs, context: PassContext, result, problem) -> TaskFailure:
+    """The first failure of a rehearsal, with the segment and configuration it happened in
+    when it was a motion to a target (another configuration may serve that segment)."""
+    from demo2prog.passes.kinematics import segment_of
+    from demo2prog.robots import load_robot
+    from demo2prog.robots.ik import configuration
+
+    program = next(p for p in programs.programs if p.name == result.program)
+    instructions = program.all_instructions()
+    model = load_robot(str(context.cell.robot(program.robot).urdf))
+
+    def remedy(name: str | None):
+        if name is None or program.target(name).joints is None:
+            return None
+        return (program.robot, segment_of(program, name)), configuration(model, np.array(program.target(name).joints))
+
+    here = remedy(getattr(instructions[result.index], "target", None))
+    remedies = [here] if here else []
+    if isinstance(instructions[result.index], (JointMove, AbsJointMove)):  # between two segments: the one it comes from first
+        before = next((i for i in reversed(instructions[: result.index]) if hasattr(i, "target") or isinstance(i, AbsJointMove)), None)
+        start = remedy(getattr(before, "target", None))
+        if start is not None and (here is None or start[1] != here[1]):
+            remedies.insert(0, start)
+    segment, config = here if here else (None, None)
+    return TaskFailure(
+        context.demo, f"{result.what} of program {result.program}: {problem.check}: {problem.message}",
+        Location(detail=f"{result.source.describe()} {result.source.task}"), result.source.task, program.robot, segment, config, remedies,
+    )  # fmt: skip
 
 
 def rehearse(programs: Programs, context: PassContext, detours: bool = True):
@@ -89,6 +106,7 @@ def _insert_detours(program: Program, detours: dict[int, np.ndarray], context: P
     for instruction in program.instructions:
         waypoints = detours.get(id(instruction))
         if waypoints is not None:
+            program.detours.append(Detour(getattr(instruction, "target", None) or "home", instruction.source.task, len(waypoints) - 2, _extra_time(robot, model, waypoints, context.cell.path)))
             tool = getattr(instruction, "tool", None) or program.tools[0].name
             tcp = program.tool(tool).tcp
             speed = getattr(instruction, "tcp_speed", None) or robot.speeds.transfer
@@ -104,6 +122,22 @@ def _insert_detours(program: Program, detours: dict[int, np.ndarray], context: P
                 out.append(JointMove(name, tool, speed, robot.speeds.joint, min(VIA_ZONE, robot.speeds.blend), instruction.source))
         out.append(instruction)
     program.instructions = out
+
+
+def _extra_time(robot, model, waypoints: np.ndarray, cell_path: str) -> float:
+    """How much longer (s) the detour takes than the straight joint move between its ends,
+    each straight piece at its time-optimal bound under the arm's joint limits."""
+    from demo2prog import timing
+    from demo2prog.robots.dynamics import robot_dynamics
+
+    acceleration, jerk = robot_dynamics(robot, model.dof, cell_path)
+    limits = timing.JointLimits(model.velocity, acceleration, jerk)
+
+    def line(a: np.ndarray, b: np.ndarray) -> float:
+        return 0.0 if np.allclose(a, b) else float(timing.time_optimal(np.array([a, b]), limits).duration)
+
+    planned = sum(line(a, b) for a, b in zip(waypoints[:-1], waypoints[1:]))
+    return round(planned - line(waypoints[0], waypoints[-1]), 3)
 
 
 def _inside(robot, position: np.ndarray) -> bool:

@@ -116,20 +116,13 @@ class _ProgramTimer:
     def __init__(self, program: Program, robot, context: PassContext, grid_points: int):
         from demo2prog import timing
         from demo2prog.robots import ik, load_robot
-        from demo2prog.robots.dynamics import joint_dynamics
+        from demo2prog.robots.dynamics import robot_dynamics
 
         self.timing, self.ik = timing, ik
         self.program, self.robot, self.context = program, robot, context
         self.grid_points = grid_points
         self.model = load_robot(str(robot.urdf))
-        try:
-            acceleration, jerk = joint_dynamics(robot.model, self.model.dof, robot.limits.joint_acceleration, robot.limits.joint_jerk)
-        except ValueError as error:  # a cell's per-joint values for another arm
-            raise DemoError(
-                context.cell.path,
-                f"robot '{robot.id}': joint_acceleration_deg and joint_jerk_deg take one value or one per joint ({error})",
-                Location(line=robot.limits.line),
-            ) from None
+        acceleration, jerk = robot_dynamics(robot, self.model.dof, context.cell.path)
         self.limits = timing.JointLimits(self.model.velocity, acceleration, jerk)
 
     def time(self) -> tuple[list[float], list[float]]:

@@ -38,3 +38,16 @@ def joint_dynamics(model: str, dof: int, acceleration: tuple[float, ...] | None,
         return values
 
     return pick(acceleration, "acceleration_deg", DEFAULT_ACCELERATION), pick(jerk, "jerk_deg", DEFAULT_JERK)
+
+
+def robot_dynamics(robot, dof: int, cell_path: str) -> tuple[np.ndarray, np.ndarray]:
+    """joint_dynamics for a cell's robot; cell values for another arm are a diagnostic at
+    the robot's limits."""
+    from demo2prog.diagnostics import DemoError, Location
+
+    try:
+        return joint_dynamics(robot.model, dof, robot.limits.joint_acceleration, robot.limits.joint_jerk)
+    except ValueError as error:
+        raise DemoError(
+            cell_path, f"robot '{robot.id}': joint_acceleration_deg and joint_jerk_deg take one value or one per joint ({error})", Location(line=robot.limits.line)
+        ) from None

@@ -31,6 +31,7 @@ RATE = 50.0  # Hz of /joint_states
 IK_RATE = 10.0  # Hz at which the path is solved; joints in between are interpolated
 BRICK_HEIGHT = 0.0192  # Duplo pitch without studs
 TCP_OFFSET = 0.15  # m from the UR5e flange to the gripper TCP (must match the example cell)
+OPEN_WIDTH = 0.085  # m the gripper is open while it is led onto a brick
 HOME_DEG = (180.0, -90.0, 90.0, -90.0, -90.0, 0.0)
 
 
@@ -85,7 +86,7 @@ class _Guide:
         self.rng = rng
         self.t = 0.0
         self.samples: list[tuple[float, np.ndarray, np.ndarray]] = [(0.0, start.p, start.q)]
-        self.gripper: list[tuple[float, str, float]] = [(0.0, "open", 0.085)]
+        self.gripper: list[tuple[float, str, float]] = [(0.0, "open", OPEN_WIDTH)]
         self.labels: list[tuple[float, float, str, str]] = []  # (start, end, label, level)
 
     @property
@@ -151,7 +152,7 @@ def generate_kinesthetic(scenario: KinestheticScenario, seed: int) -> Kinestheti
         guide.move(above(at_place), 0.15, bow=0.08, primitive="Move")
         guide.hold(0.6, "Hold")
         guide.move(Pose(tuple(at_place.p - [0, 0, 0.003]), at_place.orientation), 0.03, primitive="Move")  # press the studs in
-        guide.hold(1.0, "Release", ("open", 0.085))
+        guide.hold(1.0, "Release", ("open", OPEN_WIDTH))
         guide.labels.append((action_start, guide.t, label, "action"))
         guide.move(above(at_place), 0.04)
         guide.hold(0.6, "Idle")

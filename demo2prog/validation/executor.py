@@ -38,7 +38,7 @@ from demo2prog.ir.program import (
     SuctionOn, SyncMoveOff, SyncMoveOn, SyncPoint, Target,
 )  # fmt: skip
 from demo2prog.validation.report import Failure, InstructionResult
-from demo2prog.collision.tools import Fingers
+from demo2prog.collision.tools import Fingers, opening_steps
 from demo2prog.collision.world import VALIDATION, Clearance, Contact, Held, World, WorldRobot
 from demo2prog.paths import step_count
 
@@ -82,7 +82,7 @@ class _Arm:
     clock: float = 0.0
     pc: int = 0
     handovers: list[float] = field(default_factory=list)
-    fingers: float = 0.0
+    fingers: dict[str, float] = field(default_factory=dict)  # device -> its finger opening
     contact: str | None = None  # what touches what (Contact.pair) after the arm's last motion
     sync: tuple[str, ...] = ()  # between SyncMoveOn and SyncMoveOff: the robots it moves with
     in_hole: str | None = None  # the two-arm part just released: the next motion backs the fingers out of its grip hole
@@ -136,21 +136,20 @@ class Executor:
 
     def _arm(self, program: Program) -> _Arm:
         from demo2prog.robots import load_robot
-        from demo2prog.robots.dynamics import joint_dynamics
+        from demo2prog.robots.dynamics import robot_dynamics
         from demo2prog.robots.ik import joint_limits
 
         robot = self.cell.robot(program.robot)
         model = load_robot(str(robot.urdf))
         lower, upper = joint_limits(model, robot.limits.joints_min, robot.limits.joints_max)
-        acceleration, _ = joint_dynamics(robot.model, model.dof, robot.limits.joint_acceleration, robot.limits.joint_jerk)
+        acceleration, _ = robot_dynamics(robot, model.dof, self.cell.path)
         scene_robot = self.scene.robots[robot.id]
         q = np.array(program.home, dtype=float)
         self.scene.set_joints(scene_robot, q)
         arm = _Arm(program, scene_robot, model, lower, upper, acceleration, q, program.all_instructions())
         if program.tools:
             self._use_tool(arm, program.tools[0].name)
-        if scene_robot.mounted is not None:
-            arm.fingers = self.cell.end_effector(scene_robot.mounted).max_width
+        arm.fingers = {device: self.cell.end_effector(device).max_width for device in robot.tools}
         return arm
 
     # -- scheduling
@@ -559,12 +558,13 @@ class Executor:
             if stop_on_contact and k and self._in_contact(members[0][0], members[0][2]):
                 stop = k
                 break
-            for m, (arm, _, allowed, result) in enumerate(members):
+            for m, (arm, path, allowed, result) in enumerate(members):
                 if collided[m]:
                     continue
                 hit = self._collision(arm, allowed)
                 if hit and not (k == 0 and hit.pair == arm.contact):  # a contact the previous motion ended in is reported there
-                    result.failures.append(Failure("collision", f"{hit} with the TCP at ({_xyz(positions[m][k])}) m, {k / max(1, count - 1):.0%} along the move"))
+                    along = "where the arm stands" if not np.any(path[0] != path[-1]) else f"{k / max(1, count - 1):.0%} along the move"
+                    result.failures.append(Failure("collision", f"{hit} with the TCP at ({_xyz(positions[m][k])}) m, {along}"))
                     self._keyframe(f"FAIL {result.source.task} {result.what}: collision", failure=True)
                 collided[m] = bool(hit)
         for m, (arm, _, allowed, _) in enumerate(members):
@@ -727,6 +727,7 @@ class Executor:
         held = {a.held.object_id for a in self.arms if a.held is not None}
         mounted = arm.robot.tools.get(arm.robot.mounted) if arm.robot.mounted else None
         fingers = mounted.geometry.fingers if mounted is not None and mounted.geometry.fingers else Fingers()
+        opening = arm.fingers.get(arm.robot.mounted, 0.0)
         for object_id, item in self.scene.objects.items():
             spec = self.specs.get(object_id)
             if (object_id in held) != shared or (shared and (spec is None or spec.two_arm_grasp is None)):
@@ -735,12 +736,12 @@ class Executor:
             centre = relative.p
             extent = np.abs(relative.matrix()[:3, :3]) @ (np.array(item.size) / 2)
             inside = (
-                abs(centre[0]) - extent[0] < arm.fingers / 2
+                abs(centre[0]) - extent[0] < opening / 2
                 and abs(centre[1]) < extent[1] + fingers.depth / 2
                 and centre[2] + extent[2] > -fingers.length
                 and centre[2] - extent[2] < 0.0
             )
-            fits = 2 * extent[0] <= arm.fingers + 1e-3  # a part wider than the opening would be in the fingers' way
+            fits = 2 * extent[0] <= opening + 1e-3  # a part wider than the opening would be in the fingers' way
             distance = float(np.linalg.norm(centre[:2])) + (0.0 if fits else 1e3)
             if inside and distance < best_distance:
                 best, best_distance = (object_id, float(2 * extent[0])), distance
@@ -762,9 +763,11 @@ class Executor:
         held, arm.held = arm.held, None
         released = held.object_id if held is not None else None
         spec = self.specs.get(released) if released else None
-        self._set_fingers(arm, device_id, opening)
         arm.in_hole = released if spec is not None and spec.two_arm_grasp is not None else None  # the fingers open in its grip hole
-        hit = self._collision(arm, {arm.in_hole}, tool_only=True)
+        hit = None
+        for step in opening_steps(arm.fingers.get(device_id, opening), opening, self._finger_thickness(arm, device_id)):  # the fingers sweep out to it
+            self._set_fingers(arm, device_id, step)
+            hit = hit or self._collision(arm, {arm.in_hole}, tool_only=True)
         arm.contact = _pair(hit)
         if hit:
             result.failures.append(Failure("collision", f"opening the fingers to {opening * 1000:.1f} mm: {hit}"))
@@ -778,10 +781,14 @@ class Executor:
             heir = others[0].held
             heir.carries, heir.grip = True, self.scene.flange_pose(others[0].robot).inverse().compose(self.scene.object_pose(released))
 
+    def _finger_thickness(self, arm: _Arm, device_id: str) -> float:
+        tool = arm.robot.tools.get(device_id)
+        return tool.geometry.fingers.thickness if tool is not None and tool.geometry.fingers else Fingers().thickness
+
     def _set_fingers(self, arm: _Arm, device_id: str, width: float) -> None:
         if device_id not in arm.robot.tools:
             return
-        arm.fingers = width
+        arm.fingers[device_id] = width
         self.scene.set_fingers(arm.robot, device_id, width)
 
     # -- pictures

@@ -7,7 +7,8 @@ trays and the tool holder on the table, where each part lies in its tray; how ma
 terminal blocks (4-8 of the example's eight), which rail each goes on, the screws to
 tighten (2-4 of the four at the rail ends), which accessories are fitted; the order of
 the steps (each rail's row filled from one end, the end bracket closing it, the marker
-strip after its block, the rest in any order) and which hand does each.
+strip once its row is complete, the rest in any order) and which hand does each. Parts
+lie in their trays with room at the faces a gripper takes them by (FINGER_ROOM).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from demo2prog.ir.geometry import Pose
 from demo2prog.synth.layouts.operator import Operator, RandomLayout, randomised, with_hands, work_table
-from demo2prog.synth.layouts.placement import GAP, TRIES, Crowded, Footprint, Surface, interleave, upright
+from demo2prog.synth.layouts.placement import FINGER_ROOM, FINGER_SIDE_ROOM, GAP, TRIES, Crowded, Footprint, Surface, interleave, upright
 from demo2prog.synth.scenarios import BLOCK_PITCH, RAIL_SCREW_OFFSET, RAIL_SCREWS, SCREW, Scenario, SceneObject, Step, control_cabinet
 
 FIXTURE_YAW_DEG = 20.0  # plate, trays, holder: turned up to this from the table's axes
@@ -69,11 +70,11 @@ def _draw(rng: np.random.Generator, example: Scenario, operator: Operator) -> Sc
     places = {item: place for rail, items in rows.items() for item, place in _row(rng, footprints[rail], items, parts, heights).items()}
 
     blocks_tray = Surface(footprints["tray_blocks"], inset=TRAY_RIM)
-    for block in chosen:
-        poses[block] = blocks_tray.place(rng, parts[block].size, (-PART_YAW_DEG, PART_YAW_DEG)).pose(parts[block].pose.p[2])
+    for block in chosen:  # room at the block's ends, where the fingers take it (across its length), and beside them
+        poses[block] = blocks_tray.place(rng, parts[block].size, (-PART_YAW_DEG, PART_YAW_DEG), room=(FINGER_ROOM, FINGER_SIDE_ROOM)).pose(parts[block].pose.p[2])
     parts_tray = Surface(footprints["tray_parts"], inset=TRAY_RIM)
     for accessory in fitted:
-        poses[accessory] = parts_tray.place(rng, parts[accessory].size, ACCESSORY_YAWS_DEG[accessory]).pose(parts[accessory].pose.p[2])
+        poses[accessory] = parts_tray.place(rng, parts[accessory].size, ACCESSORY_YAWS_DEG[accessory], room=(FINGER_ROOM, FINGER_SIDE_ROOM)).pose(parts[accessory].pose.p[2])
 
     queues = [[Step(item, places[item], labels[item]) for item in rows[rail]] for rail in rows]
     queues += [[Step("sd1", poses["sd1"], labels["sd1"], tool_target=screw)] for screw in screws]
@@ -82,7 +83,7 @@ def _draw(rng: np.random.Generator, example: Scenario, operator: Operator) -> Sc
         queues.append([Step("cv1", _along(footprints["duct1"], float(rng.uniform(-reach, reach)), heights["cv1"]), labels["cv1"])])
     steps = interleave(rng, queues)
     if "mk1" in fitted:
-        steps = _with_marker(rng, steps, chosen, places, parts, labels["mk1"])
+        steps = _with_marker(rng, steps, rows, places, parts, labels["mk1"])
     objects = [dataclasses.replace(o, pose=poses[o.id]) for o in example.objects if o.id in poses]
     return dataclasses.replace(example, objects=objects, steps=with_hands(rng, operator, steps), one_hand_at_a_time=True)
 
@@ -130,13 +131,17 @@ def _row(rng: np.random.Generator, rail: Footprint, items: list[str], parts: dic
     return {item: _along(rail, float(v), heights[item]) for item, v in zip(items, centres)}
 
 
-def _with_marker(rng: np.random.Generator, steps: list[Step], blocks: list[str], places: dict[str, Pose], parts: dict[str, SceneObject], label: str) -> list[Step]:
-    """The marker strip onto the top of one of the blocks, lengthwise, once that block is on its rail."""
-    block = str(rng.choice(blocks))
+def _with_marker(rng: np.random.Generator, steps: list[Step], rows: dict[str, list[str]], places: dict[str, Pose], parts: dict[str, SceneObject], label: str) -> list[Step]:
+    """The marker strip onto the top of one of the blocks, lengthwise, once that block's
+    row is complete (a strip is labelled on a mounted row: a block pushed in beside it
+    afterwards would have to pass it)."""
+    row = [item for item in rows[_either(rng, "rail1", "rail2")] if item != "eb1"] or [item for r in rows.values() for item in r if item != "eb1"]
+    block = str(rng.choice(row))
     place = places[block]
     on_top = place.p[2] + parts[block].size[2] / 2 + parts["mk1"].size[2] / 2
     rail_yaw = Footprint.of(place, parts[block].size).yaw
     step = Step("mk1", upright(float(place.p[0]), float(place.p[1]), float(on_top), rail_yaw + np.pi / 2), label)
-    after = next(k for k, s in enumerate(steps) if s.obj == block) + 1
+    rail = next(r for r, items in rows.items() if block in items)
+    after = max(k for k, s in enumerate(steps) if s.obj in rows[rail]) + 1
     at = int(rng.integers(after, len(steps) + 1))
     return steps[:at] + [step] + steps[at:]

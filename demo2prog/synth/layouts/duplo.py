@@ -15,8 +15,8 @@ import dataclasses
 import numpy as np
 
 from demo2prog.ir.geometry import Pose
-from demo2prog.synth.kinesthetic import BRICK_HEIGHT, KinestheticScenario, duplo_tower
-from demo2prog.synth.layouts.placement import TRIES, Crowded, Footprint, Surface, example_work_area, retry
+from demo2prog.synth.kinesthetic import BRICK_HEIGHT, OPEN_WIDTH, KinestheticScenario, duplo_tower
+from demo2prog.synth.layouts.placement import FINGER_ROOM, TRIES, Crowded, Footprint, Surface, example_work_area, retry
 from demo2prog.synth.scenarios import SceneObject
 
 STUD_PITCH = 0.016  # m between Duplo studs
@@ -45,10 +45,16 @@ def _draw(rng: np.random.Generator, example: KinestheticScenario) -> Kinesthetic
     in_tray = Surface(tray, inset=TRAY_RIM)
     poses = {"tray1": tray.pose(parts["tray1"].pose.p[2]), "plate1": plate.pose(parts["plate1"].pose.p[2]), "b0": tower[0]}
     for brick in bricks[1:]:
-        poses[brick.id] = _half_turned(in_tray.place(rng, brick.size, (-90.0, 90.0))).pose(parts["b1"].pose.p[2])
+        poses[brick.id] = _half_turned(in_tray.place(rng, brick.size, (-90.0, 90.0), room=(0.0, _open_fingers(brick)))).pose(parts["b1"].pose.p[2])
     objects = [dataclasses.replace(o, pose=poses[o.id]) for o in (parts["tray1"], parts["plate1"], *bricks)]
     stacks = [(brick.id, pose, label) for brick, pose in zip(stacked[1:], tower[1:])]
     return dataclasses.replace(example, objects=objects, stacks=stacks)
+
+
+def _open_fingers(brick: SceneObject) -> float:
+    """Room (m) beside a brick's long sides for the gripper led onto it open: it closes
+    across the brick (along its y), from OPEN_WIDTH."""
+    return (OPEN_WIDTH - brick.size[1]) / 2 + FINGER_ROOM
 
 
 def _brick(rng: np.random.Generator, kinds: dict[str, SceneObject], brick_id: str) -> SceneObject:

@@ -15,7 +15,7 @@ import numpy as np
 from demo2prog.ir.geometry import Pose
 from demo2prog.synth.kitchen import kitchen
 from demo2prog.synth.layouts.operator import Operator, RandomLayout, randomised, with_hands, work_table
-from demo2prog.synth.layouts.placement import Footprint, Surface, upright
+from demo2prog.synth.layouts.placement import FINGER_ROOM, Footprint, Surface, upright
 from demo2prog.synth.scenarios import Scenario, Step
 
 FIXTURE_YAW_DEG = 20.0
@@ -38,14 +38,17 @@ def _draw(rng: np.random.Generator, example: Scenario, operator: Operator) -> Sc
     heights = {"bottle1": parts["bottle1"].size[2] + parts["lid1"].size[2], "tray1": tray_top}  # with what goes on them
     footprints = {}
     for thing in ON_COUNTER:
-        yaw = (-PART_YAW_DEG, PART_YAW_DEG) if parts[thing].movable else (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG)
-        footprints[thing] = counter.place(rng, parts[thing].size, yaw, height=heights.get(thing))
+        movable = parts[thing].movable
+        yaw = (-PART_YAW_DEG, PART_YAW_DEG) if movable else (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG)
+        room = (FINGER_ROOM, FINGER_ROOM) if movable else (0.0, 0.0)  # a part taken from the counter: room for the fingers
+        footprints[thing] = counter.place(rng, parts[thing].size, yaw, height=heights.get(thing), room=room)
     poses = {thing: footprint.pose(parts[thing].pose.p[2]) for thing, footprint in footprints.items()}
 
     tray = Surface(footprints["tray1"], inset=TRAY_RIM)
-    spoon_place = tray.place(rng, parts["spoon1"].size, (-PART_YAW_DEG, PART_YAW_DEG))  # kept free for the spoon
+    room = (FINGER_ROOM, FINGER_ROOM)  # for the fingers that take a part, whichever way they close on it
+    spoon_place = tray.place(rng, parts["spoon1"].size, (-PART_YAW_DEG, PART_YAW_DEG), room=room)  # kept free for the spoon
     for thing in ("teabag1", "lid1"):
-        poses[thing] = tray.place(rng, parts[thing].size, (-PART_YAW_DEG, PART_YAW_DEG)).pose(parts[thing].pose.p[2])
+        poses[thing] = tray.place(rng, parts[thing].size, (-PART_YAW_DEG, PART_YAW_DEG), room=room).pose(parts[thing].pose.p[2])
     poses["sponge1"] = _inside(rng, footprints["basin1"], parts["sponge1"].size, parts["sponge1"].pose.p[2])
 
     def redo(label: str, place: Pose) -> Step:

@@ -15,7 +15,7 @@ import dataclasses
 import numpy as np
 
 from demo2prog.synth.layouts.operator import RandomLayout, randomised, work_table
-from demo2prog.synth.layouts.placement import Footprint, Surface
+from demo2prog.synth.layouts.placement import FINGER_ROOM, GAP, Footprint, Surface
 from demo2prog.synth.scenarios import BOX_FLOOR, Scenario, SceneObject, Step, lid_box
 
 FIXTURE_YAW_DEG = 20.0
@@ -46,7 +46,7 @@ def _draw(rng: np.random.Generator, example: Scenario) -> Scenario:
             kind = kinds["ToyBlock" if rng.random() < 0.5 else "ToyCup"]
             toy = dataclasses.replace(kind, id=_toy_id(kind, side, toys))
             toys.append(toy)
-            poses[toy.id] = own.place(rng, toy.size, (-TOY_YAW_DEG, TOY_YAW_DEG)).pose(kind.pose.p[2])
+            poses[toy.id] = own.place(rng, toy.size, (-TOY_YAW_DEG, TOY_YAW_DEG), room=(FINGER_ROOM, FINGER_ROOM)).pose(kind.pose.p[2])
             spot = half.place(rng, toy.size, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG))
             sequences[side].append(Step(toy.id, spot.pose(BOX_FLOOR + toy.size[2] / 2), steps[kind.id].label, hand=side))
         order = rng.permutation(len(sequences[side]))
@@ -75,9 +75,11 @@ def _side_of(table: Surface, box: Footprint, sign: float) -> Surface:
 
 
 def _half_of(inside: Footprint, sign: float) -> Surface:
-    """One hand's half of the inside of the box."""
-    centre = inside.point(0.0, sign * inside.half_y / 2)
-    return Surface(Footprint(float(centre[0]), float(centre[1]), inside.half_x, inside.half_y / 2, inside.yaw))
+    """One hand's half of the inside of the box, GAP short of the middle (the other hand's
+    toys stand across it)."""
+    half = inside.half_y / 2 - GAP / 2
+    centre = inside.point(0.0, sign * (inside.half_y - half))
+    return Surface(Footprint(float(centre[0]), float(centre[1]), inside.half_x, half, inside.yaw))
 
 
 def _alternate(first: list[Step], second: list[Step]) -> list[Step]:

@@ -20,6 +20,8 @@ from demo2prog.synth.scenarios import SceneObject
 
 LAYOUT_STREAM = 7021  # the layout's own random stream beside the demonstration's: default_rng([seed, LAYOUT_STREAM])
 GAP = 0.005  # m between the footprints of things on one support
+FINGER_ROOM = 0.02  # m a part in a tray keeps free beside the faces a gripper takes it by: a finger (8 mm) and the clearance the fingers open by
+FINGER_SIDE_ROOM = 0.01  # m beside a thin part along those faces: the fingers are as deep as a finger is wide (20 mm)
 WORK_AREA_MARGIN = 0.04  # m the operator's work area reaches beyond the example layout's bounding box
 TRIES = 300  # draws of one thing's pose before its surface counts as full
 LAYOUT_TRIES = 200  # draws of a whole layout before giving up
@@ -112,15 +114,21 @@ class Surface:
     inset: float = 0.0  # m: things stay this far inside its edges (a tray's rim, a box's walls)
     gap: float = GAP
     taken: list[Keepout] = field(default_factory=list)
+    rooms: list[Footprint] = field(default_factory=list)  # room around parts for the fingers that take them: nothing else stands there
 
     @property
     def yaw(self) -> float:
         return self.area.yaw
 
-    def place(self, rng: np.random.Generator, size: tuple[float, ...], yaw_deg: tuple[float, float] = (0.0, 0.0), height: float | None = None) -> Footprint:
+    def place(
+        self, rng: np.random.Generator, size: tuple[float, ...], yaw_deg: tuple[float, float] = (0.0, 0.0), height: float | None = None,
+        room: tuple[float, float] = (0.0, 0.0),
+    ) -> Footprint:  # fmt: skip
         """A free footprint for a thing of `size` (x, y[, z]) turned by `yaw_deg` (a range, degrees,
         from the surface's own yaw), which stays there; `height` (default size z): how tall
-        it stands, against keep-outs above the surface."""
+        it stands, against keep-outs above the surface. `room` (m, along the thing's own x
+        and y, each side): free space around it that nothing else may take, as a parts
+        tray leaves room for the fingers that take a part (the room may overlap rooms)."""
         height = size[2] if height is None and len(size) > 2 else (height or 0.0)
         for _ in range(TRIES):
             u = rng.uniform(-self.area.half_x, self.area.half_x)
@@ -128,13 +136,18 @@ class Surface:
             yaw = self.yaw + np.radians(rng.uniform(*yaw_deg))
             centre = self.area.point(u, v)
             candidate = Footprint(float(centre[0]), float(centre[1]), size[0] / 2, size[1] / 2, float(yaw))
-            if self.fits(candidate, height):
+            around = Footprint(candidate.x, candidate.y, candidate.half_x + room[0], candidate.half_y + room[1], candidate.yaw)
+            if self.fits(candidate, height) and not any(around.overlaps(k.footprint) for k in self.taken):
                 self.taken.append(Keepout(candidate))
+                if room != (0.0, 0.0):
+                    self.rooms.append(around)
                 return candidate
         raise Crowded(f"no room for a {size[0]:.3f} x {size[1]:.3f} m footprint")
 
     def fits(self, candidate: Footprint, height: float = 0.0) -> bool:
         if not self.area.contains(candidate, self.inset):
+            return False
+        if any(candidate.overlaps(room) for room in self.rooms):
             return False
         return not any(height >= k.above and candidate.overlaps(k.footprint, self.gap) for k in self.taken)
 

@@ -69,22 +69,27 @@
     <CommandID>6</CommandID>
     <Message>await turn 1 from irb120: wait until digital input turn_in is on</Message>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>7</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a03 21.6-23.93s t03</Name>
+    <CommandID>8</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>8</CommandID>
+    <CommandID>9</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.270062</X>
         <Y>-0.359925</Y>
-        <Z>0.10797</Z>
+        <Z>0.11297</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -97,11 +102,6 @@
         <K>-1</K>
       </ZAxis>
     </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>9</CommandID>
-    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
@@ -150,7 +150,7 @@
       <Point>
         <X>0.270062</X>
         <Y>-0.359925</Y>
-        <Z>0.10797</Z>
+        <Z>0.11297</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -168,64 +168,13 @@
     <Name>a03 21.6-23.93s t03</Name>
     <CommandID>15</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.991</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>16</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.270062</X>
-        <Y>-0.359925</Y>
-        <Z>0.118</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>17</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>18</CommandID>
+    <CommandID>16</CommandID>
     <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.1</Y>
-        <Z>0.118</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>19</CommandID>
-    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -246,14 +195,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>20</CommandID>
+    <CommandID>17</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>21</CommandID>
+    <CommandID>18</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -275,14 +224,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>22</CommandID>
+    <CommandID>19</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>23</CommandID>
+    <CommandID>20</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -304,24 +253,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>24</CommandID>
+    <CommandID>21</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>25</CommandID>
+    <CommandID>22</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>26</CommandID>
+    <CommandID>23</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a03 21.6-23.93s t03</Name>
-    <CommandID>27</CommandID>
+    <CommandID>24</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -341,22 +290,27 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a04 26.1-28.43s t04</Name>
+    <CommandID>25</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>28</CommandID>
+    <CommandID>26</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>29</CommandID>
+    <CommandID>27</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.270057</X>
         <Y>-0.319835</Y>
-        <Z>0.108068</Z>
+        <Z>0.112968</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -370,21 +324,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>30</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>31</CommandID>
+    <CommandID>28</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>32</CommandID>
+    <CommandID>29</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -406,23 +355,23 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>33</CommandID>
+    <CommandID>30</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>34</CommandID>
+    <CommandID>31</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>35</CommandID>
+    <CommandID>32</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.270057</X>
         <Y>-0.319835</Y>
-        <Z>0.108068</Z>
+        <Z>0.112968</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -438,66 +387,15 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>36</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.932</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>37</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.270057</X>
-        <Y>-0.319835</Y>
-        <Z>0.118</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>38</CommandID>
+    <CommandID>33</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>39</CommandID>
+    <CommandID>34</CommandID>
     <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0915</Y>
-        <Z>0.118</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>40</CommandID>
-    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -518,14 +416,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>41</CommandID>
+    <CommandID>35</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>42</CommandID>
+    <CommandID>36</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -547,14 +445,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>43</CommandID>
+    <CommandID>37</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>44</CommandID>
+    <CommandID>38</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -576,24 +474,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>45</CommandID>
+    <CommandID>39</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>46</CommandID>
+    <CommandID>40</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>47</CommandID>
+    <CommandID>41</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a04 26.1-28.43s t04</Name>
-    <CommandID>48</CommandID>
+    <CommandID>42</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -613,22 +511,27 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a05 30.43-32.73s t05</Name>
+    <CommandID>43</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>49</CommandID>
+    <CommandID>44</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>50</CommandID>
+    <CommandID>45</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.269998</X>
         <Y>-0.279825</Y>
-        <Z>0.107828</Z>
+        <Z>0.113028</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -642,21 +545,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>51</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>52</CommandID>
+    <CommandID>46</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>53</CommandID>
+    <CommandID>47</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -678,23 +576,23 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>54</CommandID>
+    <CommandID>48</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>55</CommandID>
+    <CommandID>49</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>56</CommandID>
+    <CommandID>50</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.269998</X>
         <Y>-0.279825</Y>
-        <Z>0.107828</Z>
+        <Z>0.113028</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -710,14 +608,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>57</CommandID>
+    <CommandID>51</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>58</CommandID>
+    <CommandID>52</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -739,14 +637,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>59</CommandID>
+    <CommandID>53</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>60</CommandID>
+    <CommandID>54</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -768,14 +666,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>61</CommandID>
+    <CommandID>55</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>62</CommandID>
+    <CommandID>56</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -797,24 +695,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>63</CommandID>
+    <CommandID>57</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>64</CommandID>
+    <CommandID>58</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>65</CommandID>
+    <CommandID>59</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 30.43-32.73s t05</Name>
-    <CommandID>66</CommandID>
+    <CommandID>60</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -834,22 +732,27 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a06 36.17-38.4s t06</Name>
+    <CommandID>61</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>67</CommandID>
+    <CommandID>62</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>68</CommandID>
+    <CommandID>63</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.270187</X>
         <Y>-0.240307</Y>
-        <Z>0.107795</Z>
+        <Z>0.112995</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -863,21 +766,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>69</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>70</CommandID>
+    <CommandID>64</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>71</CommandID>
+    <CommandID>65</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -899,23 +797,23 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>72</CommandID>
+    <CommandID>66</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>73</CommandID>
+    <CommandID>67</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>74</CommandID>
+    <CommandID>68</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.270187</X>
         <Y>-0.240307</Y>
-        <Z>0.107795</Z>
+        <Z>0.112995</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -931,14 +829,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>75</CommandID>
+    <CommandID>69</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>76</CommandID>
+    <CommandID>70</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -960,14 +858,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>77</CommandID>
+    <CommandID>71</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>78</CommandID>
+    <CommandID>72</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -989,14 +887,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>79</CommandID>
+    <CommandID>73</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>80</CommandID>
+    <CommandID>74</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1018,24 +916,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>81</CommandID>
+    <CommandID>75</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>82</CommandID>
+    <CommandID>76</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>83</CommandID>
+    <CommandID>77</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a06 36.17-38.4s t06</Name>
-    <CommandID>84</CommandID>
+    <CommandID>78</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1057,14 +955,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>85</CommandID>
+    <CommandID>79</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>86</CommandID>
+    <CommandID>80</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1086,14 +984,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>87</CommandID>
+    <CommandID>81</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>88</CommandID>
+    <CommandID>82</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1115,17 +1013,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>89</CommandID>
+    <CommandID>83</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>90</CommandID>
+    <CommandID>84</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>91</CommandID>
+    <CommandID>85</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1147,20 +1045,20 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>92</CommandID>
+    <CommandID>86</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>93</CommandID>
-    <MoveStraight>true</MoveStraight>
+    <CommandID>87</CommandID>
+    <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.329983</X>
-        <Y>-0.359957</Y>
-        <Z>0.118</Z>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.1105</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -1174,15 +1072,22 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>88</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
+  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>94</CommandID>
-    <MoveStraight>false</MoveStraight>
+    <CommandID>89</CommandID>
+    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
         <Y>-0.066</Y>
-        <Z>0.118</Z>
+        <Z>0.0505</Z>
       </Point>
       <XAxis>
         <I>1</I>
@@ -1195,6 +1100,52 @@
         <K>-1</K>
       </ZAxis>
     </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>90</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.06</Setting>
+    </TransSpeed>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MoveToType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>91</CommandID>
+    <MoveStraight>true</MoveStraight>
+    <EndPosition>
+      <Point>
+        <X>0.5</X>
+        <Y>-0.066</Y>
+        <Z>0.0455</Z>
+      </Point>
+      <XAxis>
+        <I>1</I>
+        <J>0</J>
+        <K>0</K>
+      </XAxis>
+      <ZAxis>
+        <I>0</I>
+        <J>0</J>
+        <K>-1</K>
+      </ZAxis>
+    </EndPosition>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>92</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="MessageType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>93</CommandID>
+    <Message>payload: none carried by tool_gripper</Message>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a07 40.83-42.97s t07</Name>
+    <CommandID>94</CommandID>
+    <TransSpeed xsi:type="TransSpeedAbsoluteType">
+      <Setting>0.12</Setting>
+    </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a07 40.83-42.97s t07</Name>
@@ -1219,112 +1170,15 @@
     </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>96</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>97</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.0505</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>98</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.06</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>99</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.0455</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>100</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MessageType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>101</CommandID>
-    <Message>payload: none carried by tool_gripper</Message>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>102</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.12</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a07 40.83-42.97s t07</Name>
-    <CommandID>103</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.066</Y>
-        <Z>0.1105</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>104</CommandID>
+    <CommandID>96</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>105</CommandID>
+    <CommandID>97</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1346,14 +1200,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>106</CommandID>
+    <CommandID>98</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>107</CommandID>
+    <CommandID>99</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1375,17 +1229,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>108</CommandID>
+    <CommandID>100</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>109</CommandID>
+    <CommandID>101</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>110</CommandID>
+    <CommandID>102</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1407,59 +1261,15 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>111</CommandID>
+    <CommandID>103</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>112</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.329824</X>
-        <Y>-0.32022</Y>
-        <Z>0.118</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>113</CommandID>
+    <CommandID>104</CommandID>
     <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.5</X>
-        <Y>-0.0575</Y>
-        <Z>0.118</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>114</CommandID>
-    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.5</X>
@@ -1480,14 +1290,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>115</CommandID>
+    <CommandID>105</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>116</CommandID>
+    <CommandID>106</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1509,14 +1319,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>117</CommandID>
+    <CommandID>107</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>118</CommandID>
+    <CommandID>108</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1538,24 +1348,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>119</CommandID>
+    <CommandID>109</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>120</CommandID>
+    <CommandID>110</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>121</CommandID>
+    <CommandID>111</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 45.33-47.63s t08</Name>
-    <CommandID>122</CommandID>
+    <CommandID>112</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1577,14 +1387,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>123</CommandID>
+    <CommandID>113</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>124</CommandID>
+    <CommandID>114</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1606,14 +1416,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>125</CommandID>
+    <CommandID>115</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>126</CommandID>
+    <CommandID>116</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1635,17 +1445,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>127</CommandID>
+    <CommandID>117</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>128</CommandID>
+    <CommandID>118</CommandID>
     <Message>payload: 0.008 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>129</CommandID>
+    <CommandID>119</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1667,14 +1477,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>130</CommandID>
+    <CommandID>120</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>131</CommandID>
+    <CommandID>121</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1696,14 +1506,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>132</CommandID>
+    <CommandID>122</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>133</CommandID>
+    <CommandID>123</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1725,17 +1535,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>134</CommandID>
+    <CommandID>124</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>135</CommandID>
+    <CommandID>125</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a09 49.8-52.13s t09</Name>
-    <CommandID>136</CommandID>
+    <CommandID>126</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1755,16 +1565,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
+  <MiddleCommand xsi:type="SetEndEffectorType">
+    <Name>a10 54.5-57.3s t10</Name>
+    <CommandID>127</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>137</CommandID>
+    <CommandID>128</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>138</CommandID>
+    <CommandID>129</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1784,21 +1599,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>139</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>140</CommandID>
+    <CommandID>130</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>141</CommandID>
+    <CommandID>131</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1820,17 +1630,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>142</CommandID>
+    <CommandID>132</CommandID>
     <Setting>0.0706</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>143</CommandID>
+    <CommandID>133</CommandID>
     <Message>payload: 0.002 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>144</CommandID>
+    <CommandID>134</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1852,14 +1662,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>145</CommandID>
+    <CommandID>135</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>146</CommandID>
+    <CommandID>136</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1881,14 +1691,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>147</CommandID>
+    <CommandID>137</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>148</CommandID>
+    <CommandID>138</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1910,17 +1720,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>149</CommandID>
+    <CommandID>139</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>150</CommandID>
+    <CommandID>140</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a10 54.5-57.3s t10</Name>
-    <CommandID>151</CommandID>
+    <CommandID>141</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1942,14 +1752,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>152</CommandID>
+    <CommandID>142</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>153</CommandID>
+    <CommandID>143</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1971,19 +1781,19 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>154</CommandID>
+    <CommandID>144</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>155</CommandID>
+    <CommandID>145</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>156</CommandID>
+    <CommandID>146</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2005,17 +1815,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>157</CommandID>
+    <CommandID>147</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>158</CommandID>
+    <CommandID>148</CommandID>
     <Message>payload: 0.03 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>159</CommandID>
+    <CommandID>149</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2037,14 +1847,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>160</CommandID>
+    <CommandID>150</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>161</CommandID>
+    <CommandID>151</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2066,14 +1876,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>162</CommandID>
+    <CommandID>152</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>163</CommandID>
+    <CommandID>153</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2095,17 +1905,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>164</CommandID>
+    <CommandID>154</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>165</CommandID>
+    <CommandID>155</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>166</CommandID>
+    <CommandID>156</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2127,7 +1937,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>167</CommandID>
+    <CommandID>157</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -2173,24 +1983,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a11 59.7-62.37s t11</Name>
-    <CommandID>168</CommandID>
+    <CommandID>158</CommandID>
     <Message>hand over turn 1 to irb120: digital output turn_out on</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>169</CommandID>
+    <CommandID>159</CommandID>
     <Message>await turn 2 from irb120: wait until digital input turn_in is off</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>170</CommandID>
+    <CommandID>160</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>171</CommandID>
+    <CommandID>161</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2212,14 +2022,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>172</CommandID>
+    <CommandID>162</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>173</CommandID>
+    <CommandID>163</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2241,17 +2051,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>174</CommandID>
+    <CommandID>164</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>175</CommandID>
+    <CommandID>165</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>176</CommandID>
+    <CommandID>166</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2273,66 +2083,15 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>177</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.958</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>178</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.330112</X>
-        <Y>-0.280282</Y>
-        <Z>0.1155</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>179</CommandID>
+    <CommandID>167</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>180</CommandID>
+    <CommandID>168</CommandID>
     <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.62</X>
-        <Y>-0.1</Y>
-        <Z>0.1155</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>181</CommandID>
-    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.62</X>
@@ -2353,14 +2112,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>182</CommandID>
+    <CommandID>169</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>183</CommandID>
+    <CommandID>170</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2382,14 +2141,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>184</CommandID>
+    <CommandID>171</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>185</CommandID>
+    <CommandID>172</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2411,24 +2170,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>186</CommandID>
+    <CommandID>173</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>187</CommandID>
+    <CommandID>174</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>188</CommandID>
+    <CommandID>175</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a14 85.4-87.67s t14</Name>
-    <CommandID>189</CommandID>
+    <CommandID>176</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2450,14 +2209,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>190</CommandID>
+    <CommandID>177</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>191</CommandID>
+    <CommandID>178</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -2479,14 +2238,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>192</CommandID>
+    <CommandID>179</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>193</CommandID>
+    <CommandID>180</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2508,17 +2267,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>194</CommandID>
+    <CommandID>181</CommandID>
     <Setting>0.5294</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>195</CommandID>
+    <CommandID>182</CommandID>
     <Message>payload: 0.012 kg carried by tool_gripper, centre of gravity [0, 0, 0.174] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>196</CommandID>
+    <CommandID>183</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2540,66 +2299,15 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>197</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.911</Setting>
-    </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>198</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.330164</X>
-        <Y>-0.24001</Y>
-        <Z>0.1195</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>199</CommandID>
+    <CommandID>184</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>200</CommandID>
+    <CommandID>185</CommandID>
     <MoveStraight>false</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.62</X>
-        <Y>-0.0915</Y>
-        <Z>0.1195</Z>
-      </Point>
-      <XAxis>
-        <I>1</I>
-        <J>0</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a15 90-92.3s t15</Name>
-    <CommandID>201</CommandID>
-    <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.62</X>
@@ -2620,14 +2328,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>202</CommandID>
+    <CommandID>186</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>203</CommandID>
+    <CommandID>187</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2649,14 +2357,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>204</CommandID>
+    <CommandID>188</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.06</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>205</CommandID>
+    <CommandID>189</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2678,24 +2386,24 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>206</CommandID>
+    <CommandID>190</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>207</CommandID>
+    <CommandID>191</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>208</CommandID>
+    <CommandID>192</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.12</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>209</CommandID>
+    <CommandID>193</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -2717,7 +2425,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a15 90-92.3s t15</Name>
-    <CommandID>210</CommandID>
+    <CommandID>194</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -2762,6 +2470,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>211</CommandID>
+    <CommandID>195</CommandID>
   </EndCanon>
 </CRCLProgram>

@@ -59,16 +59,21 @@
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a01 2.3-5.1s t01</Name>
     <CommandID>5</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a01 2.3-5.1s t01</Name>
+    <CommandID>6</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 2.3-5.1s t01</Name>
-    <CommandID>6</CommandID>
+    <CommandID>7</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -87,11 +92,6 @@
         <K>-0.999997</K>
       </ZAxis>
     </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a01 2.3-5.1s t01</Name>
-    <CommandID>7</CommandID>
-    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a01 2.3-5.1s t01</Name>
@@ -244,16 +244,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a02 8.6-11.1s t02</Name>
     <CommandID>20</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a02 8.6-11.1s t02</Name>
+    <CommandID>21</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>21</CommandID>
+    <CommandID>22</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -272,11 +277,6 @@
         <K>-1</K>
       </ZAxis>
     </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a02 8.6-11.1s t02</Name>
-    <CommandID>22</CommandID>
-    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a02 8.6-11.1s t02</Name>

@@ -59,16 +59,21 @@
       </JointDetails>
     </ActuateJoint>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a01 2.37-4.87s t01</Name>
     <CommandID>5</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a01 2.37-4.87s t01</Name>
+    <CommandID>6</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a01 2.37-4.87s t01</Name>
-    <CommandID>6</CommandID>
+    <CommandID>7</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -87,11 +92,6 @@
         <K>-1</K>
       </ZAxis>
     </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a01 2.37-4.87s t01</Name>
-    <CommandID>7</CommandID>
-    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a01 2.37-4.87s t01</Name>
@@ -896,34 +896,17 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
     <CommandID>70</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a05 25-27.27s t05</Name>
+    <CommandID>71</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="MoveToType">
-    <Name>a05 25-27.27s t05</Name>
-    <CommandID>71</CommandID>
-    <MoveStraight>true</MoveStraight>
-    <EndPosition>
-      <Point>
-        <X>0.6</X>
-        <Y>0.26</Y>
-        <Z>0.13</Z>
-      </Point>
-      <XAxis>
-        <I>0</I>
-        <J>1</J>
-        <K>0</K>
-      </XAxis>
-      <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
-      </ZAxis>
-    </EndPosition>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
@@ -931,33 +914,26 @@
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
-        <X>0.42005</X>
-        <Y>-0.05986</Y>
-        <Z>0.13</Z>
+        <X>0.392285</X>
+        <Y>-0.126325</Y>
+        <Z>0.337213</Z>
       </Point>
       <XAxis>
-        <I>-0.342024</I>
-        <J>0.939691</J>
-        <K>0</K>
+        <I>-0.195765</I>
+        <J>0.963409</J>
+        <K>-0.18308</K>
       </XAxis>
       <ZAxis>
-        <I>0</I>
-        <J>0</J>
-        <K>-1</K>
+        <I>0.258641</I>
+        <J>-0.129358</J>
+        <K>-0.957273</K>
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
-    <Name>a05 25-27.27s t05</Name>
-    <CommandID>73</CommandID>
-    <TransSpeed xsi:type="TransSpeedAbsoluteType">
-      <Setting>0.945</Setting>
-    </TransSpeed>
-  </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>74</CommandID>
-    <MoveStraight>true</MoveStraight>
+    <CommandID>73</CommandID>
+    <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
         <X>0.42005</X>
@@ -976,21 +952,16 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a05 25-27.27s t05</Name>
-    <CommandID>75</CommandID>
-    <Setting>1</Setting>
-  </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>76</CommandID>
+    <CommandID>74</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>77</CommandID>
+    <CommandID>75</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1012,17 +983,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>78</CommandID>
+    <CommandID>76</CommandID>
     <Setting>0.1786</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>79</CommandID>
+    <CommandID>77</CommandID>
     <Message>payload: 0.02 kg carried by tool_gripper, centre of gravity [0, 0, 0.23] m in the flange frame</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>80</CommandID>
+    <CommandID>78</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1044,14 +1015,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>81</CommandID>
+    <CommandID>79</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>82</CommandID>
+    <CommandID>80</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1073,14 +1044,14 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>83</CommandID>
+    <CommandID>81</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>0.1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>84</CommandID>
+    <CommandID>82</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1102,17 +1073,17 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>85</CommandID>
+    <CommandID>83</CommandID>
     <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="MessageType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>86</CommandID>
+    <CommandID>84</CommandID>
     <Message>payload: none carried by tool_gripper</Message>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>87</CommandID>
+    <CommandID>85</CommandID>
     <MoveStraight>true</MoveStraight>
     <EndPosition>
       <Point>
@@ -1134,7 +1105,7 @@
   </MiddleCommand>
   <MiddleCommand xsi:type="ActuateJointsType">
     <Name>a05 25-27.27s t05</Name>
-    <CommandID>88</CommandID>
+    <CommandID>86</CommandID>
     <ActuateJoint>
       <JointNumber>1</JointNumber>
       <JointPosition>0</JointPosition>
@@ -1179,6 +1150,6 @@
     </ActuateJoint>
   </MiddleCommand>
   <EndCanon>
-    <CommandID>89</CommandID>
+    <CommandID>87</CommandID>
   </EndCanon>
 </CRCLProgram>

@@ -3,7 +3,7 @@ MODULE lid_box_rob_r
   ! Robot: rob_r. Units: mm, degrees; orientations are quaternions [q1 (w), q2, q3, q4].
   ! Base: [[450, -550, 0], [0.707107, 0, 0, 0.707107]] (robot base in the cell frame).
   ! Each instruction's comment is its source: demonstration segment, time range, task.
-  ! Estimated cycle time: 15.7 s (moving 13 s, time-optimal bound 12.3 s; dwell 2.7 s; waiting 0 s).
+  ! Estimated cycle time: 15.4 s (moving 12.9 s, time-optimal bound 12.4 s; dwell 2.4 s; waiting 0 s).
   ! ConfJ/ConfL \On: every target carries the arm configuration (confdata) demo2prog solved
   ! for it, one configuration for the whole program; the controller keeps to it.
   ! MultiMove: this module runs in motion task T_ROB_R. The arms meet at WaitSyncTask
@@ -77,9 +77,6 @@ MODULE lid_box_rob_r
     GripLoad load0;  ! a01 2.5-4.7s t01
     MoveL t01_place_above, v_100, z_5, tool_gripper_r \WObj:=wobj_box1;  ! a01 2.5-4.7s t01
     MoveJ t03_pick_above, v_1000, z_10, tool_gripper_r \WObj:=wobj_cup_right;  ! a03 6.97-9.2s t03
-    SetDO do_grip_r_close, 0;  ! a03 6.97-9.2s t03
-    SetDO do_grip_r_open, 1;  ! a03 6.97-9.2s t03
-    WaitTime 0.3;  ! a03 6.97-9.2s t03
     MoveL t03_pick, v_100, fine, tool_gripper_r \WObj:=wobj_cup_right;  ! a03 6.97-9.2s t03
     SetDO do_grip_r_open, 0;  ! a03 6.97-9.2s t03
     SetDO do_grip_r_close, 1;  ! a03 6.97-9.2s t03

@@ -1528,16 +1528,21 @@
       </ZAxis>
     </EndPosition>
   </MiddleCommand>
-  <MiddleCommand xsi:type="SetTransSpeedType">
+  <MiddleCommand xsi:type="SetEndEffectorType">
     <Name>a08 29.83-32.27s t08</Name>
     <CommandID>81</CommandID>
+    <Setting>1</Setting>
+  </MiddleCommand>
+  <MiddleCommand xsi:type="SetTransSpeedType">
+    <Name>a08 29.83-32.27s t08</Name>
+    <CommandID>82</CommandID>
     <TransSpeed xsi:type="TransSpeedAbsoluteType">
       <Setting>1</Setting>
     </TransSpeed>
   </MiddleCommand>
   <MiddleCommand xsi:type="MoveToType">
     <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>82</CommandID>
+    <CommandID>83</CommandID>
     <MoveStraight>false</MoveStraight>
     <EndPosition>
       <Point>
@@ -1556,11 +1561,6 @@
         <K>-1</K>
       </ZAxis>
     </EndPosition>
-  </MiddleCommand>
-  <MiddleCommand xsi:type="SetEndEffectorType">
-    <Name>a08 29.83-32.27s t08</Name>
-    <CommandID>83</CommandID>
-    <Setting>1</Setting>
   </MiddleCommand>
   <MiddleCommand xsi:type="SetTransSpeedType">
     <Name>a08 29.83-32.27s t08</Name>

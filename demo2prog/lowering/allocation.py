@@ -1,0 +1,83 @@
+"""Task allocation by capability and reach: lower the tasks, run the program passes, and
+when a task's robot cannot make it — a target out of reach, a motion in collision that no
+detour mends (passes.TaskFailure) — try again: first the segment it happened in with
+another arm configuration, then the task on the next robot able to do it (its skill,
+tool and workspace: Task.alternatives, from the knowledge base). When no robot can, the
+diagnostic lists every robot and why it fails, not only the last reason.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+from demo2prog.diagnostics import DemoError
+from demo2prog.ir.program import Programs
+from demo2prog.ir.tasks import Task, Tasks
+from demo2prog.passes import PassContext, TaskFailure
+
+MAX_ATTEMPTS = 16  # lowerings of one compile before it gives up
+CONFIGURATIONS = 8
+
+
+@dataclass
+class _Attempts:
+    """What was tried: per task, the robots it failed on and why."""
+
+    failed: dict[str, list[tuple[str, str]]] = field(default_factory=dict)  # task -> [(robot, reason)]
+    count: int = 0
+
+    def record(self, failure: TaskFailure) -> None:
+        self.failed.setdefault(failure.task, []).append((failure.robot, failure.message))
+
+
+def allocate(tasks: Tasks, context: PassContext, lower: Callable[[Tasks], Programs]) -> tuple[Programs, Tasks]:
+    """The programs of the tasks (`lower`: expansion and the program passes) and the tasks
+    as allocated in the end."""
+    attempts = _Attempts()
+    while True:
+        attempts.count += 1
+        context.warnings.clear()
+        try:
+            return lower(copy.deepcopy(tasks)), tasks
+        except TaskFailure as failure:
+            if attempts.count >= MAX_ATTEMPTS:
+                raise
+            if _another_configuration(failure, context):
+                continue
+            attempts.record(failure)
+            tasks = _next_robot(tasks, failure, attempts)
+
+
+def _another_configuration(failure: TaskFailure, context: PassContext) -> bool:
+    """Exclude, for its segment, the first configuration of the failure's remedies not
+    excluded yet; False when none is left (or a segment would have none)."""
+    for segment, configuration in failure.remedies:
+        if segment is None or segment[1] is None or configuration is None:
+            continue
+        excluded = context.excluded.setdefault(segment, set())
+        if configuration in excluded or len(excluded) >= CONFIGURATIONS - 1:
+            continue
+        excluded.add(configuration)
+        return True
+    return False
+
+
+def _next_robot(tasks: Tasks, failure: TaskFailure, attempts: _Attempts) -> Tasks:
+    """The tasks with the failed one on its next able robot; the diagnostic when none is left."""
+    task = next((t for t in tasks.tasks if t.id == failure.task), None)
+    if task is None or task.partner is not None:
+        raise failure
+    tried = {robot for robot, _ in attempts.failed[task.id]}
+    left = [a for a in task.alternatives if a.robot not in tried]
+    if not left:
+        raise DemoError(failure.file, _nobody(task, attempts.failed[task.id]), failure.where)
+    chosen, rest = left[0], left[1:]
+    moved = replace(task, robot=chosen.robot, device=chosen.device, alternatives=rest)
+    return replace(tasks, tasks=[moved if t.id == task.id else t for t in tasks.tasks])
+
+
+def _nobody(task: Task, failed: list[tuple[str, str]]) -> str:
+    reasons = [f"{robot}: {reason}" for robot, reason in failed] + list(task.refusals)
+    return f"no robot of the cell can make task {task.id} ({task.action_class}): " + "; ".join(reasons)
