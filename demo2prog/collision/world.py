@@ -57,9 +57,10 @@ class Clearance:
 
 # The validator: contacts deeper than 1 mm are collisions (the shapes are approximate).
 VALIDATION = Clearance(arm=-0.001, tool=-0.001, held=-0.001, self_collision=-0.001)
-# A compiled motion: the arm keeps a few millimetres; the tool and the part may touch
-# (a part goes down beside its neighbour) but stay within half the validator's tolerance.
-COMPILED = Clearance(arm=0.003, tool=-0.0005, held=-0.0005, self_collision=0.0)
+# A compiled motion: the arm keeps a few millimetres; the tool and the part may touch (a
+# part goes down beside its neighbour, the fingers beside the neighbour's end) but stay
+# 0.2 mm inside the validator's tolerance (the compile runs the validator's own model).
+COMPILED = Clearance(arm=0.003, tool=-0.0008, held=-0.0008, self_collision=0.0)
 # A planned free motion keeps a margin all round.
 PLANNED = Clearance(arm=0.01, tool=0.006, held=0.006, self_collision=0.002)
 
@@ -187,10 +188,15 @@ class World:
         self._probes: dict[str, ToolBodies] = {}
         self._initial = {object_id: shape.pose for object_id, shape in objects.items()}
 
-    def reset(self) -> None:
-        """Objects back where they start, robots at home with their first tool, fingers open."""
+    def restore_objects(self) -> None:
+        """Every object back where it starts."""
         for object_id, pose in self._initial.items():
             self.place_object(object_id, pose)
+
+    def reset(self) -> None:
+        """Objects back where they start, robots at home with their first tool, fingers open."""
+        self.restore_objects()
+        for object_id in self._initial:
             self.colour(object_id, "object")
         for robot in self.robots.values():
             for device_id, tool in robot.tools.items():

@@ -33,16 +33,24 @@ class Pose:
 
     def matrix(self) -> np.ndarray:
         m = np.eye(4)
-        m[:3, :3] = quat_to_matrix(self.q)
-        m[:3, 3] = self.p
+        m[:3, :3] = _rotation(_unit(self.orientation))
+        m[:3, 3] = self.position
         return m
 
     def compose(self, other: "Pose") -> "Pose":
-        """self ∘ other: `other` expressed in self's frame, returned in self's parent frame."""
-        return Pose.from_matrix(self.matrix() @ other.matrix())
+        """self ∘ other: `other` expressed in self's frame, returned in self's parent frame.
+        (Plain floating-point arithmetic on one pose at a time: fast, and the same on every
+        machine, where numpy's vector kernels differ in the last bit.)"""
+        a = _unit(self.orientation)
+        turned = _rotate(a, other.position)
+        position = (self.position[0] + turned[0], self.position[1] + turned[1], self.position[2] + turned[2])
+        return Pose(position, _unit(_product(a, _unit(other.orientation))))
 
     def inverse(self) -> "Pose":
-        return Pose.from_matrix(np.linalg.inv(self.matrix()))
+        x, y, z, w = _unit(self.orientation)
+        conjugate = (-x, -y, -z, w)
+        back = _rotate(conjugate, self.position)
+        return Pose((-back[0], -back[1], -back[2]), conjugate)
 
     def relative_to(self, frame: "Pose") -> "Pose":
         """This pose expressed in `frame` (both given in the same parent frame)."""
@@ -50,12 +58,49 @@ class Pose:
 
     def rounded(self, decimals: int = 6) -> "Pose":
         q = self.q
-        if q[3] < 0:  # canonical sign so equal rotations print equally
+        leading = next((v for v in (q[3], q[0], q[1], q[2]) if round(float(v), decimals) != 0), 0.0)
+        if leading < 0:  # canonical sign so equal rotations print equally: w > 0, else the first non-zero of x, y, z
             q = -q
         return Pose(
             tuple(_clean(v, decimals) for v in self.position),
             tuple(_clean(v, decimals) for v in q),
         )
+
+
+def _unit(q: tuple[float, ...]) -> tuple[float, float, float, float]:
+    x, y, z, w = (float(v) for v in q)
+    norm = (x * x + y * y + z * z + w * w) ** 0.5
+    return (x / norm, y / norm, z / norm, w / norm)
+
+
+def _product(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Hamilton product of two quaternions [x, y, z, w]."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
+    """The vector `v` turned by the unit quaternion `q`."""
+    return tuple(sum(row[k] * float(v[k]) for k in range(3)) for row in _rows(q))  # type: ignore[return-value]
+
+
+def _rows(q: tuple[float, ...]) -> tuple[tuple[float, float, float], ...]:
+    x, y, z, w = q
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def _rotation(q: tuple[float, ...]) -> np.ndarray:
+    return np.array(_rows(q))
 
 
 def _clean(value: float, decimals: int) -> float:

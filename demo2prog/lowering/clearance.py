@@ -24,6 +24,7 @@ from demo2prog.paths import step_count
 
 MIN_CLEARANCE = 0.002  # m an open finger keeps from the part on each side
 NEIGHBOUR_MARGIN = 0.002  # m an open finger keeps from anything else, where some opening can
+MODEL_SLACK = 0.0001  # m lowering keeps beyond the compile's clearance: parts a program put down settle a little
 WANTED_CLEARANCE = 0.02  # m the fingers open beyond the part's width when there is room
 OPENING_STEP = 0.001  # m between the openings tried
 SWEEP_STEP = 0.005  # m between the TCP poses checked along an approach (the validator's linear step)
@@ -109,17 +110,17 @@ def finger_opening(world, grip: Grip, max_width: float, commands_width: bool, ma
     can, else within `margin` (the tool's clearance of a compiled motion); or why none fits."""
     least = grip.part_width + 2 * MIN_CLEARANCE
     if grip.releasing:  # first the fingers closed on the part, coming down onto the place
-        holding = _sweep(world, grip, grip.part_width, {grip.part, grip.destination} - {None}, margin)
+        holding = _sweep(world, grip, grip.part_width, {grip.part, grip.destination} - {None}, margin + MODEL_SLACK)
         if holding is not None:
             return NoOpening(least, grip.part_width, str(holding), holding=True)
     candidates = [o for o in openings(least, grip.part_width + WANTED_CLEARANCE, max_width, commands_width) if o >= least - 1e-9]
     first_contact = None
-    for keep in (max(NEIGHBOUR_MARGIN, margin), margin):
+    for keep in (max(NEIGHBOUR_MARGIN, margin), margin + MODEL_SLACK):
         for opening in candidates:
             contact = _grip_contact(world, grip, opening, keep, thickness)
             if contact is None:
                 return opening
-            if keep == margin:
+            if keep < NEIGHBOUR_MARGIN:
                 first_contact = first_contact or (opening, contact)
     largest, contact = first_contact if first_contact else (max_width, "the gripper opens too little")
     return NoOpening(least, largest, str(contact))

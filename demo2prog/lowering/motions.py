@@ -76,6 +76,8 @@ class _Builder:
     world: object | None = None  # collision.world.World: the cell's collision model, for free space
     openings: dict = field(default_factory=dict)  # (Grip, t_ns) -> finger opening found (or NoOpening)
     fingers: dict[str, float] = field(default_factory=dict)  # gripper -> the opening last commanded (at first: fully open)
+    placed: dict[str, Pose] = field(default_factory=dict)  # part -> where the programs put it (world), shared by the cell's builders
+    held: dict[str, Pose] = field(default_factory=dict)  # part -> where it sits in the TCP frame once taken
     notes: list[str] = field(default_factory=list)  # what lowering chose that a user should know
 
     def wobj(self, object_id: str, recorded: Pose) -> str:
@@ -139,11 +141,13 @@ class _Builder:
         return track is not None and pose is not None and float(np.linalg.norm(track.pose_at(t_ns).p - pose.p)) > MOVED_TASK
 
     def world_at(self, t_ns: int):
-        """The collision world with every object where it is at `t_ns` (its production pose)."""
-        for object_id in self.world.objects:
-            track = self.objects.get(object_id)
-            if track is not None:
-                self.world.place_object(object_id, self.production_pose(object_id, track.pose_at(t_ns)))
+        """The collision world as the programs have it when a task at `t_ns` runs: every
+        object where it starts (as the validator has it), but where an earlier task put it.
+        (What the operator's hands moved meanwhile is not the robots' world.)"""
+        self.world.restore_objects()
+        for object_id, pose in self.placed.items():
+            if object_id in self.world.objects:
+                self.world.place_object(object_id, pose)
         return self.world
 
     def production_pose(self, object_id: str | None, recorded: Pose) -> Pose:
@@ -158,8 +162,9 @@ def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dic
     fingers have; without it the fingers open to the part's width and the clearance."""
     used = {t.robot for t in tasks.tasks} | {t.partner for t in tasks.tasks if t.partner}
     builders = {r.id: _new_builder(r, cell) for r in cell.robots if r.id in used}
+    placed: dict[str, Pose] = {}
     for builder in builders.values():
-        builder.objects, builder.specs, builder.world = objects, specs, world
+        builder.objects, builder.specs, builder.world, builder.placed = objects, specs, world, placed
     if cell.dual_arm is not None and set(builders) <= {cell.dual_arm.left, cell.dual_arm.right}:
         _expand_dual_arm(builders, tasks, objects, specs, demo)
     else:
@@ -326,6 +331,7 @@ def _take(builder: _Builder, task: Task, object_id: str, wobj: str, specs, sourc
     boxes = builder.boxes(task.start_ns, {object_id}, object_id, task.pick_pose)
     part = Box(object_id, frame, spec.size) if spec.size else None
     tcp = frame.compose(grasp.offset)
+    builder.held[object_id] = _held_offset(builder, task, object_id, grasp)
     grip = Grip(gripper.id, tcp, grasp.approach, object_id, grasp.width, releasing=False, recorded=not builder.moved(object_id, task.start_ns, task.pick_pose))
     opening, approach = _room(builder, gripper, spec, grip, part, boxes, source, f"taking '{object_id}'", task.place_pose.p, task.start_ns)
     above = _stand_off(builder, f"{task.id}_pick_above", wobj, grasp.offset, approach, grasp.approach)
@@ -448,7 +454,10 @@ def _clearances(
     grip = replace(grip, stand_off=approach, tcp=grip.tcp.rounded(9))
     key = (grip, t_ns, commands_width(builder.robot, gripper))
     if key not in builder.openings:
-        builder.openings[key] = finger_opening(builder.world_at(t_ns), grip, gripper.max_width, key[2], COMPILED.tool, fingers.thickness if fingers else 0.0)
+        world = builder.world_at(t_ns)
+        if grip.releasing and part is not None and part.id in world.objects:  # the part let go of is where it is let go of
+            world.place_object(part.id, part.pose)
+        builder.openings[key] = finger_opening(world, grip, gripper.max_width, key[2], COMPILED.tool, fingers.thickness if fingers else 0.0)
     found = builder.openings[key]
     if isinstance(found, NoOpening):
         return 0.0, approach, found
@@ -521,8 +530,9 @@ def _grasp_problem(builder: _Builder, task: Task, objects, part: str, spec: Obje
     if task.motion_pattern in ("PickPlace", "PickInsert", "GraspSlide"):
         destination = task.parameter("destination")
         place_tcp = _place_tcp(builder, objects, task, destination, grasp)
-        grip = Grip(gripper.id, place_tcp, grasp.approach, part, grasp.width, releasing=True, destination=destination, recorded=not builder.moved(part, task.end_ns, task.place_pose))
-        part_box = Box(part, place_tcp.compose(grasp.offset.inverse()), spec.size) if spec.size else None
+        held = _held_offset(builder, task, part, grasp)
+        grip = Grip(gripper.id, place_tcp, grasp.approach, part, _across(spec, held), releasing=True, destination=destination, recorded=not builder.moved(part, task.end_ns, task.place_pose))
+        part_box = Box(part, place_tcp.compose(held), spec.size) if spec.size else None
         _, approach, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.end_ns, {part}, part, task.place_pose), task.pick_pose.p, task.end_ns)
         if problem is not None:
             return f"leaves no room for the fingers letting go of it ({problem.contact}{'' if problem.holding else f' at {problem.largest * 1000:.1f} mm'})"
@@ -531,6 +541,24 @@ def _grasp_problem(builder: _Builder, task: Task, objects, part: str, spec: Obje
     if unreachable is not None:
         return f"puts the TCP at ({', '.join(f'{v:.3f}' for v in unreachable.p)}) m, out of the arm's reach"
     return None
+
+
+def _held_offset(builder: _Builder, task: Task, part: str, grasp) -> Pose:
+    """Where the part will sit in the TCP frame once taken: the TCP goes where the grasp
+    puts it on the part's pose as the task has it, the fingers close on the part where the
+    collision world has it (the recording, or where a program put it) — as the validator
+    takes it."""
+    tcp = builder.production_pose(part, task.pick_pose).compose(grasp.offset)
+    if builder.world is None or part not in builder.world.objects:
+        return grasp.offset.inverse()
+    return tcp.inverse().compose(builder.world_at(task.start_ns).object_pose(part))
+
+
+def _across(spec: ObjectSpec, held: Pose) -> float:
+    """The part's width across the fingers (the TCP x axis) as it is held."""
+    if spec.size is None:
+        return spec.grasp.width
+    return round(float(2 * (np.abs(held.matrix()[:3, :3]) @ (np.asarray(spec.size) / 2))[0]), 6)
 
 
 def _place_tcp(builder: _Builder, objects, task: Task, destination: str | None, grasp) -> Pose:
@@ -586,8 +614,9 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
     name = task.id
     world_tcp = builder.production_pose(destination if destination in objects else None, place_frame_pose).compose(place_tcp)
     boxes = builder.boxes(task.end_ns, {part}, part, task.place_pose)
-    part_box = Box(part, world_tcp.compose(spec.grasp.offset.inverse()), spec.size) if spec.size else None
-    grip = Grip(gripper.id, world_tcp, spec.grasp.approach, part, spec.grasp.width, releasing=True, destination=destination, recorded=not builder.moved(part, task.end_ns, task.place_pose))
+    held = builder.held.get(part, spec.grasp.offset.inverse())
+    part_box = Box(part, world_tcp.compose(held), spec.size) if spec.size else None
+    grip = Grip(gripper.id, world_tcp, spec.grasp.approach, part, _across(spec, held), releasing=True, destination=destination, recorded=not builder.moved(part, task.end_ns, task.place_pose))
     opening, approach = _room(builder, gripper, spec, grip, part_box, boxes, source, f"letting go of '{part}'", task.pick_pose.p, task.end_ns)
     if task.motion_pattern == "GraspSlide":
         place = builder.target(f"{name}_place", place_wobj, place_tcp)
@@ -607,6 +636,7 @@ def _place(builder: _Builder, task: Task, objects, specs, source: SourceRef, pic
             place = builder.target(f"{name}_place", place_wobj, place_tcp)
             builder.emit(LinearMove(place, tool, speeds.approach, 0.0, source))
     _let_go(builder, task, part, place_wobj, place_tcp, specs, source, remaining_payload, opening, approach)
+    builder.placed[part] = world_tcp.compose(held)
 
 
 def _batches(tasks: list[Task]) -> list[list[Task]]:

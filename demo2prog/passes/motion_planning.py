@@ -5,7 +5,7 @@ The programs are executed as the validator executes them (validation/executor.py
 same samples, the same collision world: robot links, tools and fingers at their
 opening, held parts, objects as the programs leave them, the other robots where they
 are), within the compile's clearance (collision.world.COMPILED: a few millimetres for
-the arm, contacts no deeper than half the validator's tolerance for the tool and its
+the arm, contacts 0.2 mm inside the validator's tolerance for the tool and its
 part). A joint move whose joint line collides becomes a planned detour (OMPL,
 collision/planner.py) through via points that keep the wider clearance of planned
 motions: a JointMove to each via point, blending through it by at most VIA_ZONE (inside

@@ -3,7 +3,7 @@ MODULE control_cabinet_irb120
   ! Robot: irb120. Units: mm, degrees; orientations are quaternions [q1 (w), q2, q3, q4].
   ! Base: [[1000, 0, 0], [0, 0, 0, 1]] (robot base in the cell frame).
   ! Each instruction's comment is its source: demonstration segment, time range, task.
-  ! Estimated cycle time: 61.6 s (moving 11.9 s, time-optimal bound 11.7 s; dwell 6 s; waiting 43.6 s).
+  ! Estimated cycle time: 61.5 s (moving 11.9 s, time-optimal bound 11.7 s; dwell 6 s; waiting 43.6 s).
   ! ConfJ/ConfL \On: every target carries the arm configuration (confdata) demo2prog solved
   ! for it, one configuration for the whole program; the controller keeps to it.
 

@@ -3,7 +3,7 @@ MODULE lid_box_rob_l
   ! Robot: rob_l. Units: mm, degrees; orientations are quaternions [q1 (w), q2, q3, q4].
   ! Base: [[450, 550, 0], [0.707107, 0, 0, -0.707107]] (robot base in the cell frame).
   ! Each instruction's comment is its source: demonstration segment, time range, task.
-  ! Estimated cycle time: 14.7 s (moving 11.6 s, time-optimal bound 11.1 s; dwell 2.4 s; waiting 0.7 s).
+  ! Estimated cycle time: 14.7 s (moving 11.2 s, time-optimal bound 10.6 s; dwell 2.4 s; waiting 1.2 s).
   ! ConfJ/ConfL \On: every target carries the arm configuration (confdata) demo2prog solved
   ! for it, one configuration for the whole program; the controller keeps to it.
   ! MultiMove: this module runs in motion task T_ROB_L. The arms meet at WaitSyncTask
@@ -40,11 +40,12 @@ MODULE lid_box_rob_l
   CONST jointtarget home := [[0, -10, 20, 0, 60, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];
   CONST robtarget t02_pick_above := [[0, 0, 75], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_cup_left
   CONST robtarget t02_pick := [[0, 0, 15], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_cup_left
-  CONST robtarget t02_place_above := [[-40, 60, 105], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
+  CONST robtarget t02_place_above := [[-40, 60, 105.2], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
+  CONST robtarget t02_place_above_near := [[-40, 60, 75], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t02_place := [[-40, 60, 15], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t04_pick_above := [[0, 0, 68], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_block_left
   CONST robtarget t04_pick := [[0, 0, 8], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_block_left
-  CONST robtarget t04_place_above := [[40, 60, 88], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
+  CONST robtarget t04_place_above := [[40, 60, 87.8], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t04_place := [[40, 60, -2], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t05_pick_above := [[0, 115, 50], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
   CONST robtarget t05_pick := [[0, 115, 0], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
@@ -68,12 +69,14 @@ MODULE lid_box_rob_l
     GripLoad load_20g;  ! a02 3.3-5.5s t02
     MoveL t02_pick_above, v_100, z_5, tool_gripper_l \WObj:=wobj_cup_left;  ! a02 3.3-5.5s t02
     MoveJ t02_place_above, v_1000, z_10, tool_gripper_l \WObj:=wobj_box1;  ! a02 3.3-5.5s t02
+    MoveJ t02_place_above_near, v_1000, z_10, tool_gripper_l \WObj:=wobj_box1;  ! a02 3.3-5.5s t02
     MoveL t02_place, v_100, fine, tool_gripper_l \WObj:=wobj_box1;  ! a02 3.3-5.5s t02
     SetDO do_grip_l_close, 0;  ! a02 3.3-5.5s t02
     SetDO do_grip_l_open, 1;  ! a02 3.3-5.5s t02
     WaitTime 0.3;  ! a02 3.3-5.5s t02
     GripLoad load0;  ! a02 3.3-5.5s t02
-    MoveL t02_place_above, v_100, z_5, tool_gripper_l \WObj:=wobj_box1;  ! a02 3.3-5.5s t02
+    MoveL t02_place_above_near, v_100, z_5, tool_gripper_l \WObj:=wobj_box1;  ! a02 3.3-5.5s t02
+    MoveJ t02_place_above, v_1000, z_10, tool_gripper_l \WObj:=wobj_box1;  ! a02 3.3-5.5s t02
     MoveJ t04_pick_above, v_1000, z_10, tool_gripper_l \WObj:=wobj_block_left;  ! a04 7.4-9.63s t04
     MoveL t04_pick, v_100, fine, tool_gripper_l \WObj:=wobj_block_left;  ! a04 7.4-9.63s t04
     SetDO do_grip_l_open, 0;  ! a04 7.4-9.63s t04

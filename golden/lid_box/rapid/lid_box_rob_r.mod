@@ -3,7 +3,7 @@ MODULE lid_box_rob_r
   ! Robot: rob_r. Units: mm, degrees; orientations are quaternions [q1 (w), q2, q3, q4].
   ! Base: [[450, -550, 0], [0.707107, 0, 0, 0.707107]] (robot base in the cell frame).
   ! Each instruction's comment is its source: demonstration segment, time range, task.
-  ! Estimated cycle time: 15.4 s (moving 12.9 s, time-optimal bound 12.4 s; dwell 2.4 s; waiting 0 s).
+  ! Estimated cycle time: 15.4 s (moving 12.9 s, time-optimal bound 12.3 s; dwell 2.4 s; waiting 0 s).
   ! ConfJ/ConfL \On: every target carries the arm configuration (confdata) demo2prog solved
   ! for it, one configuration for the whole program; the controller keeps to it.
   ! MultiMove: this module runs in motion task T_ROB_R. The arms meet at WaitSyncTask
@@ -46,7 +46,7 @@ MODULE lid_box_rob_r
   CONST robtarget t01_place := [[-40, -60, -2], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t03_pick_above := [[0, 0, 75], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_cup_right
   CONST robtarget t03_pick := [[0, 0, 15], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_cup_right
-  CONST robtarget t03_place_above := [[40, -60, 105], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
+  CONST robtarget t03_place_above := [[40, -60, 104.8], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t03_place := [[40, -60, 15], [0, 0.707107, 0.707107, 0], [-1, 0, 1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t05_pick_above := [[0, -115, 50], [0, 0.707107, 0.707107, 0], [0, 0, 2, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
   CONST robtarget t05_pick := [[0, -115, 0], [0, 0.707107, 0.707107, 0], [0, 0, 2, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
