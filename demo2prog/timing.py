@@ -628,7 +628,7 @@ def point_to_point(
     trajectory = ruckig.Trajectory(dof)
     try:
         result = ruckig.Ruckig(dof).calculate(inp, trajectory)
-    except RuntimeError as exc:  # ruckig.RuckigError on invalid input
+    except (RuntimeError, getattr(ruckig, "RuckigError", RuntimeError)) as exc:  # invalid input (RuckigError is no RuntimeError in 0.19)
         raise ValueError(f"ruckig rejected the move: {str(exc).strip()}") from exc
     if result not in (ruckig.Result.Working, ruckig.Result.Finished):
         raise TimingError(f"ruckig failed: {result.name}")

@@ -254,3 +254,18 @@ def _link_origin(model, q: np.ndarray, link: str) -> np.ndarray:
     pin.forwardKinematics(model.model, model.data, q)
     pin.updateFramePlacements(model.model, model.data)
     return np.array(model.data.oMf[model.model.getFrameId(link)].translation)
+
+
+def test_joint_moves_keep_the_tcp_below_the_cells_speed_limit_all_along(kitchen, tmp_path):
+    """Joint moves and moves home are timed for the TCP of the tool on the flange, which a
+    turning wrist swings faster than the flange: in the simulation no joint move's TCP goes
+    faster than the cell's max_tcp_speed, and the fastest reach it (the limit is what
+    holds them back)."""
+    from demo2prog.cell import load_cell
+
+    report = _validate(kitchen, KITCHEN / "cell.yaml", tmp_path)
+    limit = load_cell(str(KITCHEN / "cell.yaml")).robot("ur5e").limits.max_tcp_speed
+    peaks = [r.peak_tcp_speed for r in report.instructions if r.op in ("JointMove", "AbsJointMove") and r.peak_tcp_speed]
+    assert peaks and max(peaks) <= limit * 1.01
+    assert max(peaks) > 0.97 * limit
+    assert _failures(report) == []

@@ -134,6 +134,13 @@ class WorldRobot:
     standing: set[int] = field(default_factory=set)  # links standing on the table at home
     q: np.ndarray | None = None
 
+    @property
+    def link_labels(self) -> list[tuple[int, str]]:
+        """(link, "robot link_name") of every link, for contact messages."""
+        if not hasattr(self, "_labels"):
+            self._labels = [(link, f"{self.robot.id} {self.link_names[link]}") for link in self.links]
+        return self._labels
+
 
 @dataclass(frozen=True)
 class Held:
@@ -429,12 +436,13 @@ class World:
     def _movers(self, robot: WorldRobot, clearance: Clearance, held: Held | None, tool_only: bool) -> tuple[list[tuple[int, int, str, float]], set[int]]:
         movers: list[tuple[int, int, str, float]] = []
         if not tool_only:
-            movers = [(robot.body, link, f"{robot.robot.id} {robot.link_names[link]}", clearance.arm) for link in robot.links]
+            movers = [(robot.body, link, label, clearance.arm) for link, label in robot.link_labels]
         gripping: set[int] = set()
         if robot.mounted is not None:
             tool = robot.tools[robot.mounted]
             gripping |= set(tool.bodies)
-            movers += [(b, -1, f"tool '{tool.device.id}'", clearance.tool) for b in tool.bodies]
+            label = f"tool '{tool.device.id}'"
+            movers += [(b, -1, label, clearance.tool) for b in tool.bodies]
         if held is not None:  # a part another arm carries is that arm's to check
             body = self.objects[held.object_id].body
             gripping.add(body)

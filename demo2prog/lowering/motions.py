@@ -516,27 +516,27 @@ def _first_problem(builder: _Builder, task: Task, objects, part: str, spec: Obje
 
 def _grasp_problem(builder: _Builder, task: Task, objects, part: str, spec: ObjectSpec) -> str | None:
     """Why the task cannot take its part with `spec`'s grasp: no room for the fingers, or
-    a TCP pose (grasp or stand-off, at the pick and at the place) out of the arm's reach."""
+    the TCP (at the pick or at the place) out of the arm's reach."""
     gripper = builder.cell.end_effector(task.device)
     grasp = spec.grasp
     pick_tcp = builder.production_pose(part, task.pick_pose).compose(grasp.offset)
     poses = []
     grip = Grip(gripper.id, pick_tcp, grasp.approach, part, grasp.width, releasing=False, recorded=not builder.moved(part, task.start_ns, task.pick_pose))
     part_box = Box(part, builder.production_pose(part, task.pick_pose), spec.size) if spec.size else None
-    _, approach, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.start_ns, {part}, part, task.pick_pose), task.place_pose.p, task.start_ns)
+    _, _, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.start_ns, {part}, part, task.pick_pose), task.place_pose.p, task.start_ns)
     if problem is not None:
         return f"leaves no room for the fingers taking it ({problem.contact} at {problem.largest * 1000:.1f} mm)"
-    poses += [pick_tcp, pick_tcp.compose(Pose((0.0, 0.0, -approach)))]
+    poses.append(pick_tcp)
     if task.motion_pattern in ("PickPlace", "PickInsert", "GraspSlide"):
         destination = task.parameter("destination")
         place_tcp = _place_tcp(builder, objects, task, destination, grasp)
         held = _held_offset(builder, task, part, grasp)
         grip = Grip(gripper.id, place_tcp, grasp.approach, part, _across(spec, held), releasing=True, destination=destination, recorded=not builder.moved(part, task.end_ns, task.place_pose))
         part_box = Box(part, place_tcp.compose(held), spec.size) if spec.size else None
-        _, approach, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.end_ns, {part}, part, task.place_pose), task.pick_pose.p, task.end_ns)
+        _, _, problem = _clearances(builder, gripper, spec, grip, part_box, builder.boxes(task.end_ns, {part}, part, task.place_pose), task.pick_pose.p, task.end_ns)
         if problem is not None:
             return f"leaves no room for the fingers letting go of it ({problem.contact}{'' if problem.holding else f' at {problem.largest * 1000:.1f} mm'})"
-        poses += [place_tcp, place_tcp.compose(Pose((0.0, 0.0, -approach)))]
+        poses.append(place_tcp)
     unreachable = next((pose for pose in poses if not _reaches(builder, gripper, pose)), None)
     if unreachable is not None:
         return f"puts the TCP at ({', '.join(f'{v:.3f}' for v in unreachable.p)}) m, out of the arm's reach"

@@ -321,6 +321,8 @@ class _ProgramTimer:
     def _ramp(self, profile: "_PathLimits", v_in: float, v_out: float) -> float:
         if profile.length <= 1e-12:
             return 0.0
+        # junction speeds come back through unit conversions: never a hair above the cruise speed
+        v_in, v_out = min(v_in, profile.speed), min(v_out, profile.speed)
         one = self.timing.JointLimits(np.array([profile.speed]), np.array([profile.acceleration]), np.array([profile.jerk]))
         for _ in range(20):
             try:

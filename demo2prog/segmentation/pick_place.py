@@ -13,6 +13,8 @@ from demo2prog.perception.interaction import box_distance
 from demo2prog.segmentation.fsm import HOLD, RELEASE
 from demo2prog.segmentation.options import ObjectGeometry, SegmentationOptions, TableTop
 
+MOVED_REACH = 2.0  # an object that moved with the hand counts as picked this many grasp distances away
+
 
 def pick_and_place(
     hand: HandFeatures,
@@ -61,18 +63,20 @@ def pick_and_place(
 def picked_object(
     hand: HandFeatures, first: int, last: int, features: Features, geometry: dict[str, ObjectGeometry], options: SegmentationOptions
 ) -> str | None:
-    """The object in the closing hand: of the objects at the grasp point when the hand
-    closed, the one that then moved with the hand (else simply the nearest one)."""
+    """The object in the closing hand: of the objects near the grasp point when the hand
+    closed, the one that then moved with the hand, nearest first (within twice the grasp
+    distance: a thin part under a big hand), else simply the nearest one (within it)."""
     frames = np.arange(max(first - 3, 0), min(first + 6, last + 1))
     t_ns = hand.t_ns[frames]
     points = hand.grasp_point[frames][:, None]
     candidates = []
     for track in features.objects:
         distance = float(box_distance(points, track, geometry_of(geometry, track.id).size, t_ns).min())
-        if distance <= options.grasp_distance:
+        if distance <= MOVED_REACH * options.grasp_distance:
             start, end = track.pose_at(int(hand.t_ns[first])), track.pose_at(int(hand.t_ns[last]))
             moved = float(np.linalg.norm(end.p - start.p)) > options.moved_distance
-            candidates.append((not moved, distance, track.id))
+            if moved or distance <= options.grasp_distance:
+                candidates.append((not moved, distance, track.id))
     return min(candidates)[2] if candidates else None
 
 

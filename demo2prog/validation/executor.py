@@ -367,10 +367,16 @@ class Executor:
         path, allowed = self._path(arm, instruction, result)
         if path is None:
             return
+        pieces = [(path, allowed)]
         if self.rehearsal is not None and self.rehearsal.plan_detours and isinstance(instruction, (AbsJointMove, JointMove)):
-            path = self._detour(arm, instruction, path, allowed)
+            pieces = self._detour(arm, instruction, path, allowed)
+            path = np.vstack([pieces[0][0]] + [piece[1:] for piece, _ in pieces[1:]])
         self._check_limits(arm, path, result)
-        positions, stop = self._sweep(arm, path, allowed, isinstance(instruction, GuardedSearch), result)
+        if len(pieces) > 1:  # each move of the detour as the validator will run it
+            positions = np.vstack([self._sweep(arm, piece, touching, False, result)[0][(k > 0) :] for k, (piece, touching) in enumerate(pieces)])
+            stop = len(path) - 1
+        else:
+            positions, stop = self._sweep(arm, path, allowed, isinstance(instruction, GuardedSearch), result)
         path, positions = path[: stop + 1], positions[: stop + 1]
         if isinstance(instruction, GuardedSearch) and stop == len(path) - 1 and not self._in_contact(arm, allowed):
             result.failures.append(Failure("collision", f"the search reaches {instruction.target} without contact"))
@@ -379,16 +385,18 @@ class Executor:
         self.scene.set_joints(arm.robot, arm.q)
         self._carry(arm)
 
-    def _detour(self, arm: _Arm, instruction, path: np.ndarray, allowed: set[str]) -> np.ndarray:
+    def _detour(self, arm: _Arm, instruction, path: np.ndarray, allowed: set[str]) -> list[tuple[np.ndarray, set[str]]]:
         """A free motion whose joint line collides (within the rehearsal's clearance) goes
         round: a planned path from its start to its goal that keeps the detour clearance
         (the compile's own near the two ends, which lie where the program needs them),
         the TCP inside the cell's workspace box all along when both ends are (a move home
-        may leave it)."""
+        may leave it). Returns the joint paths of its moves with what each may touch: the
+        moves to the via points nothing (their targets are in the world frame), the last
+        one what the motion may."""
         from demo2prog.collision.planner import plan
 
         if self._first_hit(arm, path, allowed) is None:
-            return path
+            return [(path, allowed)]
         start, goal = path[0], path[-1]
         relaxed = self.clearance
         strict = self.rehearsal.detour_clearance
@@ -400,16 +408,18 @@ class Executor:
             if boxed and not self._tcp_in_workspace(arm):
                 return False
             self._carry(arm)
-            near_end = min(float(np.abs(q - start).max()), float(np.abs(q - goal).max())) < NEAR_END
-            return self._collision(arm, allowed, clearance=relaxed if near_end else strict) is None
+            near_start, near_goal = (float(np.abs(q - end).max()) < NEAR_END for end in (start, goal))
+            clearance = relaxed if near_start or near_goal else strict
+            return self._collision(arm, allowed if near_goal else set(), clearance=clearance) is None
 
         found = plan(valid, start, goal, arm.lower, arm.upper)
         self.scene.set_joints(arm.robot, start)
         self._carry(arm)
         if found is None:
-            return path
+            return [(path, allowed)]
         self.detours[id(instruction)] = found.waypoints
-        return np.vstack([_joint_line(a, b)[:-1] for a, b in zip(found.waypoints[:-1], found.waypoints[1:])] + [found.waypoints[-1:]])
+        ends = list(zip(found.waypoints[:-1], found.waypoints[1:]))
+        return [(_joint_line(a, b), allowed if k == len(ends) - 1 else set()) for k, (a, b) in enumerate(ends)]
 
     def _tcp_in_workspace(self, arm: _Arm, q: np.ndarray | None = None) -> bool:
         """Whether the TCP is inside the cell's workspace box (with the arm put at `q`, if given)."""

@@ -1,7 +1,8 @@
 """A random control-cabinet layout, as a new user's cell might have it.
 
 The parts are the example's (ids, classes, sizes, grasps); what is drawn: where the
-mounting plate lies and how it is turned, where on it the two DIN rails and the wire
+mounting plate lies and how it is turned (the product sits in a fixture between the two
+robots: up to PLATE_SHIFT off the example's place and PLATE_YAW_DEG turned), where on it the two DIN rails and the wire
 duct run (parallel, in any order across the plate, room for wiring between them), the
 trays and the tool holder on the table, where each part lies in its tray; how many
 terminal blocks (4-8 of the example's eight), which rail each goes on, the screws to
@@ -23,7 +24,9 @@ from demo2prog.synth.layouts.operator import Operator, RandomLayout, randomised,
 from demo2prog.synth.layouts.placement import FINGER_ROOM, FINGER_SIDE_ROOM, GAP, TRIES, Crowded, Footprint, Surface, interleave, upright
 from demo2prog.synth.scenarios import BLOCK_PITCH, RAIL_SCREW_OFFSET, RAIL_SCREWS, SCREW, Scenario, SceneObject, Step, control_cabinet
 
-FIXTURE_YAW_DEG = 20.0  # plate, trays, holder: turned up to this from the table's axes
+FIXTURE_YAW_DEG = 20.0  # trays, holder: turned up to this from the table's axes
+PLATE_SHIFT = 0.05  # m the mounting plate (the product, in its fixture) lies off the example's place, along x and y
+PLATE_YAW_DEG = 10.0  # and turned
 PART_YAW_DEG = 20.0  # parts in a tray: turned up to this from the tray's axes
 LANE_GAP = 0.02  # m of wiring room between a rail's row of blocks and the next rail or the duct
 LANE_WIDTH = 0.045  # m across a lane: a terminal block on its rail, the cover on the duct
@@ -48,7 +51,8 @@ def _draw(rng: np.random.Generator, example: Scenario, operator: Operator) -> Sc
     blocks = [o.id for o in example.objects if o.owl_class.endswith("TerminalBlock")]
     tallest = max(parts[b].size[2] for b in blocks)
     on_plate = max(heights[b] + parts[b].size[2] / 2 for b in blocks) + parts["mk1"].size[2]  # a marker strip on a block
-    footprints = {"plate1": table.place(rng, parts["plate1"].size, fixture_yaw, height=on_plate)}
+    plate = parts["plate1"]  # the product: in its fixture between the two robots, give or take
+    footprints = {"plate1": table.place_near(rng, plate.size, plate.pose.p, PLATE_SHIFT, (-PLATE_YAW_DEG, PLATE_YAW_DEG), height=on_plate)}
     for tray in ("tray_blocks", "tray_parts"):
         footprints[tray] = table.place(rng, parts[tray].size, fixture_yaw, height=parts[tray].size[2] + tallest)
     footprints["holder1"] = table.place(rng, parts["holder1"].size, fixture_yaw, height=parts["sd1"].pose.p[2] + parts["sd1"].size[2] / 2)

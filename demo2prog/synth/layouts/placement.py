@@ -144,6 +144,18 @@ class Surface:
                 return candidate
         raise Crowded(f"no room for a {size[0]:.3f} x {size[1]:.3f} m footprint")
 
+    def place_near(self, rng: np.random.Generator, size: tuple[float, ...], centre: np.ndarray, shift: float, yaw_deg: tuple[float, float], height: float | None = None) -> Footprint:
+        """A free footprint as `place` draws it, its centre within `shift` m of `centre`
+        (x and y, world frame) and its yaw `yaw_deg` from the surface's."""
+        height = size[2] if height is None and len(size) > 2 else (height or 0.0)
+        for _ in range(TRIES):
+            x, y = np.asarray(centre, dtype=float)[:2] + rng.uniform(-shift, shift, 2)
+            candidate = Footprint(float(x), float(y), size[0] / 2, size[1] / 2, float(self.yaw + np.radians(rng.uniform(*yaw_deg))))
+            if self.fits(candidate, height):
+                self.taken.append(Keepout(candidate))
+                return candidate
+        raise Crowded(f"no room for a {size[0]:.3f} x {size[1]:.3f} m footprint near ({centre[0]:.3f}, {centre[1]:.3f})")
+
     def fits(self, candidate: Footprint, height: float = 0.0) -> bool:
         if not self.area.contains(candidate, self.inset):
             return False
