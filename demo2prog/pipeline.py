@@ -306,7 +306,7 @@ def lowering_stage(demo: str, perceived: Perceived, classified: Classified, cell
     tracks = {o.id: o for o in objects}
 
     def lower(tasks: Tasks) -> Programs:
-        programs = timer.run("lowering", lambda: expand(tasks, cell, tracks, specs, demo, context.collision_world()))
+        programs = timer.run("lowering", lambda: expand(tasks, cell, tracks, specs, demo, context.collision_world(), context.wait_for_other_arm))
         return timer.run("program passes", lambda: passes.run_programs(programs, context))
 
     try:

@@ -269,3 +269,27 @@ def test_joint_moves_keep_the_tcp_below_the_cells_speed_limit_all_along(kitchen,
     assert peaks and max(peaks) <= limit * 1.01
     assert max(peaks) > 0.97 * limit
     assert _failures(report) == []
+
+
+def test_an_arm_that_would_run_into_the_other_waits_for_it(tmp_path):
+    """Each hand puts a toy into the middle of the box at the same time: the arms would meet
+    there. The later task waits for the other arm (a synchronisation point before it), and
+    the programs validate."""
+    from demo2prog.ir.program import SyncPoint
+    from demo2prog.synth.scenarios import lid_box
+
+    scenario = lid_box()
+    box = scenario.object("box1")
+    middle = {"block_right": -0.025, "cup_left": 0.03}  # y of each toy's place, the box's centre line across
+    steps = []
+    for step in scenario.steps:
+        if step.obj in middle:
+            place = (box.pose.p[0], middle[step.obj], step.place.p[2])
+            steps.append(dataclasses.replace(step, place=Pose(place, step.place.orientation), delay=0.0, rest_after=True))
+        elif step.obj == "lid1":
+            steps.append(step)
+    demo = _demo(dataclasses.replace(scenario, steps=steps), tmp_path / "middle.mcap")
+    result = _compile(demo, LID_BOX / "cell.yaml")
+    meetings = {p.robot: [i.name for i in p.instructions if isinstance(i, SyncPoint)] for p in result.programs.programs}
+    assert meetings["rob_l"] and meetings["rob_l"] == meetings["rob_r"]
+    assert _failures(_validate(result, LID_BOX / "cell.yaml", tmp_path)) == []

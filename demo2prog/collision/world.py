@@ -73,6 +73,7 @@ class Contact:
     other: str
     distance: float
     self_collision: bool = False
+    other_robot: str | None = None  # the robot whose link it is, when it is one
 
     def __str__(self) -> str:
         if self.distance < 0:
@@ -188,6 +189,7 @@ class World:
         self.robots = {robot.id: self._robot(robot) for robot in cell.robots}
         self.names = {self.table: TABLE_ID} | {o.body: o.id for o in self.objects.values()}
         self._robot_of_body = {r.body: r for r in self.robots.values()}
+        self._owner = {r.body: r.robot.id for r in self.robots.values()} | {b: r.robot.id for r in self.robots.values() for t in r.tools.values() for b in t.bodies}
         for robot in self.robots.values():
             self.names[robot.body] = robot.robot.id
             for tool in robot.tools.values():
@@ -483,7 +485,7 @@ class World:
                     continue
                 distance = min(pt[8] for pt in points)
                 if distance < margin:
-                    return Contact(label, self.name_of(other, other_link), float(distance))
+                    return Contact(label, self.name_of(other, other_link), float(distance), other_robot=self._owner.get(other))
         return None
 
     def _self_contact(self, robot: WorldRobot, margin: float) -> Contact | None:

@@ -1,7 +1,8 @@
 """Task allocation by capability and reach: lower the tasks, run the program passes, and
 when a task's robot cannot make it — a target out of reach, a motion in collision that no
-detour mends (passes.TaskFailure) — try again: first the segment it happened in with
-another arm configuration, then the task on the next robot able to do it (its skill,
+detour mends (passes.TaskFailure) — try again: in a dual-arm cell a task that runs into
+the other arm (or that arm's task, if it comes later) first waits for it, then the segment it happened in gets another arm
+configuration, then the task goes to the next robot able to do it (its skill,
 tool and workspace: Task.alternatives, from the knowledge base). When no robot can, the
 diagnostic lists every robot and why it fails, not only the last reason.
 """
@@ -44,10 +45,25 @@ def allocate(tasks: Tasks, context: PassContext, lower: Callable[[Tasks], Progra
         except TaskFailure as failure:
             if attempts.count >= MAX_ATTEMPTS:
                 raise
-            if _another_configuration(failure, context):
+            if _wait_for_the_other_arm(failure, context, tasks) or _another_configuration(failure, context):
                 continue
             attempts.record(failure)
             tasks = _next_robot(tasks, failure, attempts)
+
+
+def _wait_for_the_other_arm(failure: TaskFailure, context: PassContext, tasks: Tasks) -> bool:
+    """In a dual-arm cell, of a task that runs into the other arm and the task that arm is
+    doing then, the later one (in the demonstrated order) waits until the other arm's work
+    so far is done (a synchronisation point before it); False when it already does."""
+    if context.cell.dual_arm is None or failure.other_robot is None:
+        return False
+    order = [t.id for t in tasks.tasks]
+    involved = [t for t in (failure.task, failure.other_task) if t in order]
+    later = max(involved, key=order.index) if involved else None
+    if later is None or later in context.wait_for_other_arm:
+        return False
+    context.wait_for_other_arm.add(later)
+    return True
 
 
 def _another_configuration(failure: TaskFailure, context: PassContext) -> bool:

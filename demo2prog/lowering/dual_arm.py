@@ -38,8 +38,12 @@ class _Meeting:
         return f"sync{self.count}"
 
 
-def expand_side_by_side(builders: dict, groups: list[list[Task]], objects: dict, specs: dict, source_of: Callable[[Task], SourceRef], expand_one: Callable, start: Callable) -> None:
-    """Expand the task groups (time order) into the two arms' programs."""
+def expand_side_by_side(
+    builders: dict, groups: list[list[Task]], objects: dict, specs: dict, source_of: Callable[[Task], SourceRef], expand_one: Callable, start: Callable,
+    wait_for: set[str] = frozenset(),
+) -> None:  # fmt: skip
+    """Expand the task groups (time order) into the two arms' programs; the tasks in
+    `wait_for` wait until the other arm's work so far is done (they ran into that arm)."""
     meeting = _Meeting()
     history: list[Task] = []
     for group in groups:
@@ -49,7 +53,7 @@ def expand_side_by_side(builders: dict, groups: list[list[Task]], objects: dict,
         for arm in arms:
             if not builders[arm].program.instructions:
                 start(builders[arm], source)
-        _wait_for_other_arm(builders, meeting, history, task, arms, source)
+        _wait_for_other_arm(builders, meeting, history, task, arms, source, task.id in wait_for)
         if task.partner:
             carry_together(builders[task.robot], builders[task.partner], task, objects, specs, source)
         else:
@@ -57,14 +61,15 @@ def expand_side_by_side(builders: dict, groups: list[list[Task]], objects: dict,
         history += group
 
 
-def _wait_for_other_arm(builders: dict, meeting: _Meeting, history: list[Task], task: Task, arms: list[str], source: SourceRef) -> None:
+def _wait_for_other_arm(builders: dict, meeting: _Meeting, history: list[Task], task: Task, arms: list[str], source: SourceRef, always: bool = False) -> None:
     """A synchronisation point where the task needs an object the other arm moved (or the
-    other arm moved what this task touches) since the arms last met."""
+    other arm moved what this task touches) since the arms last met, or (`always`) where
+    the other arm has worked since."""
     others = [a for a in builders if a not in arms]
     for other in others:
         since = meeting.covered.get(other, 0)
         earlier = [t for t in history[since:] if other in (t.robot, t.partner)]
-        if not any(moved(e) & touched(task) or touched(e) & moved(task) for e in earlier):
+        if not earlier or not (always or any(moved(e) & touched(task) or touched(e) & moved(task) for e in earlier)):
             continue
         name = meeting.name()
         pair = tuple(sorted({*arms, other}))

@@ -157,16 +157,17 @@ class _Builder:
         return cell_object.pose if cell_object is not None and cell_object.pose is not None else recorded
 
 
-def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dict[str, ObjectSpec], demo: str, world=None) -> Programs:
+def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dict[str, ObjectSpec], demo: str, world=None, wait_for: set[str] = frozenset()) -> Programs:
     """`world`: the cell's collision model (collision.world.World), for the room the
-    fingers have; without it the fingers open to the part's width and the clearance."""
+    fingers have; without it the fingers open to the part's width and the clearance.
+    `wait_for`: tasks of a dual-arm cell that wait for the other arm to be done."""
     used = {t.robot for t in tasks.tasks} | {t.partner for t in tasks.tasks if t.partner}
     builders = {r.id: _new_builder(r, cell) for r in cell.robots if r.id in used}
     placed: dict[str, Pose] = {}
     for builder in builders.values():
         builder.objects, builder.specs, builder.world, builder.placed = objects, specs, world, placed
     if cell.dual_arm is not None and set(builders) <= {cell.dual_arm.left, cell.dual_arm.right}:
-        _expand_dual_arm(builders, tasks, objects, specs, demo)
+        _expand_dual_arm(builders, tasks, objects, specs, demo, wait_for)
     else:
         _take_turns_between(builders, tasks, cell, objects, specs, demo)
     for builder in builders.values():
@@ -175,7 +176,7 @@ def expand(tasks: Tasks, cell: Cell, objects: dict[str, ObjectTrack], specs: dic
     return Programs(source=tasks.source, cell=cell.name, programs=[builders[r.id].program for r in cell.robots if r.id in builders], warnings=notes)
 
 
-def _expand_dual_arm(builders: dict[str, "_Builder"], tasks: Tasks, objects, specs, demo: str) -> None:
+def _expand_dual_arm(builders: dict[str, "_Builder"], tasks: Tasks, objects, specs, demo: str, wait_for: set[str]) -> None:
     """The arms of one controller work side by side and synchronise (lowering/dual_arm.py)."""
     from demo2prog.lowering.dual_arm import expand_side_by_side
 
@@ -187,7 +188,7 @@ def _expand_dual_arm(builders: dict[str, "_Builder"], tasks: Tasks, objects, spe
 
     expand_side_by_side(
         builders, _batches(tasks.tasks), objects, specs,
-        lambda task: _source(task, tasks.start_ns), expand_one, lambda builder, source: _start(builder, source, shared=False),
+        lambda task: _source(task, tasks.start_ns), expand_one, lambda builder, source: _start(builder, source, shared=False), wait_for,
     )  # fmt: skip
 
 

@@ -41,6 +41,8 @@ TOLERANCE = 1e-10  # norm of the 6-D pose error (m, rad) at which Newton stops
 _DAMPING = 0.01  # Levenberg-Marquardt weight on the squared error
 _MAX_STEP = 0.7  # rad: largest joint change per Newton iteration
 _STALL = 8  # iterations without a 10 % smaller error before a start is dropped
+SINGULAR_TOLERANCE = 0.005  # smallest singular value of the Jacobian a linear move may come to (the validator's)
+COMPILED_SINGULAR_TOLERANCE = 0.0075  # what a compile keeps, so that a move it writes is not on the validator's edge
 OUT_OF_REACH = "out of reach"
 OUTSIDE_LIMITS = "outside joint limits"
 
@@ -793,7 +795,7 @@ def interpolate_linear(
     lower: Sequence[float] | None = None,
     upper: Sequence[float] | None = None,
     max_joint_step: float = 0.2,
-    singular_tolerance: float = 0.005,
+    singular_tolerance: float = SINGULAR_TOLERANCE,
 ) -> np.ndarray:
     """Joint waypoints (K, J) along the straight Cartesian line from a to b (slerped
     orientation), the first q_a, each solved from the previous one. Raises

@@ -123,8 +123,11 @@ class Executor:
         rehearsal: Rehearsal | None = None,
     ):  # fmt: skip
         self.scene, self.cell, self.programs, self.specs = scene, cell, programs, specs
+        from demo2prog.robots.ik import COMPILED_SINGULAR_TOLERANCE, SINGULAR_TOLERANCE
+
         self.rehearsal = rehearsal
         self.clearance = rehearsal.clearance if rehearsal else VALIDATION
+        self.singular_tolerance = COMPILED_SINGULAR_TOLERANCE if rehearsal else SINGULAR_TOLERANCE
         self.detours: dict[int, np.ndarray] = {}
         self.locate = locate or (lambda program, index: None)
         self.keyframes_wanted = keyframes
@@ -421,6 +424,11 @@ class Executor:
         ends = list(zip(found.waypoints[:-1], found.waypoints[1:]))
         return [(_joint_line(a, b), allowed if k == len(ends) - 1 else set()) for k, (a, b) in enumerate(ends)]
 
+    def _task_of(self, robot_id: str | None) -> str | None:
+        """The task the robot's program is at now (None when it is done or has none)."""
+        arm = next((a for a in self.arms if a.program.robot == robot_id), None)
+        return arm.current.source.task if arm is not None and not arm.done else None
+
     def _tcp_in_workspace(self, arm: _Arm, q: np.ndarray | None = None) -> bool:
         """Whether the TCP is inside the cell's workspace box (with the arm put at `q`, if given)."""
         limits = arm.robot.robot.limits
@@ -496,7 +504,7 @@ class Executor:
         pieces, q, current = [arm.q[None]], arm.q, start
         for waypoint in waypoints:
             try:
-                piece = _linear(arm, current, waypoint, q)
+                piece = _linear(arm, current, waypoint, q, self.singular_tolerance)
             except CartesianMoveError as error:
                 check = "joint-limits" if error.reason.startswith(OUTSIDE_LIMITS) else "reachability"
                 where = (current.p + (waypoint.p - current.p) * error.index / max(1, len(error.joints))) if len(error.joints) else current.p
@@ -574,7 +582,7 @@ class Executor:
                 hit = self._collision(arm, allowed)
                 if hit and not (k == 0 and hit.pair == arm.contact):  # a contact the previous motion ended in is reported there
                     along = "where the arm stands" if not np.any(path[0] != path[-1]) else f"{k / max(1, count - 1):.0%} along the move"
-                    result.failures.append(Failure("collision", f"{hit} with the TCP at ({_xyz(positions[m][k])}) m, {along}"))
+                    result.failures.append(Failure("collision", f"{hit} with the TCP at ({_xyz(positions[m][k])}) m, {along}", hit.other_robot, self._task_of(hit.other_robot)))
                     self._keyframe(f"FAIL {result.source.task} {result.what}: collision", failure=True)
                 collided[m] = bool(hit)
         for m, (arm, _, allowed, _) in enumerate(members):
@@ -864,10 +872,10 @@ def _joint_line(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)
 
 
-def _linear(arm: _Arm, start: Pose, goal: Pose, q: np.ndarray) -> np.ndarray:
+def _linear(arm: _Arm, start: Pose, goal: Pose, q: np.ndarray, singular_tolerance: float) -> np.ndarray:
     from demo2prog.robots.ik import interpolate_linear
 
-    return interpolate_linear(arm.model, start, goal, q, step_m=LINEAR_STEP, step_rad=ANGLE_STEP, lower=arm.lower, upper=arm.upper)
+    return interpolate_linear(arm.model, start, goal, q, step_m=LINEAR_STEP, step_rad=ANGLE_STEP, lower=arm.lower, upper=arm.upper, singular_tolerance=singular_tolerance)
 
 
 def _describe(instruction) -> str:

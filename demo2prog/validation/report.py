@@ -17,6 +17,8 @@ CHECKS = ("reachability", "joint-limits", "speed", "collision", "grasp", "releas
 class Failure:
     check: str  # one of CHECKS
     message: str
+    robot: str | None = None  # a collision with another robot's arm: that robot (not in the report)
+    robot_task: str | None = None  # and the task it was doing then, if any
 
 
 @dataclass
@@ -193,7 +195,7 @@ def _instruction_json(result: InstructionResult) -> dict:
     if result.peak_joint_speed_ratio is not None:
         data["peak_joint_speed_ratio"] = round(result.peak_joint_speed_ratio, 4)
     if result.failures:
-        data["failures"] = [asdict(f) for f in result.failures]
+        data["failures"] = [{"check": f.check, "message": f.message} for f in result.failures]
     return data
 
 
