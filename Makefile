@@ -14,8 +14,11 @@ setup:
 run:
 	$(BIN)/demo2prog compile $(EXAMPLE)/demo.mcap --cell $(EXAMPLE)/cell.yaml -o out/control_cabinet
 
+# The suite runs in TEST_JOBS processes, a test file to each (its fixtures are computed once).
+TEST_JOBS ?= 2
+
 test:
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadfile
 
 # Regenerate the bundled recordings (deterministic: same seed, same bytes). The rendered
 # RGB-D example (demo, ChArUco board, and the calibration from it) takes about a minute.

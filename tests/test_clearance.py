@@ -75,3 +75,21 @@ def test_a_grasp_that_does_not_fit_between_the_neighbours_is_a_diagnostic(tmp_pa
     assert "the fingers holding it come down onto the place through something: tool 'gripper' hits 'tb" in lines[0]
     assert not out.exists()
     assert float(lines[0].split("(")[-1].split(" mm deep")[0]) > 0
+
+
+def test_the_width_across_the_fingers_is_the_box_or_the_grasped_feature():
+    import numpy as np
+
+    from demo2prog.cell import GraspSpec, ObjectSpec
+    from demo2prog.ir.geometry import Pose
+    from demo2prog.lowering.motions import _across
+
+    down = Pose((0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0))  # TCP z into the part
+    quarter = Pose((0.0, 0.0, 0.0), (0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4)))
+    block = ObjectSpec(size=(0.06, 0.02, 0.03), grasp=GraspSpec(offset=down, approach=0.05, width=0.06))
+    held = down.inverse()
+    assert _across(block, held) == pytest.approx(0.06)
+    assert _across(block, quarter.compose(held)) == pytest.approx(0.02)  # taken turned: the narrow side
+    handle = Pose((0.05, 0.0, 0.045), (0.0, 1.0, 0.0, 0.0))  # a knob above a crank's disc
+    crank = ObjectSpec(size=(0.12, 0.12, 0.02), grasp=GraspSpec(offset=handle, approach=0.05, width=0.02))
+    assert _across(crank, handle.inverse()) == pytest.approx(0.02)

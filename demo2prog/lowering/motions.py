@@ -556,10 +556,18 @@ def _held_offset(builder: _Builder, task: Task, part: str, grasp) -> Pose:
 
 
 def _across(spec: ObjectSpec, held: Pose) -> float:
-    """The part's width across the fingers (the TCP x axis) as it is held."""
-    if spec.size is None:
+    """The part's width across the fingers (the TCP x axis) as it is held: its box's extent
+    when the fingers close on the box, the grasp's declared width when they close on a
+    feature the box does not model (a handle above a crank's disc)."""
+    if spec.size is None or (spec.grasp.width > 0 and not _grasp_inside_box(spec, held)):
         return spec.grasp.width
     return round(float(2 * (np.abs(held.matrix()[:3, :3]) @ (np.asarray(spec.size) / 2))[0]), 6)
+
+
+def _grasp_inside_box(spec: ObjectSpec, held: Pose) -> bool:
+    """Whether the TCP, held as `held` has the part, lies within the part's box (1 mm slack)."""
+    tcp_in_part = np.asarray(held.inverse().position, dtype=float)
+    return bool(np.all(np.abs(tcp_in_part) <= np.asarray(spec.size) / 2 + 1e-3))
 
 
 def _place_tcp(builder: _Builder, objects, task: Task, destination: str | None, grasp) -> Pose:
