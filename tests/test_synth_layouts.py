@@ -315,3 +315,28 @@ def test_random_layout_recognised_against_the_examples_cell(tmp_path, name):
     action = json.loads(done.stdout)[0]
     assert action["level"] == "action" and action["truth"] > 0
     assert action["edit"] >= 90.0 and action["f1@50"] >= 0.9
+
+
+def test_lid_box_toys_in_the_box_leave_room_for_the_fingers_opening_fully():
+    wall = 0.005
+    reach = 0.085 / 2 + 0.008  # from a toy's centre along its y: the fingers fully open, and a finger's thickness
+    for seed in SEEDS:
+        scenario = draw_layout("lid-box", seed).scenario
+        box = scenario.object("box1")
+        for step in (s for s in scenario.steps if s.hand != "both"):
+            across = quat_to_matrix(step.place.q)[:2, 1]
+            fingers = np.array([step.place.p[:2] + reach * across, step.place.p[:2] - reach * across])
+            assert _inside(fingers, box.pose, box.size, -wall).all(), f"seed {seed}: {step.obj}"
+
+
+def test_a_screwdriver_brought_slowly_to_a_screw_near_its_holder_still_tightens_it(tmp_path):
+    """Seed 23 puts screw s4 20 cm from the screwdriver's holder: the hand brings the tool
+    there without ever moving fast, so the whole tightening is one slow grasp episode."""
+    from demo2prog.pipeline import recognise
+
+    demo = _synth(tmp_path, "control-cabinet", 23)
+    recognised = recognise(str(demo), str(ROOT / "examples" / "control_cabinet" / "cell.yaml"))
+    labels = [l.label for l in recognised.recording.labels if l.level == "action"]
+    assert [a.owl_class for a in recognised.actions.actions] == labels
+    screws = [a.action.acts_on for a in recognised.actions.actions if a.owl_class == "ScrewTighten"]
+    assert sorted(s for on in screws for s in on) == ["s1", "s2", "s3", "s4"]

@@ -10,7 +10,7 @@ from demo2prog.ir.geometry import Pose, quat_to_matrix
 from demo2prog.ir.recording import ObjectTrack
 from demo2prog.ir.segments import CompositeAction, Primitive, PrimitiveKind
 from demo2prog.perception.interaction import box_distance
-from demo2prog.segmentation.fsm import HOLD, RELEASE
+from demo2prog.segmentation.fsm import GRASP, HOLD, RELEASE
 from demo2prog.segmentation.options import ObjectGeometry, SegmentationOptions, TableTop
 
 MOVED_REACH = 2.0  # an object that moved with the hand counts as picked this many grasp distances away
@@ -53,7 +53,7 @@ def pick_and_place(
         pick_object=pick_object,
         pick_support=pick_support,
         place_object=place_object,
-        acts_on=[o for o in acts_on if o != place_object],
+        acts_on=[o for o in acts_on if o not in (place_object, pick_support)],
         pick_pose=pick_pose.rounded(),
         place_pose=place_pose.rounded(),
         release_hand_pose=Pose.from_arrays(hand.position[last], hand.orientation[last]).rounded(),
@@ -162,11 +162,12 @@ def _tool_targets(
     geometry: dict[str, ObjectGeometry],
     options: SegmentationOptions,
 ) -> list[str]:
-    """Objects a hand tool's working point touched while the hand held still."""
+    """Objects a hand tool's working point touched while the hand was slow: holding still
+    after a move, or before any (a hand that brings the tool slowly never moves fast)."""
     tip = geometry_of(geometry, tool.id).tip
     if tip is None:
         return []
-    hold = np.flatnonzero(states[first : last + 1] == HOLD) + first
+    hold = np.flatnonzero(np.isin(states[first : last + 1], (GRASP, HOLD))) + first
     if len(hold) == 0:
         return []
     t_ns = hand.t_ns[hold]

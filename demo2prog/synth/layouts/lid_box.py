@@ -2,10 +2,12 @@
 
 Drawn: where the open box and its lid stand on the table and how they are turned (the
 lid lengthwise between the hands, so each hand takes its own short edge), how many toys
-lie on each side of the box (1-3) and of which kind (block or cup), where each lies and
-how it is turned, where in its hand's half of the box each goes; the order in which each
-hand puts its toys in, and how long the left hand waits before it starts. The hand on a
-toy's side puts it in; both hands then put the lid on the box.
+lie on each side of the box (1-3 drawn, as many as find room in its half: one or two)
+and of which kind (block or cup), where each lies and how it is turned, where in its
+hand's half of the box each goes (with room inside the box for the fingers opening
+beside it); the order in which each hand puts its toys in, and how long the left hand
+waits before it starts. The hand on a toy's side puts it in; both hands then put the
+lid on the box.
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from demo2prog.synth.scenarios import BOX_FLOOR, Scenario, SceneObject, Step, li
 FIXTURE_YAW_DEG = 20.0
 TOY_YAW_DEG = 45.0
 BOX_WALL = 0.005  # m
+OPEN_WIDTH = 0.085  # m the grippers open to when they let go of a toy
+FINGER_AND_MARGIN = 0.011  # m a finger (8 mm) and the room beyond it
+IN_BOX_YAW_DEG = 5.0  # a toy stands square in the box, give or take
 SIDES = {"left": 1.0, "right": -1.0}  # which way along the box's y axis each hand's side lies
 
 
@@ -33,7 +38,8 @@ def _draw(rng: np.random.Generator, example: Scenario) -> Scenario:
     kinds = {o.owl_class: o for o in example.objects if o.id.startswith(("block_", "cup_"))}
     steps = {s.obj: s for s in example.steps}
     table = work_table(example)
-    box = table.place(rng, parts["box1"].size, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG))
+    with_lid = tuple(np.maximum(parts["box1"].size, parts["lid1"].size[:2] + (0.0,)))  # the lid overhangs the box once on it
+    box = _shrunk(table.place(rng, with_lid, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG)), parts["box1"].size)
     lid = table.place(rng, parts["lid1"].size, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG))
     poses = {"box1": box.pose(parts["box1"].pose.p[2]), "lid1": lid.pose(parts["lid1"].pose.p[2])}
     inside = Footprint(box.x, box.y, box.half_x - BOX_WALL, box.half_y - BOX_WALL, box.yaw)
@@ -47,7 +53,7 @@ def _draw(rng: np.random.Generator, example: Scenario) -> Scenario:
             toy = dataclasses.replace(kind, id=_toy_id(kind, side, toys))
             toys.append(toy)
             poses[toy.id] = own.place(rng, toy.size, (-TOY_YAW_DEG, TOY_YAW_DEG), room=(FINGER_ROOM, FINGER_ROOM)).pose(kind.pose.p[2])
-            spot = half.place(rng, toy.size, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG))
+            spot = half.place(rng, toy.size, (-IN_BOX_YAW_DEG, IN_BOX_YAW_DEG), room=(0.0, _open_fingers(toy)), room_inside=True)
             sequences[side].append(Step(toy.id, spot.pose(BOX_FLOOR + toy.size[2] / 2), steps[kind.id].label, hand=side))
         order = rng.permutation(len(sequences[side]))
         sequences[side] = [sequences[side][int(k)] for k in order]
@@ -56,6 +62,19 @@ def _draw(rng: np.random.Generator, example: Scenario) -> Scenario:
     lid_step = dataclasses.replace(steps["lid1"], place=box.pose(parts["box1"].size[2] + parts["lid1"].size[2] / 2))
     objects = [dataclasses.replace(parts[name], pose=poses[name]) for name in ("box1", "lid1")] + [dataclasses.replace(t, pose=poses[t.id]) for t in toys]
     return dataclasses.replace(example, objects=objects, steps=_alternate(sequences["right"], sequences["left"]) + [lid_step])
+
+
+def _shrunk(footprint: Footprint, size: tuple[float, ...]) -> Footprint:
+    """The footprint of a thing of `size` centred where `footprint` is."""
+    return Footprint(footprint.x, footprint.y, size[0] / 2, size[1] / 2, footprint.yaw)
+
+
+def _open_fingers(toy: SceneObject) -> float:
+    """Room (m) inside the box beside a toy's faces along its y, the box's length, where
+    the example's fingers take it: they let go of it there opening to OPEN_WIDTH (the
+    example cell's grippers are switched by digital outputs, so they open fully), and a
+    finger's thickness and a margin lie beyond."""
+    return (OPEN_WIDTH - toy.size[1]) / 2 + FINGER_AND_MARGIN
 
 
 def _toy_id(kind: SceneObject, side: str, toys: list[SceneObject]) -> str:

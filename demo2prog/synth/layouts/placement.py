@@ -122,13 +122,14 @@ class Surface:
 
     def place(
         self, rng: np.random.Generator, size: tuple[float, ...], yaw_deg: tuple[float, float] = (0.0, 0.0), height: float | None = None,
-        room: tuple[float, float] = (0.0, 0.0),
+        room: tuple[float, float] = (0.0, 0.0), room_inside: bool = False,
     ) -> Footprint:  # fmt: skip
         """A free footprint for a thing of `size` (x, y[, z]) turned by `yaw_deg` (a range, degrees,
         from the surface's own yaw), which stays there; `height` (default size z): how tall
         it stands, against keep-outs above the surface. `room` (m, along the thing's own x
         and y, each side): free space around it that nothing else may take, as a parts
-        tray leaves room for the fingers that take a part (the room may overlap rooms)."""
+        tray leaves room for the fingers that take a part (the room may overlap rooms);
+        `room_inside`: the room too lies on the surface (walls stand at its edges)."""
         height = size[2] if height is None and len(size) > 2 else (height or 0.0)
         for _ in range(TRIES):
             u = rng.uniform(-self.area.half_x, self.area.half_x)
@@ -137,7 +138,8 @@ class Surface:
             centre = self.area.point(u, v)
             candidate = Footprint(float(centre[0]), float(centre[1]), size[0] / 2, size[1] / 2, float(yaw))
             around = Footprint(candidate.x, candidate.y, candidate.half_x + room[0], candidate.half_y + room[1], candidate.yaw)
-            if self.fits(candidate, height) and not any(around.overlaps(k.footprint) for k in self.taken):
+            inside = not room_inside or self.area.contains(around, self.inset)
+            if inside and self.fits(candidate, height) and not any(around.overlaps(k.footprint) for k in self.taken):
                 self.taken.append(Keepout(candidate))
                 if room != (0.0, 0.0):
                     self.rooms.append(around)
