@@ -92,6 +92,19 @@ def test_slave_holds_its_offset_to_the_master_flange(result):
         assert abs(abs(float(np.dot(actual.orientation, expected.orientation))) - 1) < 1e-6
 
 
+def test_the_part_both_arms_carry_crosses_level_above_the_higher_end(result):
+    """Lifted straight up to the height over the higher of pick and place (the lid on the
+    table, the box's top), carried across level, then lowered: the line between never
+    cuts through the box's rim or what stands in it."""
+    master = _program(result, "rob_l")
+    model = load_robot(str(load_cell(CELL).robot("rob_l").urdf))
+    task = next(t for t in result.tasks.tasks if t.partner_device)
+    lift, above, place = (_tcp_world(master, model, f"{task.id}_{step}", f"tool_{task.device}") for step in ("lift", "above_place", "place"))
+    assert lift.position[2] == pytest.approx(above.position[2], abs=1e-4)
+    assert above.position[2] > place.position[2] + 0.04
+    assert above.position[2] > max(task.pick_pose.p[2], task.place_pose.p[2])
+
+
 def test_rapid_multimove(result):
     left, right = result.artifacts["rapid/lid_box_rob_l.mod"], result.artifacts["rapid/lid_box_rob_r.mod"]
     for text in (left, right):

@@ -23,7 +23,7 @@ from demo2prog.ir.tasks import Task
 from demo2prog.lowering.motions import finger_opening_for, place_frame
 from demo2prog.passes.reorder import moved, touched
 
-LIFT = 0.05  # m the carried part is raised above where it lay and where it goes
+LIFT = 0.05  # m the carried part is raised above the higher of where it lay and where it goes
 
 
 @dataclass
@@ -115,8 +115,9 @@ def carry_together(master, slave, task: Task, objects: dict, specs: dict, source
 
     # The master carries the part through object frames; the slave keeps its offset.
     master_place_wobj, place_pose = place_frame(master, objects, task, destination)
-    raised_pick = Pose((task.pick_pose.p[0], task.pick_pose.p[1], task.pick_pose.p[2] + LIFT), task.pick_pose.q)
-    raised_place = Pose((task.place_pose.p[0], task.place_pose.p[1], task.place_pose.p[2] + LIFT), task.place_pose.q)
+    carry_z = max(task.pick_pose.p[2], task.place_pose.p[2]) + LIFT  # level across: the line between may not cut the lower end's surroundings
+    raised_pick = Pose((task.pick_pose.p[0], task.pick_pose.p[1], carry_z), task.pick_pose.q)
+    raised_place = Pose((task.place_pose.p[0], task.place_pose.p[1], carry_z), task.place_pose.q)
     master_pick_wobj = master.wobj(part, task.pick_pose)
     carried = _carried_frame(slave, master, part, tools["master"], offsets["master"])
     steps = [

@@ -1,7 +1,8 @@
 """A random lid-box layout for the two-handed scenario.
 
-Drawn: where the open box and its lid stand on the table and how they are turned (the
-lid lengthwise between the hands, so each hand takes its own short edge), how many toys
+Drawn: where the open box and its lid stand on the table and how they are turned (both
+between the hands, as a cell for two arms has them, within a few cm of the example's
+places; the lid lengthwise, so each hand takes its own short edge), how many toys
 lie on each side of the box (1-3 drawn, as many as find room in its half: one or two)
 and of which kind (block or cup), where each lies and how it is turned, where in its
 hand's half of the box each goes (with room inside the box for the fingers opening
@@ -21,6 +22,8 @@ from demo2prog.synth.layouts.placement import FINGER_ROOM, GAP, Footprint, Surfa
 from demo2prog.synth.scenarios import BOX_FLOOR, Scenario, SceneObject, Step, lid_box
 
 FIXTURE_YAW_DEG = 20.0
+BOX_SHIFT = 0.04  # m from the example's place, each way: the box stands between the arms, both reaching into it
+LID_SHIFT = (0.08, 0.04)  # m (x, y): the lid lies in front of the box, between the hands
 TOY_YAW_DEG = 45.0
 BOX_WALL = 0.005  # m
 OPEN_WIDTH = 0.085  # m the grippers open to when they let go of a toy
@@ -39,8 +42,8 @@ def _draw(rng: np.random.Generator, example: Scenario) -> Scenario:
     steps = {s.obj: s for s in example.steps}
     table = work_table(example)
     with_lid = tuple(np.maximum(parts["box1"].size, parts["lid1"].size[:2] + (0.0,)))  # the lid overhangs the box once on it
-    box = _shrunk(table.place(rng, with_lid, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG)), parts["box1"].size)
-    lid = table.place(rng, parts["lid1"].size, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG))
+    box = _shrunk(table.place_near(rng, with_lid, parts["box1"].pose.p, BOX_SHIFT, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG)), parts["box1"].size)
+    lid = table.place_near(rng, parts["lid1"].size, parts["lid1"].pose.p, LID_SHIFT, (-FIXTURE_YAW_DEG, FIXTURE_YAW_DEG))
     poses = {"box1": box.pose(parts["box1"].pose.p[2]), "lid1": lid.pose(parts["lid1"].pose.p[2])}
     inside = Footprint(box.x, box.y, box.half_x - BOX_WALL, box.half_y - BOX_WALL, box.yaw)
     toys: list[SceneObject] = []
@@ -52,7 +55,7 @@ def _draw(rng: np.random.Generator, example: Scenario) -> Scenario:
             kind = kinds["ToyBlock" if rng.random() < 0.5 else "ToyCup"]
             toy = dataclasses.replace(kind, id=_toy_id(kind, side, toys))
             toys.append(toy)
-            poses[toy.id] = own.place(rng, toy.size, (-TOY_YAW_DEG, TOY_YAW_DEG), room=(FINGER_ROOM, FINGER_ROOM)).pose(kind.pose.p[2])
+            poses[toy.id] = own.place(rng, toy.size, (-TOY_YAW_DEG, TOY_YAW_DEG), room=(FINGER_ROOM, _open_fingers(toy))).pose(kind.pose.p[2])
             spot = half.place(rng, toy.size, (-IN_BOX_YAW_DEG, IN_BOX_YAW_DEG), room=(0.0, _open_fingers(toy)), room_inside=True)
             sequences[side].append(Step(toy.id, spot.pose(BOX_FLOOR + toy.size[2] / 2), steps[kind.id].label, hand=side))
         order = rng.permutation(len(sequences[side]))
@@ -70,10 +73,10 @@ def _shrunk(footprint: Footprint, size: tuple[float, ...]) -> Footprint:
 
 
 def _open_fingers(toy: SceneObject) -> float:
-    """Room (m) inside the box beside a toy's faces along its y, the box's length, where
-    the example's fingers take it: they let go of it there opening to OPEN_WIDTH (the
-    example cell's grippers are switched by digital outputs, so they open fully), and a
-    finger's thickness and a margin lie beyond."""
+    """Room (m) beside a toy's faces along its y, where the example's fingers take it (in
+    the box, along the box's length): they come down onto it and let go of it opened to
+    OPEN_WIDTH (the example cell's grippers are switched by digital outputs, so they open
+    fully), and a finger's thickness and a margin lie beyond."""
     return (OPEN_WIDTH - toy.size[1]) / 2 + FINGER_AND_MARGIN
 
 

@@ -146,12 +146,16 @@ class Surface:
                 return candidate
         raise Crowded(f"no room for a {size[0]:.3f} x {size[1]:.3f} m footprint")
 
-    def place_near(self, rng: np.random.Generator, size: tuple[float, ...], centre: np.ndarray, shift: float, yaw_deg: tuple[float, float], height: float | None = None) -> Footprint:
+    def place_near(
+        self, rng: np.random.Generator, size: tuple[float, ...], centre: np.ndarray, shift: float | tuple[float, float], yaw_deg: tuple[float, float],
+        height: float | None = None,
+    ) -> Footprint:  # fmt: skip
         """A free footprint as `place` draws it, its centre within `shift` m of `centre`
-        (x and y, world frame) and its yaw `yaw_deg` from the surface's."""
+        (x and y, world frame; one shift for both or one each) and its yaw `yaw_deg` from the surface's."""
         height = size[2] if height is None and len(size) > 2 else (height or 0.0)
+        most = np.broadcast_to(np.asarray(shift, dtype=float), (2,))
         for _ in range(TRIES):
-            x, y = np.asarray(centre, dtype=float)[:2] + rng.uniform(-shift, shift, 2)
+            x, y = np.asarray(centre, dtype=float)[:2] + rng.uniform(-most, most)
             candidate = Footprint(float(x), float(y), size[0] / 2, size[1] / 2, float(self.yaw + np.radians(rng.uniform(*yaw_deg))))
             if self.fits(candidate, height):
                 self.taken.append(Keepout(candidate))

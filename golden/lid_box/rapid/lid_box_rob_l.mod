@@ -3,7 +3,7 @@ MODULE lid_box_rob_l
   ! Robot: rob_l. Units: mm, degrees; orientations are quaternions [q1 (w), q2, q3, q4].
   ! Base: [[450, 550, 0], [0.707107, 0, 0, -0.707107]] (robot base in the cell frame).
   ! Each instruction's comment is its source: demonstration segment, time range, task.
-  ! Estimated cycle time: 14.7 s (moving 11.2 s, time-optimal bound 10.6 s; dwell 2.4 s; waiting 1.2 s).
+  ! Estimated cycle time: 15.4 s (moving 11.8 s, time-optimal bound 11.3 s; dwell 2.4 s; waiting 1.2 s).
   ! ConfJ/ConfL \On: every target carries the arm configuration (confdata) demo2prog solved
   ! for it, one configuration for the whole program; the controller keeps to it.
   ! MultiMove: this module runs in motion task T_ROB_L. The arms meet at WaitSyncTask
@@ -49,7 +49,7 @@ MODULE lid_box_rob_l
   CONST robtarget t04_place := [[40, 60, -2], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t05_pick_above := [[0, 115, 50], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
   CONST robtarget t05_pick := [[0, 115, 0], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
-  CONST robtarget t05_lift := [[0, 115, 50], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
+  CONST robtarget t05_lift := [[0, 115, 120], [0, 0.707107, 0.707107, 0], [-1, 0, -1, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_lid1
   CONST robtarget t05_above_place := [[0, 115, 97.5], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t05_place := [[0, 115, 47.5], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1
   CONST robtarget t05_place_above := [[0, 115, 97.5], [0, 0.707107, 0.707107, 0], [0, 0, 0, 0], [9E+09, 9E+09, 9E+09, 9E+09, 9E+09, 9E+09]];  ! in wobj_box1

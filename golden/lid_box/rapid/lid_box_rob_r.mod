@@ -3,7 +3,7 @@ MODULE lid_box_rob_r
   ! Robot: rob_r. Units: mm, degrees; orientations are quaternions [q1 (w), q2, q3, q4].
   ! Base: [[450, -550, 0], [0.707107, 0, 0, 0.707107]] (robot base in the cell frame).
   ! Each instruction's comment is its source: demonstration segment, time range, task.
-  ! Estimated cycle time: 15.4 s (moving 12.9 s, time-optimal bound 12.3 s; dwell 2.4 s; waiting 0 s).
+  ! Estimated cycle time: 16.1 s (moving 13.6 s, time-optimal bound 13 s; dwell 2.4 s; waiting 0 s).
   ! ConfJ/ConfL \On: every target carries the arm configuration (confdata) demo2prog solved
   ! for it, one configuration for the whole program; the controller keeps to it.
   ! MultiMove: this module runs in motion task T_ROB_R. The arms meet at WaitSyncTask
