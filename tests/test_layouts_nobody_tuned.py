@@ -6,6 +6,7 @@ would hit a fixture takes another configuration; and each program validates."""
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -184,7 +185,11 @@ def test_when_no_robot_can_every_robot_is_named_with_its_reason(tmp_path):
         _compile(demo, cell)
     message = str(refused.value)
     assert "no robot of the cell can make task t01" in message
-    assert "ur5e: target t01_pick_above of robot 'ur5e' cannot be reached (out of reach)" in message
+    reach = re.search(r"ur5e: target t01_pick_above of robot 'ur5e', its TCP at \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\) m, ([\d.]+) m from the base's axis, cannot be reached \(out of reach\)", message)
+    assert reach, message
+    x, y, _, out = map(float, reach.groups())
+    assert out == pytest.approx(np.hypot(x, y), abs=2e-3)  # the UR5e stands at the world's origin
+    assert out > 0.9  # the tray 0.95 m out, beyond the UR5e's 0.85 m
     assert "irb120 offers no InsertTerminalBlock" in message
 
 

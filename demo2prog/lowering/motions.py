@@ -55,6 +55,8 @@ from demo2prog.ir.tasks import Task, Tasks
 
 INSERT_STRETCH = 0.005  # m of the final approach of PickInsert taken at half the approach speed
 STAND_OFF_STEP = 0.01  # m a raised stand-off the arm cannot reach is lowered by at a time
+TOOL_APPROACH = 0.05  # m a powered tool comes to above its work point before it goes on
+LEAST_TOOL_APPROACH = 0.02  # m, when the arm only just reaches the work point
 MOVED_TASK = 0.01  # m between a task's part pose and the recording's beyond which the task was moved
 SPLIT_STAND_OFF = 0.03  # m a stand-off raised over a rim by more than this is reached in two moves
 
@@ -817,6 +819,16 @@ def _about_z(pose: Pose, angle: float) -> Pose:
     return Pose((c * x - s * y, s * x + c * y, z), pose.orientation)
 
 
+def _reachable_tool_approach(builder: _Builder, tool: EndEffector, on: Pose) -> float:
+    """How far above the work point `on` (world) a powered tool comes to before it goes on:
+    TOOL_APPROACH, lowered in STAND_OFF_STEP steps down to LEAST_TOOL_APPROACH where the
+    arm only just reaches the work point."""
+    height = TOOL_APPROACH
+    while height > LEAST_TOOL_APPROACH + 1e-9 and not _reaches(builder, tool, on.compose(Pose((0.0, 0.0, -height)))):
+        height = max(LEAST_TOOL_APPROACH, round(height - STAND_OFF_STEP, 4))
+    return height
+
+
 def _tool_at_target(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
     target_id = task.parameter("target")
     spec = specs[target_id]
@@ -824,8 +836,9 @@ def _tool_at_target(builder: _Builder, task: Task, objects, specs, source: Sourc
     if "run" not in tool.signals:
         raise DemoError(builder.cell.path, f"tool '{tool.id}' needs a 'run' signal to work", Location(line=tool.line))
     offset = spec.place_offset or Pose((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
-    wobj = builder.wobj(target_id, objects[target_id].pose_at(task.start_ns))
-    approach = 0.05
+    target_pose = objects[target_id].pose_at(task.start_ns)
+    wobj = builder.wobj(target_id, target_pose)
+    approach = _reachable_tool_approach(builder, tool, builder.production_pose(target_id, target_pose).compose(offset))
     speeds = builder.robot.speeds
     tool_name = f"tool_{tool.id}"
     above = builder.target(f"{task.id}_tool_above", wobj, offset.compose(Pose((0.0, 0.0, -approach))))

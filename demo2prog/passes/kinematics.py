@@ -277,7 +277,8 @@ class _Solver:
             solution = self.ik.solve_path(self.model, [goal], previous, configuration=wanted, lower=self.lower, upper=self.upper)
             if solution.unreachable:
                 reason = solution.unreachable[0]
-                raise TaskFailure(self.context.demo, f"target {name} of robot '{self.robot.id}' cannot be reached ({reason})", Location(detail=instruction.source.describe()), instruction.source.task, self.robot.id)
+                where = self._where(goal, instruction)
+                raise TaskFailure(self.context.demo, f"target {name} of robot '{self.robot.id}'{where} cannot be reached ({reason})", Location(detail=instruction.source.describe()), instruction.source.task, self.robot.id)
             if solution.configuration_changes:
                 self.program_warning(f"{instruction.source.describe()}: robot '{self.robot.id}' changes its arm configuration at {name} ({wanted} -> {solution.configurations[0]})")
             q = solution.joints[0]
@@ -286,6 +287,15 @@ class _Solver:
         self.configuration = self.configuration or self.ik.configuration(self.model, q)
         self._record(name, q)
         return q
+
+    def _where(self, flange: Pose, instruction) -> str:
+        """ ', its TCP at (x, y, z) m, d m from the base's axis': where an unreachable flange
+        pose (base frame) would put the tool, in the world."""
+        tool = getattr(instruction, "tool", None)
+        tcp = self.program.tool(tool).tcp if tool else Pose()
+        world = self.program.base.compose(flange).compose(tcp).p
+        out = float(np.linalg.norm(flange.compose(tcp).p[:2]))
+        return f", its TCP at ({world[0]:.3f}, {world[1]:.3f}, {world[2]:.3f}) m, {out:.3f} m from the base's axis,"
 
     def _linear(self, instruction, name: str, start: Pose, goal: Pose, q: np.ndarray) -> np.ndarray:
         """Follow the line; a taught target the line would reach with other joints than the
