@@ -72,6 +72,9 @@ def _onto(target: Pose, thing: Pose, z: float) -> Pose:
 
 
 def _inside(rng: np.random.Generator, container: Footprint, size: tuple[float, ...], z: float, scrub: tuple[float, ...] | None = None) -> Pose:
-    """Somewhere inside an open container, clear of its walls also while it is scrubbed back and forth."""
+    """Somewhere inside an open container, clear of its walls also while it is scrubbed back
+    and forth, with room inside for the fingers beside its faces along its y (where the
+    example's grasp takes the sponge)."""
     reach = float(np.max(np.abs(scrub))) if scrub is not None else 0.0
-    return Surface(container, inset=CONTAINER_WALL + reach).place(rng, size, (-PART_YAW_DEG, PART_YAW_DEG)).pose(z)
+    inside = Surface(container, inset=CONTAINER_WALL + reach)
+    return inside.place(rng, size, (-PART_YAW_DEG, PART_YAW_DEG), room=(0.0, FINGER_ROOM), room_inside=True).pose(z)
