@@ -86,7 +86,7 @@ def test_joint_limits_from_the_cell_are_enforced(tmp_path):
     with pytest.raises(DemoError) as error:
         compile_demo(str(DEMO), str(cell), CompileOptions(targets=("pddl",)))
     assert re.search(
-        r"demo\.mcap:a\d\d [\d.]+-[\d.]+s: no robot of the cell can make task t\d\d \(\w+\): ur5e: target t\d\d_\w+ of robot 'ur5e' cannot be reached \((outside joint limits|out of reach)\)",
+        r"demo\.mcap:a\d\d [\d.]+-[\d.]+s: no robot of the cell can make task t\d\d \(\w+\): ur5e: target t\d\d_\w+ of robot 'ur5e', its TCP at \([-\d., ]+\) m, [\d.]+ m from the base's axis, cannot be reached \((outside joint limits|out of reach)\)",
         str(error.value),
     )
 
