@@ -372,3 +372,24 @@ def test_a_cache_that_is_a_file_is_a_diagnostic(tmp_path):
     assert done.exit_code == 2 and "Traceback" not in done.output
     assert done.stderr.strip().splitlines() == [f"demo2prog: error: {tmp_path / 'p' / 'taken'}: cannot use as the build cache: not a directory"]
     assert not (tmp_path / "p" / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (('file = "tower0.mcap"', 'file = "tower0.mcap"\nname = ".."'), r"job name '\.\.' must be a plain file name"),
+        (('file = "tower0.mcap"', 'file = "tower0.mcap"\nname = "a/../../b"'), r"job name 'a/\.\./\.\./b' must be a plain file name"),
+        (('output = "out/{demo}"', 'output = "."'), r"job 'tower0' would write its output to \S+, which holds the manifest's folder"),
+        (('output = "out/{demo}"', 'output = "{demo}/.."'), r"job 'tower0' would write its output to \S+, which holds the manifest's folder"),
+    ],
+)
+def test_an_output_that_would_replace_the_project_is_refused_before_anything_is_written(tmp_path, change, message):
+    """The build replaces each job's output folder as a whole: a job named '..' (or an
+    output of '.') once replaced the manifest's own folder, deleting the project."""
+    manifest = _project(tmp_path / "p")
+    manifest.write_text(manifest.read_text().replace(*change, 1), encoding="utf-8")
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    done = CliRunner().invoke(main, ["build", "--manifest", str(manifest)])
+    assert done.exit_code == 2
+    assert re.search(rf"demo2prog\.toml:\d+: {message}", done.output), done.output
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before

@@ -213,10 +213,29 @@ class _Reader:
         jobs = []
         for demo in demos:
             name = entry.get("name") or Path(demo).stem
+            self._path_component(name, "job name", self.lines.key("name", header) if "name" in entry else header)
             for cell_name, cell in names:
+                self._path_component(cell_name, "cell name", header)
                 out = output.replace("{demo}", name).replace("{cell}", cell_name)
-                jobs.append(Job(name, demo, cell, cell_name, targets, os.path.normpath(self.folder / out), golden and os.path.normpath(self.folder / golden), header))
+                job = Job(name, demo, cell, cell_name, targets, os.path.normpath(self.folder / out), golden and os.path.normpath(self.folder / golden), header)
+                self._output_holds_no_input(job)
+                jobs.append(job)
         return jobs
+
+    def _path_component(self, name: str, what: str, line: int | None) -> None:
+        """A name that goes into output paths is one plain file name: no separator, no NUL,
+        not '.' or '..' (a job named '..' would have its output replace the manifest's folder)."""
+        if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
+            raise self.fail(f"{what} {name!r} must be a plain file name (no '/', '\\', NUL, '.' or '..'): it names the job's output folder", line)
+
+    def _output_holds_no_input(self, job: Job) -> None:
+        """The output folder is replaced as a whole: it may not be, or hold, the manifest's
+        folder, the manifest or the job's own inputs."""
+        output = Path(job.output)
+        for kept, what in ((self.folder, "the manifest's folder"), (Path(self.path), "the manifest"), (Path(job.demo), "its demonstration"), (Path(job.cell), "its cell")):
+            kept = Path(os.path.normpath(Path(kept).absolute()))
+            if kept == output.absolute() or output.absolute() in kept.parents:
+                raise self.fail(f"job '{job.name}' would write its output to {job.output}, which holds {what}: the build replaces that folder as a whole", job.line)
 
     def _demo_files(self, entry: dict, header: int | None) -> list[str]:
         if ("file" in entry) == ("glob" in entry):
