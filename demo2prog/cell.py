@@ -7,6 +7,7 @@ value keeps its line and column so that a mistake is reported where it is.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -30,6 +31,9 @@ ARUCO_DICTIONARIES = {f"DICT_{n}X{n}_{k}": k for n in (4, 5, 6, 7) for k in (50,
     "DICT_ARUCO_MIP_36h12": 250,
 }
 DEFAULT_DICTIONARY = "DICT_4X4_50"
+
+
+RAPID_SIGNAL_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")  # as the controller names it: not mangled, so checked
 
 
 @dataclass
@@ -405,6 +409,10 @@ class _Reader:
                 raise self.fail(self.mark(raw, kind), f"signal '{name}': standard digital I/O index must be 0..7")
             default_name = f"{'do' if kind == 'output' else 'di'}_{name}"
             controller_name = self.value(raw, "abb_name", str, default_name)
+            if not RAPID_SIGNAL_NAME.fullmatch(controller_name):
+                where = self.mark(raw, "abb_name") if "abb_name" in raw else self.mark(node, name)
+                given = f"'abb_name' {controller_name!r}" if "abb_name" in raw else f"the default ABB name {controller_name!r} of signal '{name}' (give 'abb_name')"
+                raise self.fail(where, f"{given} is not a RAPID signal name: a letter, then letters, digits or '_', at most 32 characters (the name the controller's I/O configuration gives the signal)")
             out[name] = SignalSpec(name, kind, controller_name, index)
         return out
 

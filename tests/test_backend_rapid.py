@@ -86,3 +86,31 @@ def _cell_with_name(compiled, name):
     from conftest import CELL
 
     return replace(load_cell(str(CELL)), name=name)
+
+
+@pytest.mark.parametrize(
+    ("signals", "message"),
+    [
+        ('{output: 1, abb_name: "do_turn_out;\\n  TPWrite \\"pwned\\";"}', "'abb_name' 'do_turn_out;"),
+        ("{output: 1, abb_name: 9lives}", "'abb_name' '9lives'"),
+    ],
+)
+def test_an_abb_signal_name_that_is_not_a_rapid_name_is_refused_at_its_line(tmp_path, signals, message):
+    """The controller's own signal name is written as given (mangling it would name another
+    signal), so anything but a RAPID name is an error at its line, never code in the module."""
+    from conftest import CELL
+
+    from demo2prog.cell import load_cell
+    from demo2prog.diagnostics import DemoError
+
+    text = CELL.read_text()
+    original = "turn_out: {output: 1, abb_name: do_turn_out}"
+    assert original in text
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(text.replace(original, f"turn_out: {signals}"))
+    line = text[: text.index(original)].count("\n") + 1
+    with pytest.raises(DemoError) as error:
+        load_cell(str(cell))
+    shown = str(error.value)
+    assert re.match(rf"\S*cell\.yaml:{line}(:\d+)?: ", shown) and "\n" not in shown, shown
+    assert message in shown and "is not a RAPID signal name" in shown
