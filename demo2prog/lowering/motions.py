@@ -468,8 +468,9 @@ def _clearances(
 
 
 def _reachable_stand_off(builder: _Builder, gripper: EndEffector, tcp: Pose, raised: float, own: float) -> float:
-    """A stand-off raised over a rim, lowered (1 cm steps, at most to the grasp's own)
-    until the arm reaches it; plan-motions takes the arm over the rim then."""
+    """A stand-off `raised` m back from `tcp` (world), lowered in STAND_OFF_STEP steps, at
+    most to `own` (the grasp's own; a tool's least), until the arm reaches it: over a rim,
+    plan-motions then takes the arm over it."""
     if raised <= own + 1e-9:
         return raised
     height = raised
@@ -819,16 +820,6 @@ def _about_z(pose: Pose, angle: float) -> Pose:
     return Pose((c * x - s * y, s * x + c * y, z), pose.orientation)
 
 
-def _reachable_tool_approach(builder: _Builder, tool: EndEffector, on: Pose) -> float:
-    """How far above the work point `on` (world) a powered tool comes to before it goes on:
-    TOOL_APPROACH, lowered in STAND_OFF_STEP steps down to LEAST_TOOL_APPROACH where the
-    arm only just reaches the work point."""
-    height = TOOL_APPROACH
-    while height > LEAST_TOOL_APPROACH + 1e-9 and not _reaches(builder, tool, on.compose(Pose((0.0, 0.0, -height)))):
-        height = max(LEAST_TOOL_APPROACH, round(height - STAND_OFF_STEP, 4))
-    return height
-
-
 def _tool_at_target(builder: _Builder, task: Task, objects, specs, source: SourceRef) -> None:
     target_id = task.parameter("target")
     spec = specs[target_id]
@@ -838,7 +829,7 @@ def _tool_at_target(builder: _Builder, task: Task, objects, specs, source: Sourc
     offset = spec.place_offset or Pose((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
     target_pose = objects[target_id].pose_at(task.start_ns)
     wobj = builder.wobj(target_id, target_pose)
-    approach = _reachable_tool_approach(builder, tool, builder.production_pose(target_id, target_pose).compose(offset))
+    approach = _reachable_stand_off(builder, tool, builder.production_pose(target_id, target_pose).compose(offset), TOOL_APPROACH, LEAST_TOOL_APPROACH)
     speeds = builder.robot.speeds
     tool_name = f"tool_{tool.id}"
     above = builder.target(f"{task.id}_tool_above", wobj, offset.compose(Pose((0.0, 0.0, -approach))))
