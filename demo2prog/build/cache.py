@@ -5,6 +5,8 @@
     files.json          size, mtime and inode -> sha256 of input files (like git's index)
     stamps/<out>.json   what an output directory was written from, to know it is current
     targets/ab/<key>    the targets a job resolved to
+    CACHEDIR.TAG        marks the folder as a cache (bford.info/cachedir): the build
+                        uses, and prunes, only a folder it made or that holds only these
 
 A stage's key is a sha256 over what it reads (graph.py); an output's digest is a sha256
 of its exact content (`fingerprint`), so a stage that reruns and produces the same
@@ -19,6 +21,7 @@ import hashlib
 import json
 import os
 import pickle
+import re
 import struct
 import tempfile
 from enum import Enum
@@ -104,18 +107,34 @@ class Cache:
         return self.root / "objects" / digest[:2] / digest
 
     def check_writable(self) -> None:
-        """The cache directory exists or can be made, and takes files: else a diagnostic."""
+        """The cache directory exists or can be made, takes files and is a cache (its tag,
+        or nothing but a cache's files): else a diagnostic."""
         from demo2prog.diagnostics import DemoError
 
         if self.root.exists() and not self.root.is_dir():
             raise DemoError(str(self.root), "cannot use as the build cache: not a directory")
+        if self.root.exists():
+            self._check_own()
         try:
             self.root.mkdir(parents=True, exist_ok=True)
             handle, probe = tempfile.mkstemp(prefix=".probe.", dir=self.root)
             os.close(handle)
             os.unlink(probe)
+            if not (self.root / TAG_NAME).is_file():
+                write_atomic(self.root / TAG_NAME, TAG_TEXT.encode("ascii"))
         except OSError as error:
             raise DemoError(str(self.root), f"cannot use as the build cache: {error.strerror or error}") from None
+
+    def _check_own(self) -> None:
+        """A folder that holds what a cache does not is someone else's: the build writes,
+        and prune deletes, only in a folder of its own (and never through a link)."""
+        from demo2prog.diagnostics import DemoError
+
+        for name in sorted(os.listdir(self.root)):
+            path = self.root / name
+            if path.is_symlink() or not CACHE_ENTRY.fullmatch(name):
+                what = "a symbolic link" if path.is_symlink() else "not a cache file"
+                raise DemoError(str(path), f"cannot use {self.root} as the build cache: it holds {name}, {what} (a cache is a folder of its own)")
 
     def lookup(self, key: str) -> str | None:
         """The digest of the output stored for `key`, if its output is still there."""
@@ -159,24 +178,38 @@ class Cache:
     # -- pruning
 
     def prune(self, used: set[Path], dry_run: bool = False) -> Pruned:
-        """Remove every stored key, output, stamp and target list not in `used`."""
+        """Remove every stored key, output, stamp and target list not in `used`: regular
+        files of the cache's own folders only (a symbolic link is neither followed nor removed)."""
         pruned = Pruned()
-        keep = {p.resolve() for p in used}
-        for folder in PRUNED_FOLDERS:
-            for path in sorted((self.root / folder).rglob("*")):
-                if not path.is_file():
-                    continue
-                size = path.stat().st_size
-                if path.resolve() in keep:
-                    pruned.kept_files, pruned.kept_bytes = pruned.kept_files + 1, pruned.kept_bytes + size
-                    continue
-                pruned.removed_files, pruned.removed_bytes = pruned.removed_files + 1, pruned.removed_bytes + size
-                if not dry_run:
-                    path.unlink(missing_ok=True)
+        keep = {os.path.abspath(p) for p in used}
+        for path, size in self._stored_files():
+            if path in keep:
+                pruned.kept_files, pruned.kept_bytes = pruned.kept_files + 1, pruned.kept_bytes + size
+                continue
+            pruned.removed_files, pruned.removed_bytes = pruned.removed_files + 1, pruned.removed_bytes + size
+            if not dry_run:
+                Path(path).unlink(missing_ok=True)
         return pruned
+
+    def _stored_files(self) -> list[tuple[str, int]]:
+        """(absolute path, size) of the regular files under keys/, objects/, stamps/ and targets/."""
+        from demo2prog.build.confine import entries
+
+        found = []
+        for folder in PRUNED_FOLDERS:
+            top = self.root.absolute() / folder
+            if top.is_symlink() or not top.is_dir():
+                continue
+            found += [(entry.path, entry.stat(follow_symlinks=False).st_size) for _, entry in entries(top) if entry.is_file(follow_symlinks=False)]
+        return sorted(found)
 
 
 PRUNED_FOLDERS = ("keys", "objects", "stamps", "targets")
+TAG_NAME = "CACHEDIR.TAG"
+TAG_TEXT = "Signature: 8a477f597d28d172789f06886806bc55\n# The stage cache of demo2prog build (docs/build.md).\n"
+# What a cache folder holds: its folders, files.json, the tag, and the temporary files of
+# write_atomic (".NAME.XXXX") and check_writable (".probe.XXXX") while a build writes them.
+CACHE_ENTRY = re.compile(rf"(?:{'|'.join(PRUNED_FOLDERS)}|files\.json|CACHEDIR\.TAG|\.(?:files\.json|CACHEDIR\.TAG|probe)\.\w+)")
 
 
 @dataclasses.dataclass

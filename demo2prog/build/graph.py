@@ -25,6 +25,7 @@ from typing import Any
 
 from demo2prog import __version__
 from demo2prog.build.cache import Cache, sha256_text
+from demo2prog.build.confine import foreign_entry, is_inside, written_by_this_job
 from demo2prog.build.manifest import Job
 from demo2prog.diagnostics import DemoError
 
@@ -402,6 +403,7 @@ class JobGraph:
         key = outputs_key(self.spec, self.cache, self.digests)
         self.result.warnings, self.result.notes = self.warnings()
         if not output_current(self.spec, self.cache, key):
+            refuse_to_replace(self.job, set(files) | set((self.cache.stamp(self.job.output) or {}).get("files", {})))
             write_tree(files, self.job.output, keep=_kept(files, self.job.output))
         self.result.files = len(files)
         stamp = {"key": key, "files": {path: content_digest(data) for path, data in sorted(files.items())}}
@@ -411,6 +413,19 @@ class JobGraph:
             stamp["validation_failed"] = failed
             _fail_validation(self.result, failed)
         self.cache.write_stamp(self.job.output, stamp)
+
+
+def refuse_to_replace(job: Job, written: set[str]) -> None:
+    """A DemoError unless the job's output may be replaced: a real folder inside the
+    build's root holding only what the job writes or wrote (confine.py)."""
+    output = Path(job.output)
+    if output.is_symlink():
+        raise DemoError(job.output, "not writing the output: it became a symbolic link")
+    if job.root is not None and not is_inside(output, Path(job.root)):
+        raise DemoError(job.output, f"not writing the output: it now resolves outside {job.root}")
+    foreign = foreign_entry(output, written_by_this_job(written))
+    if foreign is not None:
+        raise DemoError(str(output / foreign), "not replacing the output folder: the build did not write this (move it away, or choose another output)")
 
 
 def content_digest(data: str | bytes) -> str:

@@ -19,8 +19,9 @@ targets = ["rapid", "crcl"]         # default: every target the cell's robots ta
 golden = "../golden/control_cabinet"
 ```
 
-Paths are relative to the manifest's folder. Every problem is a DemoError naming the
-manifest and the line of the offending entry.
+Paths are relative to the manifest's folder. Outputs and the cache must resolve inside
+the build's root, and a glob's matches inside the manifest's folder (confine.py). Every
+problem is a DemoError naming the manifest and the line of the offending entry.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from demo2prog.build.confine import build_root, contains, has_nul, is_inside
+from demo2prog.build.limits import MAX_MANIFEST_BYTES, MAX_NESTING, deep_bracket, deepest_path, line_and_column
 from demo2prog.diagnostics import UNSUPPORTED_LEVELS, DemoError, Location
 
 DEFAULT_OUTPUT = "build/{demo}"
@@ -68,6 +71,7 @@ class Job:
     output: str  # the output directory, replaced as a whole
     golden: str | None = None
     line: int | None = None  # of the manifest entry
+    root: str | None = None  # the build's root: the output resolves inside it (confine.py)
 
 
 @dataclass
@@ -76,18 +80,27 @@ class Manifest:
     jobs: list[Job]
     options: dict[str, Any] = field(default_factory=dict)
     cache: str = DEFAULT_CACHE
+    root: str | None = None  # where outputs and the cache may be (confine.build_root)
+
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\[\]]*?)\s*\]")
 
 
 class _Lines:
     """Line numbers for a TOML file (tomllib gives none): the n-th `[[demo]]` header, and
-    a key after a given line."""
+    a key after a given line. The headers are indexed once (a lookup per entry that read
+    every line made a manifest of n entries take n² steps)."""
 
     def __init__(self, text: str):
         self.lines = text.splitlines()
+        self.headers: dict[tuple[str, bool], list[int]] = {}
+        for number, line in enumerate(self.lines, start=1):
+            found = _HEADER.match(line)
+            if found:
+                self.headers.setdefault((found[2], found[1] == "[["), []).append(number)
 
     def table(self, name: str, index: int | None = None) -> int | None:
-        pattern = re.compile(rf"^\s*\[\[\s*{re.escape(name)}\s*\]\]" if index is not None else rf"^\s*\[\s*{re.escape(name)}\s*\]")
-        found = [i + 1 for i, line in enumerate(self.lines) if pattern.match(line)]
+        found = self.headers.get((name, index is not None), [])
         position = index if index is not None else 0
         return found[position] if position < len(found) else None
 
@@ -100,20 +113,47 @@ class _Lines:
                 break
         return after
 
+    def mention(self, text: str) -> int:
+        """The first line that holds `text` (1 if none does)."""
+        return next((number for number, line in enumerate(self.lines, start=1) if text in line), 1)
 
-def load_manifest(path: str) -> Manifest:
+
+def load_manifest(path: str, root: str | None = None) -> Manifest:
+    """The manifest at `path`; its outputs and cache must lie in `root` (default:
+    confine.build_root of its folder)."""
     file = Path(path)
-    try:
-        text = file.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DemoError(path, "no such manifest") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise DemoError(path, f"cannot read the manifest ({error})") from None
+    text = _read(path)
+    too_deep = deep_bracket(text)
+    if too_deep is not None:
+        line, column = line_and_column(text, too_deep)
+        raise DemoError(path, f"tables and arrays nested more than {MAX_NESTING} deep", Location(line=line, column=column))
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise _syntax_error(path, error) from None
-    return _Reader(path, file.parent, data, _Lines(text)).manifest()
+    lines = _Lines(text)
+    deep = deepest_path(data)
+    if deep is not None:
+        raise DemoError(path, f"tables and arrays nested more than {MAX_NESTING} deep", Location(line=lines.mention(deep[-1])))
+    return _Reader(path, file.parent, data, lines, Path(root) if root else build_root(file.parent)).manifest()
+
+
+def _read(path: str) -> str:
+    """The manifest's text, refused above MAX_MANIFEST_BYTES before it is read."""
+    try:
+        with open(path, "rb") as stream:
+            data = stream.read(MAX_MANIFEST_BYTES + 1)
+    except FileNotFoundError:
+        raise DemoError(path, "no such manifest") from None
+    except OSError as error:
+        raise DemoError(path, f"cannot read the manifest ({error.strerror or error})") from None
+    if len(data) > MAX_MANIFEST_BYTES:
+        raise DemoError(path, f"the manifest is over {MAX_MANIFEST_BYTES // 2**20} MB, the limit", Location(line=data.count(b"\n", 0, MAX_MANIFEST_BYTES) + 1))
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise DemoError(path, f"cannot read the manifest (not UTF-8: {error.reason})", Location(line=line)) from None
 
 
 def _syntax_error(path: str, error: tomllib.TOMLDecodeError) -> DemoError:
@@ -126,8 +166,10 @@ def _syntax_error(path: str, error: tomllib.TOMLDecodeError) -> DemoError:
 
 
 class _Reader:
-    def __init__(self, path: str, folder: Path, data: dict, lines: _Lines):
-        self.path, self.folder, self.data, self.lines = path, folder, data, lines
+    def __init__(self, path: str, folder: Path, data: dict, lines: _Lines, root: Path):
+        self.path, self.folder, self.data, self.lines, self.root = path, folder, data, lines, Path(os.path.realpath(root))
+        self.kept = ((Path(os.path.realpath(folder)), "the manifest's folder"), (Path(os.path.realpath(path)), "the manifest"))
+        self.targets: tuple[str, ...] | None = None  # every target there is, once asked for
 
     def fail(self, message: str, line: int | None) -> DemoError:
         return DemoError(self.path, message, Location(line=line) if line else None)
@@ -140,7 +182,7 @@ class _Reader:
         for key in sorted(set(build) - {"output", "cache"}):
             raise self.fail(f"unknown key '{key}' in [build] (known: output, cache)", self.lines.key(key, self.lines.table("build")))
         output = self._string(build, "output", DEFAULT_OUTPUT, self.lines.table("build"))
-        cache = self._string(build, "cache", DEFAULT_CACHE, self.lines.table("build"))
+        cache = self._cache(self._string(build, "cache", DEFAULT_CACHE, self.lines.table("build")))
         options = self._options()
         cells = {name: self._file(value, f"cell '{name}'", self.lines.key(name, self.lines.table("cells"))) for name, value in self._cells().items()}
         entries = self.data.get("demo", [])
@@ -148,7 +190,7 @@ class _Reader:
             raise self.fail("no demonstrations: add [[demo]] entries", None)
         jobs = [job for index, entry in enumerate(entries) for job in self._jobs(index, entry, cells, output)]
         self._unique(jobs)
-        return Manifest(self.path, jobs, options, os.path.normpath(self.folder / cache))
+        return Manifest(self.path, jobs, options, cache, str(self.root))
 
     def _table(self, name: str) -> dict:
         value = self.data.get(name, {})
@@ -160,7 +202,17 @@ class _Reader:
         value = table.get(key, default)
         if value is not None and not isinstance(value, str):
             raise self.fail(f"'{key}' must be a string", self.lines.key(key, after))
+        if value is not None and has_nul(value):
+            raise self.fail(f"'{key}' holds a NUL character", self.lines.key(key, after))
         return value
+
+    def _cache(self, value: str) -> str:
+        """The cache's folder: inside the build's root (prune deletes in it)."""
+        cache = os.path.normpath(self.folder / value)
+        if not is_inside(cache, self.root):
+            line = self.lines.key("cache", self.lines.table("build"))
+            raise self.fail(f"the cache {cache} is outside {self.root}, the folder the build may write in", line)
+        return cache
 
     def _options(self) -> dict[str, Any]:
         options = self._table("options")
@@ -187,8 +239,11 @@ class _Reader:
         return cells
 
     def _file(self, value: Any, what: str, line: int | None) -> str:
+        """An input file: relative to the manifest's folder, or absolute (inputs are only read)."""
         if not isinstance(value, str):
             raise self.fail(f"{what} must be a path (a string)", line)
+        if has_nul(value):
+            raise self.fail(f"{what}: the path holds a NUL character", line)
         path = self.folder / value
         if not path.is_file():
             raise self.fail(f"{what}: no such file '{value}'", line)
@@ -204,8 +259,8 @@ class _Reader:
         names = self._cell_names(entry, cells, header)
         targets = self._targets(entry, header)
         golden = entry.get("golden")
-        if golden is not None and not isinstance(golden, str):
-            raise self.fail("'golden' must be a path (a string)", self.lines.key("golden", header))
+        if golden is not None and (not isinstance(golden, str) or has_nul(golden)):
+            raise self.fail("'golden' must be a path (a string without NUL)", self.lines.key("golden", header))
         if golden is not None and len(demos) * len(names) > 1:
             raise self.fail("'golden' needs a single demonstration in a single cell", self.lines.key("golden", header))
         if "name" in entry and (not isinstance(entry["name"], str) or len(demos) != 1):
@@ -217,8 +272,10 @@ class _Reader:
             for cell_name, cell in names:
                 self._path_component(cell_name, "cell name", header)
                 out = output.replace("{demo}", name).replace("{cell}", cell_name)
-                job = Job(name, demo, cell, cell_name, targets, os.path.normpath(self.folder / out), golden and os.path.normpath(self.folder / golden), header)
-                self._output_holds_no_input(job)
+                job = Job(name, demo, cell, cell_name, targets, os.path.normpath(self.folder / out), golden and os.path.normpath(self.folder / golden), header, str(self.root))
+                real = Path(os.path.realpath(job.output))
+                self._output_confined(job, real)
+                self._output_holds_no_input(job, real)
                 jobs.append(job)
         return jobs
 
@@ -228,13 +285,24 @@ class _Reader:
         if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
             raise self.fail(f"{what} {name!r} must be a plain file name (no '/', '\\', NUL, '.' or '..'): it names the job's output folder", line)
 
-    def _output_holds_no_input(self, job: Job) -> None:
+    def _output_confined(self, job: Job, real: Path) -> None:
+        """The output resolves inside the build's root and is not a symbolic link (the
+        build would replace the link, or write where it points)."""
+        if Path(job.output).is_symlink():
+            raise self.fail(f"job '{job.name}' would write its output to {job.output}, a symbolic link: the build writes only real folders", self._output_line(job))
+        if not contains(self.root, real):
+            raise self.fail(f"job '{job.name}' would write its output to {job.output}, outside {self.root}, the folder the build may write in", self._output_line(job))
+
+    def _output_line(self, job: Job) -> int | None:
+        """[build] output's line, where it is given; else the job's."""
+        return self.lines.key("output", self.lines.table("build")) if "output" in self._table("build") else job.line
+
+    def _output_holds_no_input(self, job: Job, output: Path) -> None:
         """The output folder is replaced as a whole: it may not be, or hold, the manifest's
-        folder, the manifest or the job's own inputs."""
-        output = Path(job.output)
-        for kept, what in ((self.folder, "the manifest's folder"), (Path(self.path), "the manifest"), (Path(job.demo), "its demonstration"), (Path(job.cell), "its cell")):
-            kept = Path(os.path.normpath(Path(kept).absolute()))
-            if kept == output.absolute() or output.absolute() in kept.parents:
+        folder, the manifest or the job's own inputs (symbolic links followed)."""
+        inputs = ((Path(os.path.realpath(job.demo)), "its demonstration"), (Path(os.path.realpath(job.cell)), "its cell"))
+        for kept, what in (*self.kept, *inputs):
+            if contains(output, kept):
                 raise self.fail(f"job '{job.name}' would write its output to {job.output}, which holds {what}: the build replaces that folder as a whole", job.line)
 
     def _demo_files(self, entry: dict, header: int | None) -> list[str]:
@@ -243,11 +311,18 @@ class _Reader:
         if "file" in entry:
             return [self._file(entry["file"], "demonstration", self.lines.key("file", header))]
         pattern = entry["glob"]
-        if not isinstance(pattern, str) or not pattern or Path(pattern).is_absolute():
-            raise self.fail("'glob' must be a non-empty pattern relative to the manifest's folder", self.lines.key("glob", header))
-        found = sorted(str(p) for p in self.folder.glob(pattern) if p.is_file())
+        line = self.lines.key("glob", header)
+        if not isinstance(pattern, str) or not pattern or has_nul(pattern) or Path(pattern).is_absolute() or ".." in Path(pattern).parts:
+            raise self.fail("'glob' must be a non-empty pattern relative to the manifest's folder, without '..' or NUL", line)
+        try:
+            found = sorted(str(p) for p in self.folder.glob(pattern) if p.is_file())
+        except ValueError as error:  # e.g. '**' inside a name
+            raise self.fail(f"'glob' is not a pattern ({error})", line) from None
         if not found:
-            raise self.fail(f"'glob' = '{pattern}' matches no file", self.lines.key("glob", header))
+            raise self.fail(f"'glob' = '{pattern}' matches no file", line)
+        for match in found:
+            if not is_inside(match, self.kept[0][0]):
+                raise self.fail(f"'glob' = '{pattern}' matches {Path(match).relative_to(self.folder)}, a link to outside the manifest's folder", line)
         return found
 
     def _cell_names(self, entry: dict, cells: dict[str, str], header: int | None) -> list[tuple[str, str]]:
@@ -273,13 +348,20 @@ class _Reader:
         line = self.lines.key("targets", header)
         if not isinstance(targets, list) or not targets or not all(isinstance(t, str) for t in targets):
             raise self.fail("'targets' must be a list of target names", line)
-        from demo2prog.backends import available  # the built-in targets and any installed as entry points
-
-        known = available()
+        known = self._known_targets()
         for target in targets:
             if target not in known:
                 raise self.fail(f"unknown target '{target}'; available: {', '.join(known)}", line)
         return tuple(dict.fromkeys(targets))
+
+    def _known_targets(self) -> tuple[str, ...]:
+        """The built-in targets and any installed as entry points: looked up once per
+        manifest (reading the entry points takes ~20 ms: once per entry, 3,000 took a minute)."""
+        if self.targets is None:
+            from demo2prog.backends import available
+
+            self.targets = tuple(available())
+        return self.targets
 
     def _unique(self, jobs: list[Job]) -> None:
         seen: dict[str, Job] = {}

@@ -19,9 +19,10 @@ from typing import Callable, Iterable
 
 from demo2prog import reasoner_jvm
 from demo2prog.build.cache import Cache, FileDigests, Pruned, fingerprint, sha256_text
+from demo2prog.build.confine import foreign_entry, written_by_a_build
 from demo2prog.build.graph import JobResult, JobSpec, Plan, build_job, plan, up_to_date_result, used_entries
 from demo2prog.build.manifest import Job, Manifest
-from demo2prog.diagnostics import DemoError
+from demo2prog.diagnostics import DemoError, Location
 
 SOURCE_SUFFIXES = {".py", ".j2", ".lark", ".pt", ".json", ".yaml", ".urdf", ".md", ".xsd", ".txt"}
 
@@ -205,6 +206,7 @@ def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[Jo
                 raise
             results.append(JobResult(job.name, job.cell_name, job.output, "failed", error=str(error), exit_status=error.exit_status))
     inputs.save()
+    _refuse_foreign_outputs(manifest, specs, cache)
     plans = {spec.job.output: plan(spec, cache, options.force) for spec in specs}
     if options.dry_run:
         pruned = _prune(specs, cache, inputs, dry_run=True) if options.prune else None
@@ -228,6 +230,20 @@ def run_build(manifest: Manifest, options: BuildOptions, on_result: Callable[[Jo
     results.sort(key=lambda r: order.get(r.output, len(order)))
     pruned = _prune(specs, cache, inputs) if options.prune else None
     return BuildSummary(results, time.perf_counter() - start, plans=plans, pruned=pruned)
+
+
+def _refuse_foreign_outputs(manifest: Manifest, specs: list[JobSpec], cache: Cache) -> None:
+    """Before anything is built: an output folder that holds what no build writes (the
+    project, someone's files, a symbolic link) is not replaced; a located DemoError."""
+    from demo2prog.backends import available
+
+    any_build = written_by_a_build(tuple(available()))
+    for spec in specs:
+        stamped = set((cache.stamp(spec.job.output) or {}).get("files", {}))
+        foreign = foreign_entry(Path(spec.job.output), lambda relative, folder: any_build(relative, folder) or relative in stamped)
+        if foreign is not None:
+            where = Location(line=spec.job.line) if spec.job.line else None
+            raise DemoError(manifest.path, f"job '{spec.job.name}': its output {spec.job.output} holds {foreign}, which no build writes: not replacing it", where)
 
 
 def _prune(specs: list[JobSpec], cache: Cache, inputs: Inputs, dry_run: bool = False) -> Pruned:
