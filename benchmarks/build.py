@@ -7,12 +7,17 @@
   linear);
 - the speed-up of -j 2 over -j 1 on a full build of COUNT and of 2N demonstrations, end
   to end in fresh processes (target: close to 2 on 2 free cores), beside what two CPU-bound
-  processes gain over one on this machine (the most any -j 2 can give here).
+  processes gain over one on this machine (the most any -j 2 can give here);
+- a dry run (load the manifest, plan every job; nothing compiles) of JOBS and 10 x JOBS
+  jobs, in jobs per second, and the ratio of their times (target: 10, linear; issue 15:
+  3,000 jobs took over 150 s, the manifest's line lookups being quadratic).
 
 The demonstrations are synthetic (`demo2prog synth`, varying seeds of one scenario),
-written under a temporary directory that is removed afterwards.
+written under a temporary directory that is removed afterwards; the dry run's jobs are
+links to one bundled example.
 
     python benchmarks/build.py [--count 100] [--n 16] [--scenario duplo-tower] [--keep DIR]
+    python benchmarks/build.py --only dry-run [--jobs 300]
 """
 
 from __future__ import annotations
@@ -91,6 +96,37 @@ def in_process(file: Path) -> float:
     return time.perf_counter() - start
 
 
+def dry_run_seconds(folder: Path, jobs: int, cell: Path) -> float:
+    """Seconds for `build --dry-run` of `jobs` jobs in this process: the manifest read and
+    every job planned (demonstrations are links to one example: one digest, no compile)."""
+    from demo2prog.build.manifest import load_manifest
+    from demo2prog.build.runner import BuildOptions, run_build
+
+    demos = folder / "links"
+    demos.mkdir(parents=True, exist_ok=True)
+    for index in range(jobs):
+        link = demos / f"demo-{index}.mcap"
+        if not link.is_symlink():
+            link.symlink_to(ROOT / "examples" / "duplo_tower" / "demo.mcap")
+    file = folder / f"dry-{jobs}.toml"
+    entries = "\n".join(f'[[demo]]\nname = "job-{i}"\nfile = "links/demo-{i}.mcap"\ncell = "cell"\ntargets = ["pddl"]\n' for i in range(jobs))
+    file.write_text(f'[build]\noutput = "dry/{{demo}}"\ncache = "dry-cache"\n\n[cells]\ncell = "{cell}"\n\n{entries}', encoding="utf-8")
+    start = time.perf_counter()
+    summary = run_build(load_manifest(str(file)), BuildOptions(dry_run=True))
+    seconds = time.perf_counter() - start
+    if len(summary.plans) != jobs:
+        raise SystemExit(f"dry run of {file} planned {len(summary.plans)} jobs, not {jobs}")
+    return seconds
+
+
+def dry_run_figures(folder: Path, jobs: int, cell: Path) -> None:
+    dry_run_seconds(folder, 10, cell)  # imports, the cell, the target list: once
+    small = min(dry_run_seconds(folder, jobs, cell) for _ in range(3))  # other work on the machine only adds
+    large = min(dry_run_seconds(folder, 10 * jobs, cell) for _ in range(3))
+    print(f"dry run, in a warm process (best of 3): {jobs} jobs {small:.2f} s ({jobs / small:.0f} jobs/s), {10 * jobs} jobs {large:.2f} s "
+          f"({10 * jobs / large:.0f} jobs/s); ratio {large / small:.1f} (linear: 10.0)")
+
+
 SPIN = "import time; t = time.perf_counter(); sum(i * i for i in range(12_000_000)); print(time.perf_counter() - t)"
 
 
@@ -112,11 +148,16 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=16, help="N for the full builds of N and 2N demonstrations")
     parser.add_argument("--scenario", default="duplo-tower", choices=sorted(CELLS))
     parser.add_argument("--keep", help="work in this directory and keep it (demonstrations are reused)")
+    parser.add_argument("--jobs", type=int, default=300, help="JOBS for the dry runs of JOBS and 10 x JOBS jobs")
+    parser.add_argument("--only", choices=["dry-run"], help="measure only this")
     args = parser.parse_args()
     folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="demo2prog-build-bench-"))
     cell = ROOT / "examples" / CELLS[args.scenario] / "cell.yaml"
     try:
         print(f"cores: {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}; scenario {args.scenario}; work in {folder}")
+        dry_run_figures(folder, args.jobs, ROOT / "examples" / "duplo_tower" / "cell.yaml")
+        if args.only == "dry-run":
+            return
         started = time.perf_counter()
         demos = generate(args.scenario, folder / "demos", max(args.count, 2 * args.n + 1))
         print(f"generated {len(demos)} demonstrations in {time.perf_counter() - started:.1f} s")
