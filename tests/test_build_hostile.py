@@ -66,15 +66,15 @@ def _snapshot(folder: Path) -> dict[str, tuple]:
 
 
 def _refused(manifest: Path, *extra: str) -> str:
-    """Run build and build --prune: both refuse with one located line; the error line."""
+    """Run build, build --prune and a dry run: each refuses with the same one line; that line."""
     lines = []
-    for flags in ((), ("--prune",)):
+    for flags in ((), ("--prune",), ("--dry-run", "--prune")):
         done = CliRunner().invoke(main, ["build", "--manifest", str(manifest), *flags, *extra])
         assert done.exit_code == 2, done.output
         assert "Traceback" not in done.output
         (line,) = done.stderr.strip().splitlines()
         lines.append(line)
-    assert lines[0] == lines[1]
+    assert lines[0] == lines[1] == lines[2]
     return lines[0]
 
 
@@ -124,6 +124,23 @@ def test_a_hostile_manifest_deletes_nothing_and_fails_at_its_line(tmp_path, case
     line = _refused(manifest)
     assert LOCATED.match(line) and re.search(message, line), line
     _unchanged(before, tmp_path)
+
+
+def test_the_build_root_is_the_current_directory_when_it_holds_the_manifest(tmp_path, monkeypatch):
+    """As examples/manifest.toml writes ../build/ when built from the repository."""
+    project = _arena(tmp_path)
+    (project / "sub").mkdir()
+    shutil.move(project / "tower0.mcap", project / "sub" / "tower0.mcap")
+    shutil.move(project / "cell.yaml", project / "sub" / "cell.yaml")
+    manifest = _write_manifest(project / "sub", output="../out/{demo}", cache="../cache")
+    monkeypatch.chdir(project)
+    loaded = load_manifest(str(manifest))
+    assert (loaded.root, loaded.jobs[0].output, loaded.cache) == (str(project), str(project / "out" / "tower0"), str(project / "cache"))
+    monkeypatch.chdir(project / "sub")
+    with pytest.raises(DemoError) as caught:
+        load_manifest(str(manifest))
+    assert caught.value.where.line == 3 and f"is outside {project / 'sub'}, the folder the build may write in" in caught.value.message  # the cache
+    assert load_manifest(str(manifest), root=str(project)).root == str(project)  # a root given by the caller
 
 
 def test_a_cache_dir_that_is_someone_elses_folder_is_refused(tmp_path):

@@ -1,4 +1,4 @@
-"""Where a build may write and what it may delete (docs/build.md, "Where a build writes").
+"""Where a build may write and what it may delete (docs/build.md, "Where a build reads, writes and deletes").
 
 - Outputs and the manifest's cache resolve (symbolic links followed) inside the build's
   root: the current directory when it holds the manifest, else the manifest's folder.
@@ -69,14 +69,15 @@ def foreign_entry(output: Path, written: Callable[[str, bool], bool]) -> str | N
     return None
 
 
-def written_by_a_build(targets: tuple[str, ...]) -> Callable[[str, bool], bool]:
-    """What any build may have written, by the first component of its path: a folder per
-    target, ir/, validation/, report.html (checked before anything is built)."""
+def written_by_a_build(targets: tuple[str, ...], stamped: set[str]) -> Callable[[str, bool], bool]:
+    """What any build may have written, by the first component of its path (a folder per
+    target, ir/, validation/, report.html), and the files of the output's stamp: checked
+    before anything is built, when the job's file names are not known yet."""
     folders = set(targets) | set(OUTPUT_FOLDERS)
 
     def written(relative: str, is_folder: bool) -> bool:
         top, _, rest = relative.partition("/")
-        return top in folders if (rest or is_folder) else top in OUTPUT_FILES
+        return relative in stamped or (top in folders if (rest or is_folder) else top in OUTPUT_FILES)
 
     return written
 
@@ -87,7 +88,7 @@ def written_by_this_job(files: set[str]) -> Callable[[str, bool], bool]:
     folders = {parent for folder in folders for parent in _ancestors(folder)}
 
     def written(relative: str, is_folder: bool) -> bool:
-        if relative == "validation" or relative.startswith("validation/"):
+        if (relative == "validation" and is_folder) or relative.startswith("validation/"):
             return True
         return relative in folders if is_folder else relative in files
 

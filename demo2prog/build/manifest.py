@@ -156,6 +156,11 @@ def _read(path: str) -> str:
         raise DemoError(path, f"cannot read the manifest (not UTF-8: {error.reason})", Location(line=line)) from None
 
 
+def _shown(text: str, most: int = 80) -> str:
+    """A value from the manifest as a message shows it: cut short, a whole input never."""
+    return text if len(text) <= most else text[: most - 1] + "…"
+
+
 def _syntax_error(path: str, error: tomllib.TOMLDecodeError) -> DemoError:
     message = str(error)
     found = re.search(r"\(at line (\d+), column (\d+)\)", message)
@@ -177,14 +182,14 @@ class _Reader:
     def manifest(self) -> Manifest:
         unknown = sorted(set(self.data) - {"build", "options", "cells", "demo"})
         if unknown:
-            raise self.fail(f"unknown table '{unknown[0]}' (known: build, options, cells, demo)", self.lines.table(unknown[0]) or self.lines.key(unknown[0], 1))
+            raise self.fail(f"unknown table '{_shown(unknown[0])}' (known: build, options, cells, demo)", self.lines.table(unknown[0]) or self.lines.key(unknown[0], 1))
         build = self._table("build")
         for key in sorted(set(build) - {"output", "cache"}):
-            raise self.fail(f"unknown key '{key}' in [build] (known: output, cache)", self.lines.key(key, self.lines.table("build")))
+            raise self.fail(f"unknown key '{_shown(key)}' in [build] (known: output, cache)", self.lines.key(key, self.lines.table("build")))
         output = self._string(build, "output", DEFAULT_OUTPUT, self.lines.table("build"))
         cache = self._cache(self._string(build, "cache", DEFAULT_CACHE, self.lines.table("build")))
         options = self._options()
-        cells = {name: self._file(value, f"cell '{name}'", self.lines.key(name, self.lines.table("cells"))) for name, value in self._cells().items()}
+        cells = {name: self._file(value, f"cell '{_shown(name)}'", self.lines.key(name, self.lines.table("cells"))) for name, value in self._cells().items()}
         entries = self.data.get("demo", [])
         if not isinstance(entries, list) or not entries:
             raise self.fail("no demonstrations: add [[demo]] entries", None)
@@ -220,13 +225,13 @@ class _Reader:
         for key, value in options.items():
             line = self.lines.key(key, header)
             if key not in OPTION_TYPES:
-                raise self.fail(f"unknown option '{key}' (known: {', '.join(sorted(OPTION_TYPES))})", line)
+                raise self.fail(f"unknown option '{_shown(key)}' (known: {', '.join(sorted(OPTION_TYPES))})", line)
             wanted = OPTION_TYPES[key]
             if not isinstance(value, wanted) or (wanted is not bool and isinstance(value, bool)):
                 kind = "a number" if key in ("confidence", "velocity_threshold") else f"a {getattr(wanted, '__name__', 'value')}"
                 raise self.fail(f"option '{key}' must be {kind}", line)
             if key in CHOICES and value not in CHOICES[key]:
-                raise self.fail(f"option '{key}' is '{value}'; choose one of {', '.join(CHOICES[key])}", line)
+                raise self.fail(f"option '{key}' is '{_shown(value)}'; choose one of {', '.join(CHOICES[key])}", line)
         if "ontologies" in options:
             options["ontologies"] = [str(self._file(o, "ontology", self.lines.key("ontologies", header))) for o in options["ontologies"]]
         return options
@@ -235,7 +240,7 @@ class _Reader:
         cells = self._table("cells")
         for name, value in cells.items():
             if not isinstance(value, str):
-                raise self.fail(f"cell '{name}' must be a path (a string)", self.lines.key(name, self.lines.table("cells")))
+                raise self.fail(f"cell '{_shown(name)}' must be a path (a string)", self.lines.key(name, self.lines.table("cells")))
         return cells
 
     def _file(self, value: Any, what: str, line: int | None) -> str:
@@ -246,7 +251,7 @@ class _Reader:
             raise self.fail(f"{what}: the path holds a NUL character", line)
         path = self.folder / value
         if not path.is_file():
-            raise self.fail(f"{what}: no such file '{value}'", line)
+            raise self.fail(f"{what}: no such file '{_shown(value)}'", line)
         return str(path)
 
     def _jobs(self, index: int, entry: Any, cells: dict[str, str], output: str) -> list[Job]:
@@ -254,7 +259,7 @@ class _Reader:
         if not isinstance(entry, dict):
             raise self.fail("a [[demo]] entry must be a table", header)
         for key in sorted(set(entry) - DEMO_KEYS):
-            raise self.fail(f"unknown key '{key}' in [[demo]] (known: {', '.join(sorted(DEMO_KEYS))})", self.lines.key(key, header))
+            raise self.fail(f"unknown key '{_shown(key)}' in [[demo]] (known: {', '.join(sorted(DEMO_KEYS))})", self.lines.key(key, header))
         demos = self._demo_files(entry, header)
         names = self._cell_names(entry, cells, header)
         targets = self._targets(entry, header)
@@ -283,15 +288,15 @@ class _Reader:
         """A name that goes into output paths is one plain file name: no separator, no NUL,
         not '.' or '..' (a job named '..' would have its output replace the manifest's folder)."""
         if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
-            raise self.fail(f"{what} {name!r} must be a plain file name (no '/', '\\', NUL, '.' or '..'): it names the job's output folder", line)
+            raise self.fail(f"{what} {_shown(name)!r} must be a plain file name (no '/', '\\', NUL, '.' or '..'): it names the job's output folder", line)
 
     def _output_confined(self, job: Job, real: Path) -> None:
         """The output resolves inside the build's root and is not a symbolic link (the
         build would replace the link, or write where it points)."""
         if Path(job.output).is_symlink():
-            raise self.fail(f"job '{job.name}' would write its output to {job.output}, a symbolic link: the build writes only real folders", self._output_line(job))
+            raise self.fail(f"job '{_shown(job.name)}' would write its output to {_shown(job.output)}, a symbolic link: the build writes only real folders", self._output_line(job))
         if not contains(self.root, real):
-            raise self.fail(f"job '{job.name}' would write its output to {job.output}, outside {self.root}, the folder the build may write in", self._output_line(job))
+            raise self.fail(f"job '{_shown(job.name)}' would write its output to {_shown(job.output)}, outside {self.root}, the folder the build may write in", self._output_line(job))
 
     def _output_line(self, job: Job) -> int | None:
         """[build] output's line, where it is given; else the job's."""
@@ -303,7 +308,7 @@ class _Reader:
         inputs = ((Path(os.path.realpath(job.demo)), "its demonstration"), (Path(os.path.realpath(job.cell)), "its cell"))
         for kept, what in (*self.kept, *inputs):
             if contains(output, kept):
-                raise self.fail(f"job '{job.name}' would write its output to {job.output}, which holds {what}: the build replaces that folder as a whole", job.line)
+                raise self.fail(f"job '{_shown(job.name)}' would write its output to {_shown(job.output)}, which holds {what}: the build replaces that folder as a whole", job.line)
 
     def _demo_files(self, entry: dict, header: int | None) -> list[str]:
         if ("file" in entry) == ("glob" in entry):
@@ -319,10 +324,10 @@ class _Reader:
         except ValueError as error:  # e.g. '**' inside a name
             raise self.fail(f"'glob' is not a pattern ({error})", line) from None
         if not found:
-            raise self.fail(f"'glob' = '{pattern}' matches no file", line)
+            raise self.fail(f"'glob' = '{_shown(pattern)}' matches no file", line)
         for match in found:
             if not is_inside(match, self.kept[0][0]):
-                raise self.fail(f"'glob' = '{pattern}' matches {Path(match).relative_to(self.folder)}, a link to outside the manifest's folder", line)
+                raise self.fail(f"'glob' = '{_shown(pattern)}' matches {_shown(str(Path(match).relative_to(self.folder)))}, a link to outside the manifest's folder", line)
         return found
 
     def _cell_names(self, entry: dict, cells: dict[str, str], header: int | None) -> list[tuple[str, str]]:
@@ -338,7 +343,7 @@ class _Reader:
             if value in cells:
                 resolved.append((value, cells[value]))
             else:
-                resolved.append((Path(value).stem, self._file(value, f"cell '{value}' (not in [cells])", line)))
+                resolved.append((Path(value).stem, self._file(value, f"cell '{_shown(value)}' (not in [cells])", line)))
         return resolved
 
     def _targets(self, entry: dict, header: int | None) -> tuple[str, ...] | None:
@@ -351,7 +356,7 @@ class _Reader:
         known = self._known_targets()
         for target in targets:
             if target not in known:
-                raise self.fail(f"unknown target '{target}'; available: {', '.join(known)}", line)
+                raise self.fail(f"unknown target '{_shown(target)}'; available: {', '.join(known)}", line)
         return tuple(dict.fromkeys(targets))
 
     def _known_targets(self) -> tuple[str, ...]:

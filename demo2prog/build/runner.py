@@ -237,10 +237,13 @@ def _refuse_foreign_outputs(manifest: Manifest, specs: list[JobSpec], cache: Cac
     project, someone's files, a symbolic link) is not replaced; a located DemoError."""
     from demo2prog.backends import available
 
-    any_build = written_by_a_build(tuple(available()))
+    targets = tuple(available())
     for spec in specs:
+        output = Path(spec.job.output)
+        if not output.is_dir():
+            continue  # nothing to replace (a link or a file there: the manifest refused it)
         stamped = set((cache.stamp(spec.job.output) or {}).get("files", {}))
-        foreign = foreign_entry(Path(spec.job.output), lambda relative, folder: any_build(relative, folder) or relative in stamped)
+        foreign = foreign_entry(output, written_by_a_build(targets, stamped))
         if foreign is not None:
             where = Location(line=spec.job.line) if spec.job.line else None
             raise DemoError(manifest.path, f"job '{spec.job.name}': its output {spec.job.output} holds {foreign}, which no build writes: not replacing it", where)
