@@ -26,6 +26,8 @@ def segment(
     options = options or SegmentationOptions()
     result = Segments(source=features.source, start_ns=features.start_ns, velocity_threshold=options.velocity_threshold)
     for hand in sorted(features.hands, key=lambda h: h.side):
+        if len(hand.t_ns) == 0:  # every frame under the confidence threshold
+            continue
         hand = steady_grasp(hand, features, geometry, options)
         states = hand_states(hand, options, features.holding(hand))
         primitives = primitives_of(hand, states, features)
