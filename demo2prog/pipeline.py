@@ -484,22 +484,29 @@ def _complete_objects(demo: str, recording: Recording, cell: Cell) -> None:
 
 
 def _check_classes(demo: str, recording: Recording, cell: Cell, kb: KnowledgeBase) -> None:
-    """Every class the recording and the cell name is one the ontologies define."""
+    """Every class the recording and the cell name is a physical object class the ontologies define."""
     for track in recording.objects:
         if track.source == "cell":
             continue  # a fixture of the cell: checked with the cell's objects
         try:
-            kb.owl_class(track.owl_class)
+            _physical_class(kb, track.owl_class)
         except UnknownName as problem:
             where = Location(topic=track.source, time_s=recording.seconds(int(track.t_ns[0])))
             raise DemoError(demo, f"object '{track.id}': {problem}", where) from None
     for cell_object in cell.objects:
         try:
-            kb.owl_class(cell_object.owl_class)
+            _physical_class(kb, cell_object.owl_class)
         except UnknownName as problem:
             raise DemoError(cell.path, f"object '{cell_object.id}': {problem}", Location(line=cell_object.line)) from None
 
 
+def _physical_class(kb: KnowledgeBase, name: str) -> None:
+    """UnknownName unless `name` is a kind of PhysicalObject (not, say, an action class)."""
+    if not kb.is_subclass(name, PHYSICAL_CLASS):
+        raise UnknownName(f"class '{name}' is not a kind of PhysicalObject")
+
+
+PHYSICAL_CLASS = NS["wc"] + "PhysicalObject"
 TABLE_CLASS = NS["wc"] + "Table"
 DEFAULT_TABLE = "table"
 
