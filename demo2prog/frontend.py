@@ -3,31 +3,57 @@
 JSON channels and ROS 2 CDR channels are read by topic; topics can be remapped. Any
 problem with the file is a `DemoError` naming the file and the topic and time where it
 was found, never a traceback. Times in diagnostics are seconds since the first message.
+
+The file may be hostile: records are read by `mcap_records` (every length checked),
+every value is checked for type, finiteness and range where it enters (`_integer`,
+`_real`, `_numbers`, `_text`, `_items`), and what a recording may hold is bounded
+(the limits below, documented in docs/recording-format.md).
 """
 
 from __future__ import annotations
 
 import json
-import struct
+import os
+import re
 from collections import defaultdict
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from mcap.exceptions import EndOfFile, InvalidMagic, McapError
 from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader
 
+from demo2prog import ros_msgs
 from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.recording import CameraStream, GripperEvent, HandTrack, JointTrack, Label, ObjectTrack, Recording
+from demo2prog.mcap_records import Damaged, Truncated, read_records
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 LANDMARKS = 21
 # sensor_msgs/Image encodings: colour ones become (H, W, 3) RGB, depth ones (H, W) metres.
 COLOR_ENCODINGS = {"rgb8": (3, [0, 1, 2]), "bgr8": (3, [2, 1, 0]), "rgba8": (4, [0, 1, 2]), "bgra8": (4, [2, 1, 0]), "mono8": (1, [0, 0, 0])}
 DEPTH_ENCODINGS = {"16UC1": (np.uint16, 0.001), "mono16": (np.uint16, 0.001), "32FC1": (np.float32, 1.0)}
+# The ROS 2 type each CDR channel must carry; it is decoded with demo2prog's own definition.
+CDR_TYPES = {"tf": "tf2_msgs/msg/TFMessage", "tf_static": "tf2_msgs/msg/TFMessage", "joint_states": "sensor_msgs/msg/JointState",
+             "color": "sensor_msgs/msg/Image", "depth": "sensor_msgs/msg/Image", "camera_info": "sensor_msgs/msg/CameraInfo"}  # fmt: skip
+
+# Limits on what a recording may hold (docs/recording-format.md, "Limits").
+MAX_DISTANCE_M = 1000.0  # |coordinate| of a landmark, object, transform or depth reading
+MAX_JOINT = 1000.0  # |joint position|, radians or metres
+MAX_GRIPPER_WIDTH_M = 1.0
+MAX_STAMP_NS = 2**62  # stamps and log times: [0, 2^62) ns, about 146 years from 1970
+MAX_SAMPLES = 1_000_000  # per channel: hand frames, object poses, transforms, joint states, ...
+MAX_LIST = 10_000  # entries of one list in one message (objects, transforms, joints, ...)
+MAX_JSON_DEPTH = 32  # nesting of a JSON message
+MAX_NAME = 256  # characters of an id, class, frame, topic or label
+MAX_TEXT = 4096  # characters of free text (the task)
+MAX_IMAGE_SIDE = 8192  # pixels
+MAX_IMAGE_BYTES = 2 << 30  # the images held in memory, all together
+MAX_PIXEL_SCALE = 1e6  # |entries| of a camera matrix, pixels
+MAX_DISTORTION = 1e4  # |distortion coefficients|, at most 14 of them
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
 
 
 @dataclass(frozen=True)
@@ -96,13 +122,7 @@ def read_recording(path: str, topics: TopicMap | None = None, object_classes: di
     file = Path(path)
     if not file.exists():
         raise DemoError(path, "no such file")
-    if not file.is_file():
-        raise DemoError(path, "not a regular file")
-    with file.open("rb") as stream:
-        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise DemoError(path, "not an MCAP file (it does not start with the MCAP magic bytes)")
-        stream.seek(0)
-        collected = _Reader(path, topics).read(stream)
+    collected = _collect(path, topics)
     return _assemble(path, topics, collected, object_classes or {})
 
 
@@ -110,31 +130,46 @@ def read_camera_stream(path: str, topics: TopicMap | None = None) -> tuple[Camer
     """Only the images of `path` (a calibration recording needs no hands or objects), and
     the time of the recording's first message (ns), from which diagnostics count."""
     topics = topics or TopicMap()
-    file = Path(path)
-    if not file.is_file():
+    if not Path(path).is_file():
         raise DemoError(path, "no such file")
-    with file.open("rb") as stream:
-        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise DemoError(path, "not an MCAP file (it does not start with the MCAP magic bytes)")
-        stream.seek(0)
-        collected = _Reader(path, topics).read(stream)
+    collected = _collect(path, topics)
     if collected.first_ns is None:
         raise DemoError(path, "the recording contains no messages")
     cameras = _cameras(path, topics, collected)
     if not cameras:
-        present = ", ".join(sorted(collected.counts)) or "none"
-        raise DemoError(path, f"required channel missing: {topics.color} (colour images); topics present: {present}")
+        raise DemoError(path, f"required channel missing: {topics.color} (colour images); topics present: {_present(collected)}")
     return cameras[0], collected.first_ns
+
+
+def _collect(path: str, topics: TopicMap) -> _Collected:
+    file = Path(path)
+    if not file.is_file():
+        raise DemoError(path, "not a regular file")
+    with file.open("rb") as stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise DemoError(path, "not an MCAP file (it does not start with the MCAP magic bytes)")
+        stream.seek(0)
+        return _Reader(path, topics).read(stream, os.fstat(stream.fileno()).st_size)
+
+
+def _present(collected: _Collected, shown: int = 12) -> str:
+    """The topics of the recording, for a message: the first few of them."""
+    topics = sorted(collected.counts)
+    listed = ", ".join(topics[:shown]) or "none"
+    return listed + (f" and {len(topics) - shown} more" if len(topics) > shown else "")
 
 
 class _Reader:
     def __init__(self, path: str, topics: TopicMap):
         self.path = path
         self.topics = topics
-        self.schemas: dict[int, Schema] = {}
+        self.schemas: dict[int, tuple[str, str]] = {}  # id -> name (cut), encoding
         self.channels: dict[int, Channel] = {}
-        self.decoders: dict[int, Callable[[bytes], Any]] = {}
+        self.decoders: dict[str, Callable[[bytes], Any]] = {}
         self.collected = _Collected()
+        self.samples: dict[str, int] = defaultdict(int)
+        self.image_bytes = 0
+        self.topic = ""  # of the message being read
         self.handlers: dict[str, Callable[[Any, int], None]] = {
             topics.info: self._info,
             topics.hands: self._hands,
@@ -148,27 +183,23 @@ class _Reader:
             topics.depth: self._depth,
             topics.camera_info: self._camera_info,
         }
+        self.cdr_types = {getattr(topics, channel): datatype for channel, datatype in CDR_TYPES.items()}
 
-    def read(self, stream) -> _Collected:
+    def read(self, stream, size: int) -> _Collected:
         last: tuple[str, int] | None = None
         try:
-            for record in StreamReader(stream, validate_crcs=True, record_size_limit=1 << 30).records:
-                if isinstance(record, Schema):
-                    self.schemas[record.id] = record
+            for record in read_records(stream, size):
+                if isinstance(record, Schema):  # its text is not needed: CDR_TYPES are decoded with ros_msgs
+                    self.schemas[record.id] = (record.name[: MAX_NAME + 1], record.encoding[: MAX_NAME + 1])
                 elif isinstance(record, Channel):
-                    self.channels[record.id] = record
-                elif isinstance(record, Message):
+                    self._channel(record)
+                else:
                     self._message(record)
                     last = (self.channels[record.channel_id].topic, record.log_time)
-        except (EndOfFile, struct.error):
-            raise DemoError(self.path, "truncated MCAP file: it ends in the middle of a record" + self._after(last)) from None
-        except CRCValidationError:
-            raise DemoError(self.path, "corrupt MCAP file: a chunk fails its CRC check" + self._after(last)) from None
-        except InvalidMagic:
-            raise DemoError(self.path, "truncated or corrupt MCAP file: the closing magic bytes are missing" + self._after(last)) from None
-        except (McapError, ValueError, KeyError, EOFError) as error:
-            # zstd/lz4 failures on a cut chunk, unknown channel ids in a damaged file, ...
-            raise DemoError(self.path, f"corrupt MCAP file ({type(error).__name__}: {error})" + self._after(last)) from None
+        except Truncated as problem:
+            raise DemoError(self.path, f"truncated MCAP file: {problem}" + self._after(last)) from None
+        except Damaged as problem:
+            raise DemoError(self.path, f"corrupt MCAP file: {problem}" + self._after(last)) from None
         return self.collected
 
     def _after(self, last: tuple[str, int] | None) -> str:
@@ -180,11 +211,18 @@ class _Reader:
         first = self.collected.first_ns
         return 0.0 if first is None else (t_ns - first) / 1e9
 
+    def _channel(self, channel: Channel) -> None:
+        if len(channel.topic) > MAX_NAME or len(channel.message_encoding) > MAX_NAME:
+            raise DemoError(self.path, f"channel {_short(channel.topic)}: its topic or encoding name is longer than {MAX_NAME} characters")
+        self.channels[channel.id] = channel
+
     def _message(self, message: Message) -> None:
         channel = self.channels.get(message.channel_id)
         if channel is None:
             raise DemoError(self.path, f"corrupt MCAP file: a message refers to an unknown channel id {message.channel_id}")
         collected = self.collected
+        if message.log_time >= MAX_STAMP_NS:
+            raise DemoError(self.path, f"a message's log time {message.log_time} ns is not before 2^62 ns (year 2116)", Location(topic=channel.topic))
         if collected.first_ns is None or message.log_time < collected.first_ns:
             collected.first_ns = message.log_time
         collected.last_ns = max(collected.last_ns or message.log_time, message.log_time)
@@ -192,74 +230,62 @@ class _Reader:
         handler = self.handlers.get(channel.topic)
         if handler is None:
             return
+        self.topic = channel.topic
         try:
-            body = self._decode(channel, message)
-            handler(body, message.log_time)
+            handler(self._decode(channel, message), message.log_time)
         except _Bad as problem:
             where = Location(topic=channel.topic, time_s=self._seconds(message.log_time))
             raise DemoError(self.path, str(problem), where) from None
 
+    def _keep(self, count: int) -> None:
+        """Account for `count` more samples of the current channel (MAX_SAMPLES)."""
+        self.samples[self.topic] += count
+        if self.samples[self.topic] > MAX_SAMPLES:
+            raise _Bad(f"the channel holds more than {MAX_SAMPLES} samples (the limit per channel)")
+
     def _decode(self, channel: Channel, message: Message) -> Any:
         if channel.message_encoding == "json":
-            try:
-                body = json.loads(message.data)
-            except (UnicodeDecodeError, json.JSONDecodeError) as error:
-                raise _Bad(f"message is not valid JSON ({error})") from None
-            if not isinstance(body, dict):
-                raise _Bad("a JSON message must be an object")
-            return body
+            return _json_object(message.data)
         if channel.message_encoding == "cdr":
             return self._cdr_decoder(channel)(message.data)
-        raise _Bad(f"unsupported message encoding '{channel.message_encoding}' (expected json or cdr)")
+        raise _Bad(f"unsupported message encoding {_short(channel.message_encoding)} (expected json or cdr)")
 
     def _cdr_decoder(self, channel: Channel) -> Callable[[bytes], Any]:
-        decoder = self.decoders.get(channel.id)
+        """The decoder of the ROS 2 type the channel's topic must carry, built from
+        demo2prog's own definition (ros_msgs), never from the file's schema text."""
+        datatype = self.cdr_types.get(channel.topic)
+        if datatype is None:
+            raise _Bad("this channel carries JSON messages, not cdr")
+        name, encoding = self.schemas.get(channel.schema_id, ("", ""))
+        if encoding != "ros2msg":
+            raise _Bad("a cdr channel needs a ros2msg schema")
+        if name.replace("/msg/", "/") != datatype.replace("/msg/", "/"):
+            raise _Bad(f"the channel carries {_short(name)}, expected {datatype}")
+        decoder = self.decoders.get(datatype)
         if decoder is None:
-            from mcap_ros2.decoder import DecoderFactory
-
-            schema = self.schemas.get(channel.schema_id)
-            if schema is None or schema.encoding != "ros2msg":
-                raise _Bad("a cdr channel needs a ros2msg schema")
-            try:
-                found = DecoderFactory().decoder_for("cdr", schema)
-            except Exception as error:  # the ros2msg parser raises assorted types
-                raise _Bad(f"cannot parse the ros2msg schema '{schema.name}' ({error})") from None
-            if found is None:
-                raise _Bad(f"no decoder for schema '{schema.name}'")
-
-            def decode(data: bytes, found=found) -> Any:
-                try:
-                    return found(data)
-                except Exception as error:  # malformed CDR payloads raise struct/index errors
-                    raise _Bad(f"cannot decode the CDR message ({type(error).__name__})") from None
-
-            decoder = self.decoders[channel.id] = decode
+            decoder = self.decoders[datatype] = _cdr_decoder(datatype)
         return decoder
 
     # -- channel handlers: check and collect
 
     def _stamp(self, body: dict[str, Any], log_time: int) -> int:
-        stamp = body.get("stamp_ns", log_time)
-        if not isinstance(stamp, int) or isinstance(stamp, bool) or stamp < 0:
-            raise _Bad("'stamp_ns' must be a non-negative integer (nanoseconds)")
-        return stamp
+        return _integer(body.get("stamp_ns", log_time), "stamp_ns", 0, MAX_STAMP_NS - 1)
 
     def _info(self, body: dict[str, Any], log_time: int) -> None:
         fmt = body.get("format", "demo2prog/recording@1")
         if not isinstance(fmt, str) or not fmt.startswith("demo2prog/recording@"):
-            raise _Bad(f"unknown recording format {fmt!r}")
+            raise _Bad(f"unknown recording format {_short(fmt)}")
         if fmt != "demo2prog/recording@1":
-            raise _Bad(f"recording format {fmt} is newer than this demo2prog understands (recording@1)")
+            raise _Bad(f"recording format {_short(fmt)} is newer than this demo2prog understands (recording@1)")
+        _text(body.get("world_frame", "world"), "world_frame")
+        _text(body.get("task", ""), "task", MAX_TEXT, empty=True)
         self.collected.info = body
 
     def _hands(self, body: dict[str, Any], log_time: int) -> None:
         t_ns = self._stamp(body, log_time)
-        hands = body.get("hands")
-        if not isinstance(hands, list):
-            raise _Bad("'hands' must be a list")
-        frame = body.get("frame_id", "")
-        if not isinstance(frame, str):
-            raise _Bad("'frame_id' must be a string")
+        hands = _items(body.get("hands"), "hands")
+        frame = _text(body.get("frame_id", ""), "frame_id", empty=True)
+        self._keep(1)
         self.collected.hand_frames.add(frame)
         sides: set[str] = set()
         for hand in hands:
@@ -267,112 +293,115 @@ class _Reader:
                 raise _Bad("each entry of 'hands' must be an object")
             side = hand.get("side")
             if side not in ("left", "right"):
-                raise _Bad(f"hand 'side' must be 'left' or 'right', got {side!r}")
+                raise _Bad(f"hand 'side' must be 'left' or 'right', got {_short(side)}")
             if side in sides:
                 raise _Bad(f"two '{side}' hands in one frame")
             sides.add(side)
-            score = hand.get("score", 1.0)
-            if not isinstance(score, (int, float)) or isinstance(score, bool) or not 0.0 <= score <= 1.0:
-                raise _Bad(f"hand 'score' must be a number in [0, 1], got {score!r}")
-            points = _numbers(hand.get("landmarks"), (LANDMARKS, 3), "landmarks")
-            self.collected.hands[side].append((t_ns, float(score), points, frame))
+            score = _real(hand.get("score", 1.0), "score", 0.0, 1.0)
+            points = _numbers(hand.get("landmarks"), (LANDMARKS, 3), "landmarks", MAX_DISTANCE_M)
+            self.collected.hands[side].append((t_ns, score, points, frame))
 
     def _objects(self, body: dict[str, Any], log_time: int) -> None:
         t_ns = self._stamp(body, log_time)
-        objects = body.get("objects")
-        frame = body.get("frame_id", "")
-        if not isinstance(objects, list) or not isinstance(frame, str):
-            raise _Bad("'objects' must be a list and 'frame_id' a string")
+        objects = _items(body.get("objects"), "objects")
+        frame = _text(body.get("frame_id", ""), "frame_id", empty=True)
+        self._keep(len(objects))
         for obj in objects:
-            if not isinstance(obj, dict) or not isinstance(obj.get("id"), str) or not obj["id"]:
-                raise _Bad("each object needs a non-empty string 'id'")
-            owl_class = obj.get("class", "")
-            if not isinstance(owl_class, str):
-                raise _Bad(f"object '{obj['id']}': 'class' must be a string")
-            position = _numbers(obj.get("position"), (3,), f"object '{obj['id']}' position")
-            orientation = _numbers(obj.get("orientation", [0, 0, 0, 1]), (4,), f"object '{obj['id']}' orientation")
-            norm = float(np.linalg.norm(orientation))
-            if not 0.9 < norm < 1.1:
-                raise _Bad(f"object '{obj['id']}': orientation must be a unit quaternion [x, y, z, w]")
-            self.collected.objects[obj["id"]].append((t_ns, owl_class, frame, Pose.from_arrays(position, orientation)))
+            if not isinstance(obj, dict):
+                raise _Bad("each entry of 'objects' must be an object")
+            object_id = _text(obj.get("id"), "id")
+            owl_class = _text(obj.get("class", ""), f"object '{object_id}' class", empty=True)
+            position = _numbers(obj.get("position"), (3,), f"object '{object_id}' position", MAX_DISTANCE_M)
+            orientation = _quaternion(obj.get("orientation", [0, 0, 0, 1]), f"object '{object_id}' orientation")
+            self.collected.objects[object_id].append((t_ns, owl_class, frame, Pose.from_arrays(position, orientation)))
 
     def _tf(self, body: Any, log_time: int) -> None:
-        for transform in _field(body, "transforms"):
+        transforms = _items(_field(body, "transforms"), "transforms")
+        self._keep(len(transforms))
+        for transform in transforms:
             header = _field(transform, "header")
-            stamp = _field(header, "stamp")
-            t_ns = int(_field(stamp, "sec")) * 1_000_000_000 + int(_field(stamp, "nanosec"))
+            child = _text(_field(transform, "child_frame_id"), "child_frame_id").lstrip("/")
+            parent = _text(_field(header, "frame_id"), "frame_id").lstrip("/")
             tr = _field(transform, "transform")
             translation, rotation = _field(tr, "translation"), _field(tr, "rotation")
-            position = np.array([_field(translation, k) for k in "xyz"], dtype=float)
-            quaternion = np.array([_field(rotation, k) for k in "xyzw"], dtype=float)
-            if not np.all(np.isfinite(position)) or not 0.9 < np.linalg.norm(quaternion) < 1.1:
-                raise _Bad(f"transform to '{_field(transform, 'child_frame_id')}' is not a finite rigid transform")
-            pose = Pose.from_arrays(position, quaternion)
-            parent, child = str(_field(header, "frame_id")), str(_field(transform, "child_frame_id"))
-            self.collected.transforms.append(_Transform(t_ns or log_time, parent.lstrip("/"), child.lstrip("/"), pose))
+            what = f"transform to '{child[:40]}'"
+            position = _numbers([_field(translation, k) for k in "xyz"], (3,), f"{what} translation", MAX_DISTANCE_M)
+            quaternion = _quaternion([_field(rotation, k) for k in "xyzw"], f"{what} rotation")
+            t_ns = _ros_time(header, log_time)
+            self.collected.transforms.append(_Transform(t_ns, parent, child, Pose.from_arrays(position, quaternion)))
 
     def _joints(self, body: Any, log_time: int) -> None:
-        names = list(_field(body, "name"))
-        position = [float(v) for v in _field(body, "position")]
-        if len(names) != len(position) or not all(isinstance(n, str) for n in names):
+        names = [_text(n, "name") for n in _items(_field(body, "name"), "name")]
+        position = _items(_field(body, "position"), "position")
+        if len(names) != len(position):
             raise _Bad("'name' and 'position' must be lists of the same length")
-        header = _field(body, "header") if _has(body, "header") else None
-        t_ns = log_time
-        if header is not None:
-            stamp = _field(header, "stamp")
-            t_ns = int(_field(stamp, "sec")) * 1_000_000_000 + int(_field(stamp, "nanosec")) or log_time
-        self.collected.joints.append((t_ns, names, position))
+        values = _numbers(list(position), (len(names),), "position", MAX_JOINT)
+        t_ns = _ros_time(_field(body, "header"), log_time) if _has(body, "header") else log_time
+        self._keep(1)
+        self.collected.joints.append((t_ns, names, values.tolist()))
 
     def _gripper(self, body: dict[str, Any], log_time: int) -> None:
         state = body.get("state")
         if state not in ("open", "closed"):
-            raise _Bad(f"gripper 'state' must be 'open' or 'closed', got {state!r}")
-        width = body.get("width", 0.0)
-        if not isinstance(width, (int, float)) or isinstance(width, bool):
-            raise _Bad("gripper 'width' must be a number (metres)")
-        arm = str(body.get("arm", "right"))
-        self.collected.gripper.append(GripperEvent(self._stamp(body, log_time), arm, state, float(width)))
+            raise _Bad(f"gripper 'state' must be 'open' or 'closed', got {_short(state)}")
+        width = _real(body.get("width", 0.0), "width", 0.0, MAX_GRIPPER_WIDTH_M)
+        arm = _text(body.get("arm", "right"), "arm")
+        self._keep(1)
+        self.collected.gripper.append(GripperEvent(self._stamp(body, log_time), arm, state, width))
 
     def _label(self, body: dict[str, Any], log_time: int) -> None:
-        start, end, label = body.get("start_ns"), body.get("end_ns"), body.get("label")
-        if not isinstance(start, int) or not isinstance(end, int) or end < start or not isinstance(label, str):
-            raise _Bad("a label needs integer 'start_ns' <= 'end_ns' and a string 'label'")
+        start = _integer(body.get("start_ns"), "start_ns", 0, MAX_STAMP_NS - 1)
+        end = _integer(body.get("end_ns"), "end_ns", start, MAX_STAMP_NS - 1)
+        label = _text(body.get("label"), "label")
         level = body.get("level", "action")
         if level not in ("action", "primitive"):
-            raise _Bad(f"label 'level' must be 'action' or 'primitive', got {level!r}")
-        self.collected.labels.append(Label(start, end, label, str(body.get("hand", "right")), level))
+            raise _Bad(f"label 'level' must be 'action' or 'primitive', got {_short(level)}")
+        self._keep(1)
+        self.collected.labels.append(Label(start, end, label, _text(body.get("hand", "right"), "hand"), level))
 
     def _color(self, body: Any, log_time: int) -> None:
         t_ns, frame, encoding, pixels = _image(body, log_time)
         if encoding not in COLOR_ENCODINGS:
-            raise _Bad(f"colour image encoding '{encoding}' is not supported (use {', '.join(COLOR_ENCODINGS)})")
+            raise _Bad(f"colour image encoding {_short(encoding)} is not supported (use {', '.join(COLOR_ENCODINGS)})")
         channels, order = COLOR_ENCODINGS[encoding]
         rgb = np.ascontiguousarray(_pixels(pixels, np.uint8, channels)[..., order])
+        self._keep_image(rgb)
         self.collected.color.append((t_ns, frame, rgb))
 
     def _depth(self, body: Any, log_time: int) -> None:
         t_ns, frame, encoding, pixels = _image(body, log_time)
         if encoding not in DEPTH_ENCODINGS:
-            raise _Bad(f"depth image encoding '{encoding}' is not supported (use 16UC1 in mm or 32FC1 in m)")
+            raise _Bad(f"depth image encoding {_short(encoding)} is not supported (use 16UC1 in mm or 32FC1 in m)")
         dtype, scale = DEPTH_ENCODINGS[encoding]
         raw = _pixels(pixels, dtype, 1)[..., 0]
         metres = raw.astype(np.float32) * np.float32(scale)
         metres[~np.isfinite(metres) | (metres <= 0)] = np.nan  # 0 / NaN / inf: no reading
+        if np.nanmax(metres, initial=0.0) > MAX_DISTANCE_M:
+            raise _Bad(f"depth image has a reading beyond {MAX_DISTANCE_M:g} m")
+        self._keep_image(metres)
         self.collected.depth.append((t_ns, frame, metres))
+
+    def _keep_image(self, pixels: np.ndarray) -> None:
+        self._keep(1)
+        self.image_bytes += pixels.nbytes
+        if self.image_bytes > MAX_IMAGE_BYTES:
+            raise _Bad(f"the images hold more than {MAX_IMAGE_BYTES >> 30} GiB of pixels (the limit of a recording)")
 
     def _camera_info(self, body: Any, log_time: int) -> None:
         header = _field(body, "header")
-        k = _numbers(list(_field(body, "k")), (9,), "k").reshape(3, 3)
+        k = _numbers(list(_items(_field(body, "k"), "k")), (9,), "k", MAX_PIXEL_SCALE).reshape(3, 3)
         if not (k[0, 0] > 0 and k[1, 1] > 0 and k[2, 2] == 1.0):
             raise _Bad("camera info 'k' is not a camera matrix (fx, fy > 0, k[8] = 1)")
-        d = list(_field(body, "d"))
+        d = list(_items(_field(body, "d"), "d"))
+        if len(d) > 14:
+            raise _Bad(f"camera info 'd' has {len(d)} coefficients, at most 14")
         info = {
-            "frame_id": str(_field(header, "frame_id")).lstrip("/"),
-            "width": int(_field(body, "width")),
-            "height": int(_field(body, "height")),
+            "frame_id": _text(_field(header, "frame_id"), "frame_id", empty=True).lstrip("/"),
+            "width": _integer(_field(body, "width"), "width", 1, MAX_IMAGE_SIDE),
+            "height": _integer(_field(body, "height"), "height", 1, MAX_IMAGE_SIDE),
             "k": k,
-            "model": str(_field(body, "distortion_model")) or "plumb_bob",
-            "d": _numbers(d, (len(d),), "d") if d else np.zeros(0),
+            "model": _text(_field(body, "distortion_model"), "distortion_model", empty=True) or "plumb_bob",
+            "d": _numbers(d, (len(d),), "d", MAX_DISTORTION),
         }
         known = self.collected.camera_info
         if known is None:
@@ -383,21 +412,64 @@ class _Reader:
             raise _Bad("camera info changes during the recording (one camera model per recording)")
 
 
+def _cdr_decoder(datatype: str) -> Callable[[bytes], Any]:
+    from mcap_ros2.decoder import DecoderFactory
+
+    schema = Schema(id=0, name=datatype, encoding="ros2msg", data=ros_msgs.DEFINITIONS[datatype].encode())
+    decoder = DecoderFactory().decoder_for("cdr", schema)
+
+    def decode(data: bytes) -> Any:
+        try:
+            return decoder(data)
+        except Exception as error:  # malformed CDR payloads raise struct/index/unicode errors
+            raise _Bad(f"cannot decode the CDR message ({type(error).__name__})") from None
+
+    return decode
+
+
+def _json_object(data: bytes) -> dict[str, Any]:
+    """A JSON message: an object nested at most MAX_JSON_DEPTH levels (checked before parsing)."""
+    if _too_deep(data):
+        raise _Bad(f"the JSON message nests deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        body = json.loads(data)
+    except (UnicodeDecodeError, ValueError, RecursionError) as error:  # ValueError: also an integer of > 4300 digits
+        raise _Bad(f"message is not valid JSON ({str(error)[:80]})") from None
+    if not isinstance(body, dict):
+        raise _Bad("a JSON message must be an object")
+    return body
+
+
+def _too_deep(data: bytes) -> bool:
+    """Whether brackets nest deeper than MAX_JSON_DEPTH in `data` (strings left out):
+    each pass removes the innermost level of the bracket skeleton."""
+    skeleton = left = _JSON_STRING.sub(b"", data).translate(None, _NOT_BRACKETS)
+    for _ in range(MAX_JSON_DEPTH):
+        if not left:
+            return False
+        left = left.replace(b"[]", b"").replace(b"{}", b"")
+    if not left:
+        return False
+    # Deep, or brackets that do not match (invalid JSON, for the parser to report): count.
+    step = np.where(np.frombuffer(skeleton, dtype=np.uint8) % 8 == 3, 1, -1)  # '[' and '{' are 3 mod 8
+    return int(np.cumsum(step).max(initial=0)) > MAX_JSON_DEPTH
+
+
 def _image(body: Any, log_time: int) -> tuple[int, str, str, tuple]:
     """Check a sensor_msgs/Image: (stamp, frame, encoding, (data, height, width, step, big endian))."""
     header = _field(body, "header")
-    stamp = _field(header, "stamp")
-    t_ns = int(_field(stamp, "sec")) * 1_000_000_000 + int(_field(stamp, "nanosec")) or log_time
-    height, width, step = int(_field(body, "height")), int(_field(body, "width")), int(_field(body, "step"))
+    t_ns = _ros_time(header, log_time)
+    height = _integer(_field(body, "height"), "height", 1, MAX_IMAGE_SIDE)
+    width = _integer(_field(body, "width"), "width", 1, MAX_IMAGE_SIDE)
+    step = _integer(_field(body, "step"), "step", 0, 2**32 - 1)
     data = _field(body, "data")
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise _Bad("image 'data' must be a byte array (a CDR sensor_msgs/msg/Image)")
-    if height <= 0 or width <= 0:
-        raise _Bad(f"image size {width}x{height} is empty")
     if len(data) != height * step:
         raise _Bad(f"image data has {len(data)} bytes, expected height {height} x step {step} = {height * step}")
-    frame = str(_field(header, "frame_id")).lstrip("/")
-    return t_ns, frame, str(_field(body, "encoding")), (data, height, width, step, bool(_field(body, "is_bigendian")))
+    frame = _text(_field(header, "frame_id"), "frame_id", empty=True).lstrip("/")
+    encoding = _text(_field(body, "encoding"), "encoding", empty=True)
+    return t_ns, frame, encoding, (data, height, width, step, bool(_field(body, "is_bigendian")))
 
 
 def _pixels(image: tuple, dtype: Any, channels: int) -> np.ndarray:
@@ -411,17 +483,84 @@ def _pixels(image: tuple, dtype: Any, channels: int) -> np.ndarray:
     return rows.copy().view(dtype).reshape(height, width, channels)
 
 
-def _numbers(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+# -- values: each is checked for type, finiteness and range where it enters
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    """A value as a message may echo it: a string or number cut to `limit` characters, anything else by its type."""
+    if isinstance(value, str):
+        return repr(value) if len(value) <= limit else repr(value[:limit]) + "..."
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        return f"an integer of {value.bit_length()} bits"
+    if value is None or isinstance(value, (bool, int, float)):
+        return repr(value)[:limit]
+    return f"a {'JSON object' if isinstance(value, dict) else type(value).__name__}"
+
+
+def _quoted(what: str) -> str:
+    """A field name in quotes; a description ("object 'tb1' position") as it is."""
+    return what if " " in what else f"'{what}'"
+
+
+def _integer(value: Any, what: str, low: int, high: int) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
+        raise _Bad(f"'{what}' must be an integer in [{low}, {high}], got {_short(value)}")
+    return value
+
+
+def _real(value: Any, what: str, low: float, high: float) -> float:
+    """A finite number in [low, high] (NaN and infinities never are)."""
+    number = float(value) if isinstance(value, float) or (isinstance(value, int) and not isinstance(value, bool) and abs(value) < 2**64) else None
+    if number is None or not low <= number <= high:
+        raise _Bad(f"'{what}' must be a number in [{low:g}, {high:g}], got {_short(value)}")
+    return number
+
+
+def _numbers(value: Any, shape: tuple[int, ...], what: str, bound: float) -> np.ndarray:
+    """An array of `shape` of finite numbers of magnitude at most `bound`."""
     try:
         array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise _Bad(f"'{what}' must be numbers") from None
+    except (TypeError, ValueError, OverflowError):
+        raise _Bad(f"{_quoted(what)} must be numbers") from None
     if array.shape != shape:
         expected = "x".join(str(n) for n in shape)
-        raise _Bad(f"'{what}' must be {expected} numbers, got shape {'x'.join(map(str, array.shape)) or 'scalar'}")
-    if not np.all(np.isfinite(array)):
-        raise _Bad(f"'{what}' contains a non-finite number")
+        raise _Bad(f"{_quoted(what)} must be {expected} numbers, got shape {'x'.join(map(str, array.shape)) or 'scalar'}")
+    peak = float(np.abs(array).max(initial=0.0))  # NaN if there is one
+    if not np.isfinite(peak):
+        raise _Bad(f"{_quoted(what)} contains a non-finite number")
+    if peak > bound:
+        raise _Bad(f"{_quoted(what)} has a value of magnitude {peak:.3g}, beyond the limit of {bound:g}")
     return array
+
+
+def _quaternion(value: Any, what: str) -> np.ndarray:
+    quaternion = _numbers(value, (4,), what, 2.0)
+    if not 0.9 < float(np.linalg.norm(quaternion)) < 1.1:
+        raise _Bad(f"{_quoted(what)} must be a unit quaternion [x, y, z, w]")
+    return quaternion
+
+
+def _text(value: Any, what: str, limit: int = MAX_NAME, empty: bool = False) -> str:
+    if not isinstance(value, str) or not (value or empty) or len(value) > limit:
+        raise _Bad(f"'{what}' must be a {'' if empty else 'non-empty '}string of at most {limit} characters, got {_short(value)}")
+    return value
+
+
+def _items(value: Any, what: str) -> list | tuple:
+    """A list of at most MAX_LIST entries (a JSON array, or a decoded CDR sequence)."""
+    if not isinstance(value, (list, tuple)):
+        raise _Bad(f"'{what}' must be a list, got {_short(value)}")
+    if len(value) > MAX_LIST:
+        raise _Bad(f"'{what}' has {len(value)} entries, more than {MAX_LIST}")
+    return value
+
+
+def _ros_time(header: Any, log_time: int) -> int:
+    """A std_msgs/Header's stamp in ns, or `log_time` if it is zero."""
+    stamp = _field(header, "stamp")
+    sec = _integer(_field(stamp, "sec"), "stamp.sec", 0, MAX_STAMP_NS // 1_000_000_000 - 1)
+    nanosec = _integer(_field(stamp, "nanosec"), "stamp.nanosec", 0, 999_999_999)
+    return sec * 1_000_000_000 + nanosec or log_time
 
 
 def _has(body: Any, key: str) -> bool:
@@ -456,11 +595,12 @@ def _assemble(path: str, topics: TopicMap, collected: _Collected, object_classes
             continue
         rows.sort(key=lambda r: r[0])
         t_ns = np.array([r[0] for r in rows], dtype=np.int64)
+        _check_frame_stamps(path, t_ns, f"{side} hand", lambda t: where(topics.hands, t))
         landmarks = np.stack([r[2] for r in rows])
         for frame in {r[3] for r in rows} - {world, ""}:
             if frame not in static:
                 first = next(r[0] for r in rows if r[3] == frame)
-                raise DemoError(path, f"hand landmarks are in frame '{frame}' with no static transform to '{world}'", where(topics.hands, first))
+                raise DemoError(path, f"hand landmarks are in frame {_short(frame)} with no static transform to '{world}'", where(topics.hands, first))
             mask = np.array([r[3] == frame for r in rows])
             landmarks[mask] = _apply(static[frame], landmarks[mask])
         hands.append(HandTrack(side, t_ns, landmarks, np.array([r[1] for r in rows])))
@@ -477,13 +617,13 @@ def _assemble(path: str, topics: TopicMap, collected: _Collected, object_classes
             bad = next(r for r in collected.joints if r[1] != names)
             raise DemoError(path, "joint names change during the recording", where(topics.joint_states, bad[0]))
         joints = JointTrack(names, np.array([r[0] for r in rows]), np.array([r[2] for r in rows]))
+        _check_frame_stamps(path, np.sort(joints.t_ns), "joint state", lambda t: where(topics.joint_states, t))
 
     if not hands and joints is None:
-        present = ", ".join(sorted(collected.counts)) or "none"
         raise DemoError(
             path,
             f"required channel missing: {topics.hands} (hand demonstration) or {topics.joint_states} "
-            f"(kinesthetic teaching); topics present: {present}",
+            f"(kinesthetic teaching); topics present: {_present(collected)}",
         )
     cameras = _cameras(path, topics, collected, static)
     if hands and not objects and not cameras:
@@ -560,6 +700,18 @@ def _cameras(path: str, topics: TopicMap, collected: _Collected, static: dict[st
             world_pose=(static or {}).get(frame),
         )
     ]
+
+
+def _check_frame_stamps(path: str, t_ns: np.ndarray, what: str, where: Callable[[int], Location]) -> None:
+    """Sorted stamps of a track: no two the same, and spanning at most MAX_SAMPLES of
+    their median frame period (perception puts the frames on that regular grid)."""
+    steps = np.diff(t_ns)
+    repeated = np.flatnonzero(steps == 0)
+    if len(repeated):
+        raise DemoError(path, f"two {what} frames have the same stamp", where(int(t_ns[repeated[0]])))
+    if len(steps) and (t_ns[-1] - t_ns[0]) / float(np.median(steps)) > MAX_SAMPLES:
+        period = float(np.median(steps)) / 1e6
+        raise DemoError(path, f"the {what} frames span more than {MAX_SAMPLES} frame periods of {period:.3g} ms (a gap too long for the frame rate)", where(int(t_ns[0])))
 
 
 def _static_frames(transforms: list[_Transform], world: str) -> dict[str, Pose]:
