@@ -9,9 +9,14 @@ import json
 import struct
 import subprocess
 import sys
+import tempfile
+from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.writer import CompressionType, Writer
 
 from demo2prog import ros_msgs
@@ -349,3 +354,43 @@ def test_hands_under_the_confidence_threshold_segment_to_nothing(tmp_path, thres
     assert len(features.hands[0].t_ns) == kept
     segments = segment(features, {})
     assert segments.actions == [] and len(segments.primitives) == min(kept, 1)
+
+
+# -- any damage at all: a property over byte-level mutations of a small recording
+
+
+@cache
+def _pristine(compression: CompressionType) -> bytes:
+    with tempfile.TemporaryDirectory() as folder:
+        return _raw(Path(folder) / "pristine.mcap", compression, frames=8, enable_data_crcs=True)
+
+
+_PLACES = st.integers(0, 999_999)  # millionths of the file (floats: torch may have set flush-to-zero)
+_SIZES = st.sampled_from([0, 1, 21, 2**31, 2**32 - 1, 2**40, 2**63, 2**64 - 1])
+_MUTATIONS = st.one_of(
+    st.tuples(st.just("byte"), _PLACES, st.integers(0, 255)),
+    st.tuples(st.just("u64"), _PLACES, _SIZES),
+    st.tuples(st.just("cut"), _PLACES, st.just(0)),
+)
+
+
+@settings(max_examples=300, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(compression=st.sampled_from([CompressionType.NONE, CompressionType.ZSTD, CompressionType.LZ4]), mutations=st.lists(_MUTATIONS, min_size=1, max_size=4))
+def test_any_byte_damage_is_read_or_one_demo_error_line(tmp_path, compression, mutations):
+    data = bytearray(_pristine(compression))
+    size = len(data)
+    for kind, where, value in sorted(mutations, key=lambda m: m[0] == "cut"):  # cuts last
+        at = where * (size - 8) // 1_000_000
+        if kind == "byte":
+            data[at] = value
+        elif kind == "u64":
+            struct.pack_into("<Q", data, at, value)
+        else:
+            del data[at:]
+            break
+    path = tmp_path / "mutant.mcap"
+    path.write_bytes(data)
+    try:
+        read_recording(str(path))
+    except DemoError as error:
+        assert "\n" not in str(error) and len(str(error)) < 400
