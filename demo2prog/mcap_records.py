@@ -68,10 +68,12 @@ def read_records(stream: BinaryIO, size: int) -> Iterator[Schema | Channel | Mes
     count = _Count()
     while True:
         count.add()
+        if position == size:
+            raise Truncated("it ends after a record, before its footer")
         header = _read(stream, 9, size - position)
         opcode, length = struct.unpack("<BQ", header)
         if length > size - position - 9:
-            raise Truncated(f"a record claims {length} bytes, the file has {size - position - 9} left")
+            raise Truncated(f"it ends in the middle of a record (one of {length} bytes, with {size - position - 9} left)")
         body = _read(stream, length, length)
         position += 9 + length
         if opcode == Opcode.DATA_END:
@@ -103,10 +105,10 @@ class _Count:
 
 def _read(stream: BinaryIO, count: int, available: int) -> bytes:
     if count > available:
-        raise Truncated("the file ends in the middle of a record")
+        raise Truncated("it ends in the middle of a record")
     data = stream.read(count)
     if len(data) != count:
-        raise Truncated("the file ends in the middle of a record")
+        raise Truncated("it ends in the middle of a record")
     return data
 
 

@@ -111,7 +111,15 @@ def test_a_chunk_claiming_a_huge_uncompressed_size_is_refused_before_decompressi
 @pytest.mark.parametrize("length", [2**63, 2**64 - 1, 2**29])
 def test_a_record_length_beyond_the_file_is_truncation_not_an_allocation(tmp_path, length):
     text = _damaged(tmp_path / "length.mcap", lambda data: struct.pack_into("<Q", data, _chunk(data)[0] + 1, length))
-    assert f"truncated MCAP file: a record claims {length} bytes, the file has" in text
+    assert f"truncated MCAP file: it ends in the middle of a record (one of {length} bytes, with " in text
+
+
+def test_a_file_cut_between_records_is_truncated_before_its_footer(tmp_path):
+    data = _raw(tmp_path / "whole.mcap")
+    end = next(o for o, opcode, _ in _records(data) if opcode == 0x0F)  # the data end record
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(data[:end])
+    assert f"{path}: truncated MCAP file: it ends after a record, before its footer, after the message on /demo/hands at t=0.132s" == _error(path)
 
 
 @pytest.mark.parametrize("length", [2**63, 10**6, 3])
@@ -392,5 +400,43 @@ def test_any_byte_damage_is_read_or_one_demo_error_line(tmp_path, compression, m
     path.write_bytes(data)
     try:
         read_recording(str(path))
+    except DemoError as error:
+        assert "\n" not in str(error) and len(str(error)) < 400
+
+
+_ODD_VALUES = st.sampled_from([float("nan"), float("inf"), -1e308, 1e308, None, "x" * 300, True, [], {}, [[[[]]]], 2**63, -1, 0, 2**70])
+_JSON_MESSAGES = [
+    ("/demo/hands", {"stamp_ns": START + 1, "frame_id": "world", "hands": [_hand(START)]}),
+    ("/demo/objects", {"stamp_ns": START + 1, "frame_id": "world", "objects": [OBJECT]}),
+    ("/demo/gripper", {"stamp_ns": START + 1, "arm": "right", "state": "closed", "width": 0.02}),
+    ("/demo/labels", {"start_ns": START, "end_ns": START + 9, "label": "x", "hand": "right", "level": "action"}),
+    ("/demo/info", {"format": "demo2prog/recording@1", "world_frame": "world", "task": "t"}),
+    ("/tf", _tf_json([_transform()])),
+    ("/joint_states", {"header": {"stamp": {"sec": 1, "nanosec": 5}, "frame_id": ""}, "name": ["j1"], "position": [0.1]}),
+]
+
+
+def _leaves(value, path=()):
+    """The paths to every value in a JSON body (the first few entries of a list)."""
+    if path:
+        yield path
+    children = value.items() if isinstance(value, dict) else enumerate(value[:4]) if isinstance(value, list) else ()
+    for key, child in children:
+        yield from _leaves(child, (*path, key))
+
+
+@settings(max_examples=200, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(message=st.sampled_from(range(len(_JSON_MESSAGES))), leaf=st.integers(0, 10**6), value=_ODD_VALUES)
+def test_any_odd_json_value_is_read_or_one_demo_error_line(tmp_path, message, leaf, value):
+    topic, body = _JSON_MESSAGES[message][0], json.loads(json.dumps(_JSON_MESSAGES[message][1]))
+    paths = list(_leaves(body))
+    *parents, key = paths[leaf % len(paths)]
+    target = body
+    for step in parents:
+        target = target[step]
+    target[key] = value
+    try:
+        extra = None if topic in ("/demo/hands", "/demo/objects") else {topic: "demo2prog/Info"}
+        read_recording(_recording(tmp_path, extra=extra, change=_add(topic, body)))
     except DemoError as error:
         assert "\n" not in str(error) and len(str(error)) < 400
