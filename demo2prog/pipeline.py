@@ -592,10 +592,35 @@ def write_tree(files: dict[str, str | bytes], out: str | os.PathLike, keep: tupl
         _write_tree(files, out, keep)
 
 
+VALIDATION_REPORT_FILES = ("report.json", "report.txt", "keyframes.png")  # validation/report.py, in OUT/validation/
+
+
+def _refuse_to_replace_foreign_files(target: Path, files: dict[str, str | bytes], keep: tuple[str, ...]) -> None:
+    """An existing output is replaced only when it holds nothing but what demo2prog writes
+    there (a folder per target, ir/, validation/, report.html, or this write's files):
+    `-o ~` must not delete a home folder, and a link inside is never followed."""
+    from demo2prog.build.confine import OUTPUT_FILES, OUTPUT_FOLDERS, foreign_entry
+
+    tops = {relative.partition("/")[0] for relative in files if "/" in relative}
+    folders = tops | set(backends.BUILTIN) | set(OUTPUT_FOLDERS) | set(keep)
+    ours = set(files) | set(OUTPUT_FILES) | set(VALIDATION_REPORT_FILES)
+
+    def written(relative: str, is_folder: bool) -> bool:
+        top, _, rest = relative.partition("/")
+        return relative in ours or (top in folders if (rest or is_folder) else False)
+
+    foreign = foreign_entry(target, written)
+    if foreign is not None:
+        raise DemoError(str(target), f"the output folder holds {foreign[:80]}, which demo2prog does not write: not replacing it (remove it, or choose another output)")
+
+
 def _write_tree(files: dict[str, str | bytes], out: str | os.PathLike, keep: tuple[str, ...]) -> None:
     target = Path(out)
+    if target.is_symlink():
+        raise DemoError(str(out), "output path is a symbolic link: not writing through it")
     if target.exists() and not target.is_dir():
         raise DemoError(str(out), "output path exists and is not a directory")
+    _refuse_to_replace_foreign_files(target, files, keep)
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     os.chmod(staging, 0o777 & ~current_umask())
@@ -609,7 +634,7 @@ def _write_tree(files: dict[str, str | bytes], out: str | os.PathLike, keep: tup
                 path.write_text(text, encoding="utf-8", newline="\n")
         for name in keep:
             if (target / name).is_dir() and not (staging / name).exists():
-                shutil.copytree(target / name, staging / name)
+                shutil.copytree(target / name, staging / name, symlinks=True)
         if target.exists():
             retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
             os.replace(target, retired / "previous")

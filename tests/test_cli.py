@@ -135,6 +135,46 @@ def test_failed_compile_leaves_a_previous_output_untouched(tmp_path, two_compile
     assert tree(out) == before
 
 
+def test_an_output_folder_holding_someone_elses_files_is_not_replaced(tmp_path):
+    from demo2prog.diagnostics import DemoError
+    from demo2prog.pipeline import write_tree
+
+    home = tmp_path / "home"
+    (home / "rapid").mkdir(parents=True)
+    (home / "thesis.tex").write_text("precious")
+    with pytest.raises(DemoError, match="holds thesis.tex, which demo2prog does not write"):
+        write_tree({"rapid/cell.mod": "MODULE m\nENDMODULE\n"}, home)
+    assert (home / "thesis.tex").read_text() == "precious" and sorted(p.name for p in home.iterdir()) == ["rapid", "thesis.tex"]
+
+
+def test_an_output_that_is_or_holds_a_link_is_not_written_through(tmp_path):
+    from demo2prog.diagnostics import DemoError
+    from demo2prog.pipeline import write_tree
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "notes.txt").write_text("mine")
+    (tmp_path / "link").symlink_to(elsewhere)
+    with pytest.raises(DemoError, match="symbolic link"):
+        write_tree({"rapid/cell.mod": "x"}, tmp_path / "link")
+    out = tmp_path / "out"
+    (out / "rapid").mkdir(parents=True)
+    (out / "rapid" / "old.mod").symlink_to(elsewhere / "notes.txt")
+    with pytest.raises(DemoError, match="holds rapid/old.mod"):
+        write_tree({"rapid/cell.mod": "x"}, out)
+    assert (elsewhere / "notes.txt").read_text() == "mine"
+
+
+def test_an_output_demo2prog_wrote_is_replaced_even_with_other_targets(tmp_path):
+    from demo2prog.pipeline import write_tree
+
+    out = tmp_path / "out"
+    write_tree({"rapid/a.mod": "a", "crcl/a.xml": "<a/>", "ir/tasks.json": "{}"}, out)
+    write_tree({"report.json": "{}", "keyframes.png": b"png"}, out / "validation")
+    write_tree({"rapid/a.mod": "b"}, out, keep=("validation",))
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()) == ["rapid/a.mod", "validation/keyframes.png", "validation/report.json"]
+
+
 def test_bad_cell_reports_line_and_column(tmp_path):
     cell = tmp_path / "cell.yaml"
     cell.write_text(CELL.read_text().replace("max_tcp_speed: 1.0", "max_tcp_speed: fast"))
