@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import re
 import sqlite3
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,6 +25,8 @@ from demo2prog import reasoner_jvm
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.actions import ClassifiedAction, ClassifiedActions
 from demo2prog.ir.segments import Segments
+from demo2prog.kb_explain import Explained, explain, save_for_reasoner
+from demo2prog.kb_input import Import, OntologyFile, read_ontology
 from demo2prog.resources import ontology_dir
 
 if TYPE_CHECKING:
@@ -56,12 +60,13 @@ class UnknownName(Exception):
 
 
 class Inconsistent(Exception):
-    """The reasoner found the KB inconsistent; `axioms` explain why (from Pellet)."""
+    """The reasoner found the KB inconsistent with this compile's individuals involved;
+    `explanation` is HermiT's (kb_explain.py), `individuals` the recording's ids in it."""
 
-    def __init__(self, reasoner: str, axioms: list[str], individuals: list[str]):
+    def __init__(self, reasoner: str, explanation: str, individuals: list[str]):
         super().__init__(f"{reasoner} found the knowledge base inconsistent")
         self.reasoner = reasoner
-        self.axioms = axioms
+        self.axioms = [explanation]
         self.individuals = individuals  # ids of the objects and actions involved
 
 
@@ -78,6 +83,25 @@ def resolve_ontology(name: str, relative_to: Path | None = None) -> Path | None:
         return packaged
     candidate = Path(name) if relative_to is None else relative_to / name
     return candidate.resolve() if candidate.is_file() else None
+
+
+@contextlib.contextmanager
+def _quiet():
+    """owlready2 prints a parser's traceback (sys.excepthook) before it raises: the
+    error it raises is reported, its printout is not."""
+    with contextlib.redirect_stderr(io.StringIO()):
+        yield
+
+
+def _parse_error(found: OntologyFile, message: str, traceback: str) -> DemoError:
+    """`cannot load ontology (RDF/XML parsing error: <cause>)` at owlready2's line and column."""
+    where = re.search(r"line (\d+)(?:, column (\d+))?", message)
+    kind = re.search(r"[\w/-]+ parsing error", message)
+    first = traceback.split("The above exception was the direct cause")[0].strip()  # the root of the chain
+    cause = first.splitlines()[-1].split(": ", 1)[-1] if first else ""
+    text = ": ".join(part for part in (kind.group(0) if kind else message, cause) if part)
+    line, column = (int(where.group(1)), int(where.group(2) or 0) + 1) if where else (None, None)
+    return found.error(f"cannot load ontology ({text[:200]})", line, column)
 
 
 def sparql_prefixes() -> str:
@@ -106,6 +130,7 @@ class KnowledgeBase:
         self.store = store
         self.run_iri = run_iri
         self.ontology_iris: list[str] = []
+        self.user_ontologies: list[OntologyFile] = []
         try:
             self._load_all([OntologySource(ontology_dir() / f"{n}.owl", "package") for n in BASE_ONTOLOGIES] + list(extra))
         except DemoError:
@@ -113,8 +138,9 @@ class KnowledgeBase:
             raise
         self._forget_run()
         self.run = self.world.get_ontology(run_iri)
-        self._classes = self._index(self.world.classes())
-        self._individuals = self._index(self.world.individuals())
+        with _quiet():  # owlready2 prints a warning for a cycle of subclasses (legal OWL)
+            self._classes = self._index(self.world.classes())
+            self._individuals = self._index(self.world.individuals())
         self._objects: dict[str, Any] = {}
         self._actions: dict[str, Any] = {}
         self._names: set[str] = set()
@@ -122,11 +148,65 @@ class KnowledgeBase:
     # -- loading
 
     def _load_all(self, sources: list[OntologySource]) -> None:
-        seen = set()
+        """The shipped ontologies by path, then the user's files, each read and checked
+        first (kb_input.py) and every import of theirs available offline."""
+        packaged = [s for s in dict.fromkeys(sources) if s.origin == "package"]
+        for source in packaged:
+            self._load(source)
+        users = self._read_user_ontologies([s for s in dict.fromkeys(sources) if s.origin != "package" and s.path not in {p.path for p in packaged}])
+        shipped = {self._shipped_iri(path) for path in ontology_dir().glob("*.owl")}
+        for found in users:
+            for imported in found.imports:
+                self._check_import(found, imported, shipped | {u.iri for u in users})
+        self._load_user_ontologies(users)
+
+    def _read_user_ontologies(self, sources: list[OntologySource]) -> list[OntologyFile]:
+        users: list[OntologyFile] = []
         for source in sources:
-            if source.path not in seen:
-                seen.add(source.path)
-                self._load(source)
+            found = read_ontology(source.path, self._shown(source))
+            first = next((u for u in users if found.iri is not None and u.iri == found.iri), None)
+            if first is not None:
+                raise found.error(f"declares the ontology <{found.iri}>, as {first.shown} does")
+            users.append(found)
+        return users
+
+    @staticmethod
+    def _shown(source: OntologySource) -> str:
+        packaged = source.path.parent == ontology_dir()
+        return source.path.name if packaged or source.origin == "package" else str(source.path)
+
+    @staticmethod
+    def _shipped_iri(path: Path) -> str:
+        return f"http://demo2prog.org/ontology/{path.stem}"
+
+    def _check_import(self, found: OntologyFile, imported: Import, offline: set[str | None]) -> None:
+        """Nothing is downloaded: an import names a shipped ontology, one of the user's
+        files, or one the store holds."""
+        iri = imported.iri.rstrip("#/")
+        if iri in {o.rstrip("#/") for o in offline if o} or self._in_store(imported.iri):
+            return
+        if iri.startswith("file:"):
+            advice = "a file by its path: import the ontology's IRI and list its file under 'ontologies:'"
+        else:
+            advice = "an ontology neither shipped nor listed: nothing is downloaded; list its file under 'ontologies:' (or --ontology)"
+        raise found.error(f"imports <{imported.iri}>, {advice}", imported.line, imported.column)
+
+    def _in_store(self, iri: str) -> bool:
+        ontology = self.world.ontologies.get(iri) or self.world.ontologies.get(iri.rstrip("#/") + "#")
+        return ontology is not None and ontology.loaded
+
+    def _load_user_ontologies(self, users: list[OntologyFile]) -> None:
+        """Every user ontology is marked loaded before any is parsed, so that their imports
+        of one another (cycles included) find them instead of looking them up."""
+        ontologies = [self.world.get_ontology(found.iri or found.path.as_uri()) for found in users]
+        fresh = [not ontology.loaded for ontology in ontologies]
+        for ontology in ontologies:
+            ontology.loaded = True
+        for found, ontology, parse in zip(users, ontologies, fresh):
+            if parse:
+                self._parse(found, ontology)
+            self.ontology_iris.append(ontology.base_iri.rstrip("#/"))
+            self.user_ontologies.append(found)
 
     def _open(self, store: str | None) -> Any:
         if not store:
@@ -155,13 +235,20 @@ class KnowledgeBase:
         self.world.close()
 
     def _load(self, source: OntologySource) -> None:
-        try:
+        """A shipped ontology, by its path (its imports are shipped files too)."""
+        with _quiet():
             ontology = self.world.get_ontology(source.path.as_uri()).load(only_local=True)
-        except Exception as error:  # owlready2 raises many parser error types
-            message = " ".join(str(error).split()) or type(error).__name__
-            raise DemoError(str(source.path.name if source.origin == "package" else source.path),
-                            f"cannot load ontology ({message})") from None
         self.ontology_iris.append(ontology.base_iri.rstrip("#/"))
+
+    def _parse(self, found: OntologyFile, ontology: Any) -> None:
+        """owlready2 parses the checked bytes (it can still refuse an RDF construct: the
+        error is its message, the cause the last line of the traceback it would print)."""
+        printed = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(printed):
+                ontology.load(reload=True, fileobj=io.BytesIO(found.data), format=found.format)
+        except Exception as error:  # owlready2 raises many parser error types
+            raise _parse_error(found, " ".join(str(error).split()), printed.getvalue()) from None
 
     @staticmethod
     def _index(entities) -> dict[str, list[Any]]:
@@ -302,20 +389,110 @@ class KnowledgeBase:
     # -- reasoning and queries
 
     def classify(self, reasoner: str = "hermit") -> None:
+        """One reasoner run; an inconsistent KB, a KB HermiT refuses or an action class
+        that can have no member is a diagnostic with HermiT's explanation."""
         owl = self._owl
         reasoner_jvm.route_if_warm()
         try:
-            with self._without_skill_nominals():
+            with self._reasoner_view(), _quiet():
                 if reasoner == "pellet":
                     owl.sync_reasoner_pellet(self.world, infer_property_values=False, debug=0)
                 else:
                     owl.sync_reasoner_hermit(self.world, infer_property_values=False, debug=0)
         except owl.OwlReadyInconsistentOntologyError:
-            raise Inconsistent(reasoner, *self._explain()) from None
+            raise self._inconsistency(reasoner) from None
         except FileNotFoundError:
             raise DemoError("knowledge base", f"{reasoner} needs Java: no 'java' on PATH") from None
         except owl.OwlReadyJavaError as error:
-            raise DemoError("knowledge base", f"{reasoner} failed: {' '.join(str(error).split())[:300]}") from None
+            raise self._refusal(reasoner, str(error)) from None
+        self._check_satisfiable(reasoner)
+
+    @contextlib.contextmanager
+    def _reasoner_view(self):
+        """The KB as the reasoner gets it (and the explanation): without the skill
+        nominals, and with a class disjoint with itself said the way HermiT reads."""
+        with self._without_skill_nominals(), self._self_disjointness_as_complement():
+            yield
+
+    @contextlib.contextmanager
+    def _self_disjointness_as_complement(self):
+        """`C owl:disjointWith C` means C has no member. The OWL API reads it as a
+        DisjointClasses axiom of one class, which HermiT rejects; while the reasoner runs
+        it is `C ⊑ ¬C`, which says the same."""
+        owl = self._owl
+        stand_ins = []
+        for ontology, storid in self._disjoint_with_themselves():
+            owl_class = self.world._get_by_storid(storid)
+            ontology._del_obj_triple_spo(storid, owl.owl_disjointwith, storid)
+            with ontology:
+                stand_in = owl.Not(owl_class)
+                owl_class.is_a.append(stand_in)
+            stand_ins.append((ontology, storid, owl_class, stand_in))
+        try:
+            yield
+        finally:
+            for ontology, storid, owl_class, stand_in in stand_ins:
+                owl_class.is_a.remove(stand_in)
+                ontology._add_obj_triple_spo(storid, owl.owl_disjointwith, storid)
+
+    def _disjoint_with_themselves(self) -> list[tuple[Any, int]]:
+        """(ontology, class) for each `C owl:disjointWith C` triple."""
+        return [
+            (ontology, subject)
+            for ontology in list(self.world.ontologies.values())
+            for subject, _, other in ontology._get_obj_triples_spo_spo(None, self._owl.owl_disjointwith, None)
+            if other == subject
+        ]
+
+    def _explained(self, unsatisfiable: str | None = None) -> Explained:
+        """HermiT's explanation of the inconsistency (or of why a class has no member)."""
+        with tempfile.TemporaryDirectory(prefix="demo2prog-explain-") as folder:
+            saved = Path(folder) / "kb.nt"
+            with self._reasoner_view():
+                save_for_reasoner(self.world, saved)
+            explained = explain(saved, self.world, self._run_ids(), self.user_ontologies, unsatisfiable)
+        for _, storid in self._disjoint_with_themselves():  # said as the user's file says it
+            name = self.world._get_by_storid(storid).name
+            explained.axioms = [a.replace(f"{name} SubClassOf not ({name})", f"{name} DisjointWith {name}") for a in explained.axioms]
+        return explained
+
+    def _run_ids(self) -> dict[str, str]:
+        """IRI -> the recording's or the cell's id, for this compile's individuals."""
+        return {individual.iri: key for key, individual in (self._objects | self._actions).items()}
+
+    def _inconsistency(self, reasoner: str) -> Exception:
+        """Inconsistent (the pipeline names the actions) when this compile's individuals
+        are involved; else the ontologies alone contradict themselves: the user's file."""
+        explained = self._explained()
+        if explained.run_ids or explained.file is None:
+            return Inconsistent(reasoner, explained.summary(), explained.run_ids)
+        line, column = explained.where
+        return explained.file.error(f"the ontologies are inconsistent ({reasoner}): {explained.summary()}", line, column)
+
+    def _refusal(self, reasoner: str, java_text: str) -> DemoError:
+        """What the reasoner would not reason with, in one line naming the user's file."""
+        cause = re.search(r"Exception[^:\n]*: (?:Error: )?(.+)", java_text)
+        message = " ".join((cause.group(1) if cause else java_text).split())
+        iris = re.findall(r"<([^<>\s]+)>", message)
+        message = re.sub(r"<([^<>\s]+)>", lambda m: re.split(r"[#/]", m.group(1).rstrip("#/"))[-1], message)[:240]
+        for found in self.user_ontologies:
+            places = [found.subjects[i] for i in iris if i in found.subjects]
+            if places:
+                return found.error(f"{reasoner} cannot reason with this ontology: {message}", *min(places))
+        return DemoError("knowledge base", f"{reasoner} failed: {message}")
+
+    def _check_satisfiable(self, reasoner: str) -> None:
+        """An action class that can have no member is an error in the ontologies: no
+        action would ever be classified as one."""
+        action = self.world[NS["act"] + "Action"]
+        empty = sorted((c for c in self.world.inconsistent_classes() if action in c.ancestors()), key=lambda c: c.iri)
+        if not empty:
+            return
+        explained = self._explained(empty[0].iri)
+        message = f"the action class {empty[0].name} can have no member ({reasoner}): {explained.summary()}"
+        if explained.file is None:
+            raise DemoError("knowledge base", message)
+        raise explained.file.error(message, *explained.where)
 
     @contextlib.contextmanager
     def _without_skill_nominals(self):
@@ -357,27 +534,6 @@ class KnowledgeBase:
         if isinstance(term, int):
             return self.world._unabbreviate(term)
         return getattr(term, "iri", str(term))
-
-    def _explain(self) -> tuple[list[str], list[str]]:
-        """Pellet's explanation of the inconsistency: its axioms, and the ids in them."""
-        import contextlib
-        import io
-
-        owl, chatter = self._owl, io.StringIO()
-        try:
-            with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
-                owl.sync_reasoner_pellet(self.world, infer_property_values=False, debug=2)
-            return [], []
-        except owl.OwlReadyInconsistentOntologyError as error:
-            text = str(error)
-        lines = text.split("Explanation(s):", 1)[1].splitlines() if "Explanation(s):" in text else []
-        axioms = [re.sub(r"^\d+\)\s*", "", line).strip() for line in lines if line.strip()]
-        ids = {name: object_id for object_id, individual in self._objects.items() for name in [individual.name]}
-        ids |= {individual.name: action_id for action_id, individual in self._actions.items()}
-        involved = sorted({ids[word] for axiom in axioms for word in re.findall(r"[A-Za-z0-9_]+", axiom) if word in ids})
-        for name, object_id in ids.items():
-            axioms = [re.sub(rf"\b{name}\b", object_id, axiom) for axiom in axioms]
-        return axioms, involved
 
     def sparql(self, query: str) -> list[list[Any]]:
         """Rows of a query; in a shared store, rows that mention another compile's

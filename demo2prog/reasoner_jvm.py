@@ -10,6 +10,10 @@ and reads HermiT's answer, so the inferences are the ones a fresh JVM gives.
 
 If the warm JVM cannot start (a Java runtime without the compiler module) or dies, the
 command runs the ordinary way, so a build never depends on it.
+
+The same server explains an inconsistency (`explain`): HermiT, run again and again on
+subsets of the KB's axioms, narrows them to a minimal set that is still inconsistent.
+A compile that is not warm starts a server for that and stops it after.
 """
 
 from __future__ import annotations
@@ -110,6 +114,25 @@ class _Servers:
             self._running[key] = WarmHermit(list(key))
         return self._running[key]
 
+    def explain(self, key: tuple[str, ...], arguments: list[str]) -> bytes | None:
+        """What the server answers to `explain` arguments, or None if it failed or cannot start."""
+        with self._lock:
+            warm = self.enabled and key not in self._broken
+            try:
+                server = self._server(key) if warm else WarmHermit(list(key))
+            except OSError:  # no java
+                return None
+            try:
+                succeeded, printed = server.run(arguments)
+            except ServerGone:
+                if warm:
+                    self._running.pop(key).close()
+                return None
+            finally:
+                if not warm:
+                    server.close()
+            return printed if succeeded else None
+
     def close(self) -> None:
         with self._lock:
             for server in self._running.values():
@@ -134,6 +157,23 @@ class _RoutedSubprocess:
         if _SERVERS.enabled and HERMIT_MAIN in command:
             return _SERVERS.run(list(command), **kwargs)
         return subprocess.check_output(command, **kwargs)
+
+
+def explain(jvm_command: list[str], ntriples: str, unsatisfiable: str | None = None) -> list[tuple[str, list[str]]] | None:
+    """A minimal set of the file's axioms that is inconsistent (or in which the class
+    `unsatisfiable` has no member): each axiom in Manchester syntax with the IRIs it
+    names. None if the explanation could not be computed."""
+    arguments = ["explain", ntriples, unsatisfiable or "-"]
+    if any("\t" in a or "\n" in a for a in arguments):
+        return None
+    answer = _SERVERS.explain(tuple(jvm_command), arguments)
+    if answer is None:
+        return None
+    axioms = []
+    for line in answer.decode("utf-8", "replace").splitlines():
+        text, _, iris = line.partition("\t")
+        axioms.append((text, iris.split()))
+    return axioms
 
 
 def route_if_warm() -> None:
