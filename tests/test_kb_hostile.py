@@ -131,6 +131,22 @@ def test_an_import_that_is_not_available_offline_is_refused_at_its_line(tmp_path
     assert _located(error)[0] == 4 and "imports <http://example.org/somewhere/else>" in error.message and "nothing is downloaded" in error.message
 
 
+def test_owl_xml_is_read_and_its_imports_checked(tmp_path):
+    path = tmp_path / "polish.owl"
+    text = """<?xml version="1.0"?>
+<Ontology xmlns="http://www.w3.org/2002/07/owl#" xml:base="http://example.org/polish" ontologyIRI="http://example.org/polish">
+    <Import>{iri}</Import>
+    <Declaration><Class IRI="#Polish"/></Declaration>
+    <SubClassOf><Class IRI="#Polish"/><Class IRI="http://demo2prog.org/ontology/action#Action"/></SubClassOf>
+</Ontology>
+"""
+    path.write_text(text.format(iri="http://demo2prog.org/ontology/action"))
+    assert KnowledgeBase([OntologySource(path, "cell.yaml")]).is_subclass("Polish", "Action")
+    path.write_text(text.format(iri="http://example.org/elsewhere"))
+    error = _load_error(path)
+    assert _located(error)[0] == 3 and "imports <http://example.org/elsewhere>" in error.message
+
+
 def test_ontologies_that_import_each_other_load_once_each(tmp_path):
     first = _ontology(tmp_path, "first", '  <owl:Class rdf:about="#A"/>\n', imports=[CABINET, "http://example.org/second"])
     second = _ontology(tmp_path, "second", '  <owl:Class rdf:about="#B"><rdfs:subClassOf rdf:resource="http://example.org/first#A"/></owl:Class>\n', imports=["http://example.org/first"])
@@ -240,7 +256,8 @@ def test_the_explanation_is_minimal_and_names_the_classes_involved(tmp_path):
     assert "t1" not in message
 
 
-def test_an_action_class_that_can_have_no_member_is_named_with_why(tmp_path):
+@pytest.mark.parametrize("reasoner", ["hermit", "pellet"])
+def test_an_action_class_that_can_have_no_member_is_named_with_why(tmp_path, reasoner):
     body = f"""  <owl:Class rdf:about="#MoveRail">
     <rdfs:subClassOf rdf:resource="{ACT}SkillBasedAction"/>
     <rdfs:subClassOf><owl:Class><owl:complementOf rdf:resource="{ACT}PickAndPlace"/></owl:Class></rdfs:subClassOf>
@@ -252,9 +269,9 @@ def test_an_action_class_that_can_have_no_member_is_named_with_why(tmp_path):
 """
     path = _ontology(tmp_path, "rails", body)
     with pytest.raises(DemoError) as error:
-        _classify([path])
+        _classify([path], reasoner)
     assert error.value.file == str(path) and _located(error.value) == (5, 3)
-    assert error.value.message.startswith("the action class MoveRail can have no member (hermit): ")
+    assert error.value.message.startswith(f"the action class MoveRail can have no member ({reasoner}): ")
     assert "MoveRail SubClassOf not (PickAndPlace)" in error.value.message
     assert "MoveRail EquivalentTo PickAndPlace and (hasPickObject some DinRail)" in error.value.message
     assert "Nothing" not in error.value.message  # the asserted axioms, not the reasoner's earlier conclusion
