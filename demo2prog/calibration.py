@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demo2prog.cell import ARUCO_DICTIONARIES, read_yaml
+from demo2prog.cell import ARUCO_DICTIONARIES, LENGTH, Quantity, is_number, read_yaml
 from demo2prog.diagnostics import CheckFailed, DemoError, Location
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.recording import CameraStream
@@ -31,6 +31,11 @@ MIN_CORNERS = 6  # ChArUco corners a view needs
 MIN_VIEWS = 4
 STILL_MM = 1.0  # the board counts as still while its pose stays within 1 mm ...
 STILL_DEG = 0.2  # ... and 0.2 degrees of the last view's
+SQUARES = Quantity("", 2.0, 1000.0)
+IMAGE_SIDE = Quantity("px", 1.0, 100_000.0)
+PIXELS = Quantity("px", -1e6, 1e6)
+COEFFICIENT = Quantity("", -1e6, 1e6)
+SECONDS = Quantity("s", 0.0, 1e6)
 
 
 @dataclass
@@ -99,20 +104,20 @@ class CalibrationResult:
 
 def load_board(path: str) -> BoardSpec:
     reader, root = read_yaml(path, "board description")
-    fmt = reader.value(root, "format", str, BOARD_FORMAT)
+    fmt = reader.text(root, "format", BOARD_FORMAT)
     if fmt != BOARD_FORMAT:
         raise reader.fail(reader.mark(root, "format"), f"unsupported board format '{fmt}', expected '{BOARD_FORMAT}'")
-    kind = reader.value(root, "type", str, "charuco")
+    kind = reader.text(root, "type", "charuco")
     if kind != "charuco":
         raise reader.fail(reader.mark(root, "type"), f"board type '{kind}' is not supported (charuco)")
-    dictionary = reader.value(root, "dictionary", str)
+    dictionary = reader.text(root, "dictionary")
     if dictionary not in ARUCO_DICTIONARIES:
         raise reader.fail(reader.mark(root, "dictionary"), f"unknown ArUco dictionary '{dictionary}'")
-    squares = reader.vector(root, "squares", 2)
+    squares = reader.vector(root, "squares", 2, SQUARES)
     if any(v != int(v) or v < 2 for v in squares):
         raise reader.fail(reader.mark(root, "squares"), "'squares' must be two whole numbers >= 2 (along x, along y)")
-    square = reader.positive(root, "square_length")
-    marker = reader.positive(root, "marker_length")
+    square = reader.number(root, "square_length", LENGTH)
+    marker = reader.number(root, "marker_length", LENGTH)
     if not 0 < marker < square:
         raise reader.fail(reader.mark(root, "marker_length"), "'marker_length' must be positive and smaller than 'square_length'")
     markers_needed = int(squares[0]) * int(squares[1]) // 2
@@ -121,7 +126,7 @@ def load_board(path: str) -> BoardSpec:
     reference = None
     if "reference" in root and root["reference"] != "last":
         node = reader.mapping(root, "reference")
-        start, end = reader.value(node, "start_s", float), reader.value(node, "end_s", float)
+        start, end = reader.number(node, "start_s", SECONDS), reader.number(node, "end_s", SECONDS)
         if not 0 <= start <= end:
             raise reader.fail(node, "'reference' needs 0 <= start_s <= end_s (seconds since the recording's first message)")
         reference = (start, end)
@@ -131,7 +136,7 @@ def load_board(path: str) -> BoardSpec:
         squares=(int(squares[0]), int(squares[1])),
         square_length=square,
         marker_length=marker,
-        world_frame=reader.value(root, "world_frame", str, "world"),
+        world_frame=reader.text(root, "world_frame", "world"),
         world_pose=reader.pose(root, "world_pose"),
         reference=reference,
     )
@@ -139,38 +144,41 @@ def load_board(path: str) -> BoardSpec:
 
 def load_camera_calibration(path: str) -> CameraCalibration:
     reader, root = read_yaml(path, "camera calibration")
-    fmt = reader.value(root, "format", str, CAMERA_FORMAT)
+    fmt = reader.text(root, "format", CAMERA_FORMAT)
     if fmt != CAMERA_FORMAT:
         raise reader.fail(reader.mark(root, "format"), f"unsupported camera calibration format '{fmt}', expected '{CAMERA_FORMAT}'")
-    size = reader.vector(root, "image_size", 2)
+    size = reader.vector(root, "image_size", 2, IMAGE_SIDE)
     if any(v != int(v) or v <= 0 for v in size):
         raise reader.fail(reader.mark(root, "image_size"), "'image_size' must be [width, height] in pixels")
-    rows = root.get("camera_matrix")
-    matrix = np.array(rows, dtype=object) if isinstance(rows, list) else None
-    ok = matrix is not None and matrix.shape == (3, 3) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in matrix.ravel())
-    if not ok:
-        raise reader.fail(reader.mark(root, "camera_matrix"), "'camera_matrix' must be 3 rows of 3 numbers")
-    intrinsics = matrix.astype(np.float64)
+    intrinsics = _camera_matrix(reader, root)
     if not (intrinsics[0, 0] > 0 and intrinsics[1, 1] > 0 and np.allclose(intrinsics[2], [0, 0, 1])):
         raise reader.fail(reader.mark(root, "camera_matrix"), "'camera_matrix' is not a camera matrix (fx, fy > 0, last row 0 0 1)")
-    model = reader.value(root, "distortion_model", str, "plumb_bob")
+    model = reader.text(root, "distortion_model", "plumb_bob")
     if model not in DISTORTION_LENGTHS:
         raise reader.fail(reader.mark(root, "distortion_model"), f"distortion model '{model}' is not supported ({', '.join(DISTORTION_LENGTHS)})")
-    distortion = reader.vector(root, "distortion", None, ())
+    distortion = reader.vector(root, "distortion", None, COEFFICIENT, ())
     if distortion and len(distortion) not in DISTORTION_LENGTHS[model]:
         raise reader.fail(reader.mark(root, "distortion"), f"'{model}' distortion has {DISTORTION_LENGTHS[model][0]} coefficients")
     return CameraCalibration(
-        frame_id=reader.value(root, "frame_id", str, ""),
-        world_frame=reader.value(root, "world_frame", str, "world"),
+        frame_id="" if root.get("frame_id") is None else reader.text(root, "frame_id"),  # calibrate writes an empty one as is
+        world_frame=reader.text(root, "world_frame", "world"),
         width=int(size[0]),
         height=int(size[1]),
         intrinsics=intrinsics,
         distortion_model=model,
         distortion=np.array(distortion or [0.0] * DISTORTION_LENGTHS[model][0]),
         pose=reader.pose(root, "pose"),
-        rms_px=reader.positive(root, "rms_px", 0.0),
+        rms_px=reader.number(root, "rms_px", Quantity("px", 0.0, 1e6), 0.0),
         path=path,
     )
+
+
+def _camera_matrix(reader, root) -> np.ndarray:
+    rows = root.get("camera_matrix")
+    where = reader.mark(root, "camera_matrix")
+    if not (isinstance(rows, list) and len(rows) == 3 and all(isinstance(r, list) and len(r) == 3 and all(is_number(v) for v in r) for r in rows)):
+        raise reader.fail(where, "'camera_matrix' must be 3 rows of 3 numbers")
+    return np.array([[reader.in_range(where, "'camera_matrix' values", v, PIXELS) for v in row] for row in rows])
 
 
 def camera_yaml(result: CalibrationResult, source: str, board: str) -> str:

@@ -15,6 +15,11 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
+try:
+    from yaml.cyaml import CParser as _LIBYAML_PARSER
+except ImportError:  # a PyYAML built without libyaml
+    _LIBYAML_PARSER = None
+
 from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.geometry import Pose, quat_from_rpy, quat_normalize
 from demo2prog.kb import resolve_ontology
@@ -77,8 +82,8 @@ class Robot:
     speeds: Speeds
     signals: dict[str, SignalSpec]
     line: int
-    urdf: Path | None = None
-    free_paths: str = "rdp"  # taught free-form paths: "rdp" (simplified) or "dmp" (movement primitive)  # kinematic model: the cell's `urdf:` file, or the one shipped for `model`
+    urdf: Path | None = None  # kinematic model: the cell's `urdf:` file, or the one shipped for `model`
+    free_paths: str = "rdp"  # taught free-form paths: "rdp" (simplified) or "dmp" (movement primitive)
 
 
 @dataclass
@@ -267,13 +272,29 @@ class Cell:
         return out
 
 
-# ---------------------------------------------------------------- YAML with marks
+# ---------------------------------------------------------------- YAML, bounded and with marks
+
+MAX_FILE_BYTES = 1 << 20  # 1 MiB: a cell, camera or board file
+MAX_DEPTH = 20  # mappings and lists inside each other
+MAX_ITEMS = 1000  # entries of one mapping or list
+MAX_VALUES = 10_000  # values of a whole file (mappings, lists, scalars), an alias counting its anchor's again
+MAX_NUMBER_CHARS = 100  # digits and signs of one number
+MAX_NAME_CHARS = 200  # ids, names, classes, skills, file names
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+_NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+_SCALAR_CONSTRUCTORS = {
+    "tag:yaml.org,2002:null": yaml.SafeLoader.construct_yaml_null,
+    "tag:yaml.org,2002:bool": yaml.SafeLoader.construct_yaml_bool,
+    "tag:yaml.org,2002:int": yaml.SafeLoader.construct_yaml_int,
+    "tag:yaml.org,2002:float": yaml.SafeLoader.construct_yaml_float,
+}  # every other plain scalar (a date, '=') is text
 
 
 class _Mapping(dict):
     line: int = 0
     column: int = 0
-    key_marks: dict[str, tuple[int, int]]
+    key_marks: dict[str, tuple[int, int]]  # where each key's value starts
+    key_lines: dict[str, int]  # the line of each key itself
 
 
 class _Sequence(list):
@@ -281,30 +302,193 @@ class _Sequence(list):
     column: int = 0
 
 
-class _MarkedLoader(yaml.SafeLoader):
-    pass
+class _Refused(Exception):
+    """Something in a YAML file the loader does not take, and where it is."""
+
+    def __init__(self, mark: yaml.Mark, message: str):
+        super().__init__(message)
+        self.mark = mark
+        self.message = message
 
 
-def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> _Mapping:
-    mapping = _Mapping()
-    mapping.line, mapping.column = node.start_mark.line + 1, node.start_mark.column + 1
-    mapping.key_marks = {}
+def _position(mark: yaml.Mark) -> tuple[int, int]:
+    return mark.line + 1, mark.column + 1
+
+
+def _cut(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _shown(value: Any) -> str:
+    """A value as a message may echo it: a scalar cut to a few dozen characters, a
+    collection only by its kind (never the whole of it)."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    return _cut(repr(value[:60] if isinstance(value, str) else value))
+
+
+def _shown_tag(tag: str) -> str:
+    return "!!" + tag.removeprefix("tag:yaml.org,2002:") if tag.startswith("tag:yaml.org,2002:") else tag
+
+
+class _BoundedComposer(yaml.composer.Composer, yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
+    """Composes a file's node tree and refuses, before any value is built, what would make
+    loading slow, huge or surprising: explicit tags, nesting deeper than MAX_DEPTH, more
+    than MAX_ITEMS entries in a mapping or list, more than MAX_VALUES values once aliases
+    are expanded (billion laughs), an alias inside its own anchor, keys that are lists or
+    mappings, and a key given twice in one mapping. Events come from libyaml where PyYAML
+    has it (it scans a megabyte in a few hundredths of a second), else from PyYAML's
+    Python parser."""
+
+    def __init__(self) -> None:
+        yaml.composer.Composer.__init__(self)
+        yaml.constructor.SafeConstructor.__init__(self)
+        yaml.resolver.Resolver.__init__(self)
+        self._depth = 0
+        self._values = 0
+        self._anchor_sizes: dict[str, int] = {}  # values of each finished anchored node
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        event = self.peek_event()
+        if parent is not None and len(parent.value) >= MAX_ITEMS:
+            raise _Refused(event.start_mark, f"more than {MAX_ITEMS} entries in one mapping or list")
+        if isinstance(event, yaml.AliasEvent):
+            return self._compose_alias(event, parent, index)
+        if event.tag is not None:
+            raise _Refused(event.start_mark, f"YAML tags ({_cut(_shown_tag(event.tag))}) are not supported: write the plain value")
+        if self._depth >= MAX_DEPTH:
+            raise _Refused(event.start_mark, f"mappings and lists nested more than {MAX_DEPTH} deep")
+        self._count(1, event.start_mark)
+        before = self._values
+        self._depth += 1
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        if event.anchor is not None:
+            self._anchor_sizes[event.anchor] = self._values - before + 1
+        return node
+
+    def compose_mapping_node(self, anchor: str | None) -> yaml.MappingNode:
+        node = super().compose_mapping_node(anchor)
+        _check_keys(node)
+        return node
+
+    def _compose_alias(self, event: yaml.AliasEvent, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        size = self._anchor_sizes.get(event.anchor)
+        if size is None and event.anchor in self.anchors:
+            raise _Refused(event.start_mark, f"alias '*{_cut(event.anchor)}' is inside its own anchor")
+        self._count(size or 0, event.start_mark)  # an undefined alias is PyYAML's error
+        return super().compose_node(parent, index)
+
+    def _count(self, values: int, mark: yaml.Mark) -> None:
+        self._values += values
+        if self._values > MAX_VALUES:
+            raise _Refused(mark, f"more than {MAX_VALUES} values in the file (each use of an alias counts its anchor's values)")
+
+
+class _BoundedScanner(yaml.scanner.Scanner):
+    def fetch_flow_collection_start(self, token_class: type) -> None:
+        # PyYAML's scanner reads up to 1024 characters ahead for each open '[' or '{' (a
+        # possible key): a line of them would take seconds. (libyaml has its own bound.)
+        if self.flow_level >= MAX_DEPTH:
+            raise _Refused(self.get_mark(), f"mappings and lists nested more than {MAX_DEPTH} deep")
+        super().fetch_flow_collection_start(token_class)
+
+
+if _LIBYAML_PARSER is not None:
+
+    class _BoundedLoader(_BoundedComposer, _LIBYAML_PARSER):  # first: the composing is not libyaml's
+        def __init__(self, text: str):
+            _LIBYAML_PARSER.__init__(self, text)
+            _BoundedComposer.__init__(self)
+
+else:
+
+    class _BoundedLoader(_BoundedComposer, yaml.reader.Reader, _BoundedScanner, yaml.parser.Parser):
+        def __init__(self, text: str):
+            yaml.reader.Reader.__init__(self, text)
+            _BoundedScanner.__init__(self)
+            yaml.parser.Parser.__init__(self)
+            _BoundedComposer.__init__(self)
+
+
+def _check_keys(node: yaml.MappingNode) -> None:
+    """Keys are names: plain scalars, each once per mapping (a merged `<<` entry may be overridden)."""
+    first_lines: dict[str, int] = {}
+    for key, _ in node.value:
+        if not isinstance(key, yaml.ScalarNode):
+            raise _Refused(key.start_mark, "a key must be a name, not a list or a mapping")
+        if key.tag == _MERGE_TAG:
+            continue
+        if key.value in first_lines:
+            raise _Refused(key.start_mark, f"duplicate key '{_cut(key.value)}' (first at line {first_lines[key.value]})")
+        first_lines[key.value] = key.start_mark.line + 1
+
+
+def _build(loader: _BoundedLoader, node: yaml.Node, depth: int = 1) -> Any:
+    """The Python value of a checked node: _Mapping (text keys), _Sequence, or a scalar."""
+    if depth > MAX_DEPTH:  # an alias can take its anchor's nesting deeper
+        raise _Refused(node.start_mark, f"mappings and lists nested more than {MAX_DEPTH} deep")
+    if isinstance(node, yaml.ScalarNode):
+        return _scalar(loader, node)
+    if isinstance(node, yaml.SequenceNode):
+        sequence = _Sequence(_build(loader, child, depth + 1) for child in node.value)
+        sequence.line, sequence.column = _position(node.start_mark)
+        return sequence
     loader.flatten_mapping(node)
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        mapping[key] = loader.construct_object(value_node, deep=True)
-        mapping.key_marks[str(key)] = (value_node.start_mark.line + 1, value_node.start_mark.column + 1)
+    mapping = _Mapping()
+    mapping.line, mapping.column = _position(node.start_mark)
+    mapping.key_marks, mapping.key_lines = {}, {}
+    for key, value in node.value:
+        mapping[key.value] = _build(loader, value, depth + 1)
+        mapping.key_marks[key.value] = _position(value.start_mark)
+        mapping.key_lines[key.value] = key.start_mark.line + 1
     return mapping
 
 
-def _construct_sequence(loader: _MarkedLoader, node: yaml.SequenceNode) -> _Sequence:
-    sequence = _Sequence(loader.construct_object(child, deep=True) for child in node.value)
-    sequence.line, sequence.column = node.start_mark.line + 1, node.start_mark.column + 1
-    return sequence
+def _scalar(loader: _BoundedLoader, node: yaml.ScalarNode) -> Any:
+    if node.tag in _NUMBER_TAGS and len(node.value) > MAX_NUMBER_CHARS:
+        raise _Refused(node.start_mark, f"a number of more than {MAX_NUMBER_CHARS} characters")
+    construct = _SCALAR_CONSTRUCTORS.get(node.tag)
+    return construct(loader, node) if construct else node.value
 
 
-_MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-_MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
+def _empty_mapping(line: int, column: int) -> _Mapping:
+    empty = _Mapping()
+    empty.line, empty.column, empty.key_marks, empty.key_lines = line, column, {}, {}
+    return empty
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """The range a number of the cell may take (docs/cell-format.md, "Numbers")."""
+
+    unit: str
+    low: float
+    high: float
+    above_low: bool = False  # low itself is not allowed (a size, a mass, a speed)
+
+
+POSITION = Quantity("m", -100.0, 100.0)
+LENGTH = Quantity("m", 0.0, 100.0, above_low=True)
+DISTANCE = Quantity("m", 0.0, 100.0)
+LINEAR_SPEED = Quantity("m/s", 0.0, 10.0, above_low=True)
+JOINT_SPEED = Quantity("rad/s", 0.0, 100.0, above_low=True)
+MASS = Quantity("kg", 0.0, 10_000.0, above_low=True)
+FORCE = Quantity("N", 0.0, 100_000.0, above_low=True)
+DURATION = Quantity("s", 0.0, 3600.0)
+ANGLE = Quantity("deg", -360.0, 360.0)
+JOINT_ANGLE = Quantity("deg", -720.0, 720.0)
+JOINT_ACCELERATION = Quantity("deg/s²", 0.0, 1e6, above_low=True)
+JOINT_JERK = Quantity("deg/s³", 0.0, 1e8, above_low=True)
+QUATERNION = Quantity("", -1.01, 1.01)  # components of a (nearly) unit quaternion
+
+
+def is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 class _Reader:
@@ -323,7 +507,7 @@ class _Reader:
         """A misspelt field is an error at its line, not a silent default."""
         for key in node:
             if key not in allowed:
-                raise self.fail(self.mark(node, str(key)), f"unknown field '{key}' {where} (expected {', '.join(allowed)})")
+                raise self.fail(self.mark(node, key), f"unknown field '{_cut(key)}' {where} (expected {', '.join(allowed)})")
 
     def mark(self, mapping: _Mapping, key: str) -> tuple[int, int]:
         return mapping.key_marks.get(key, (mapping.line, mapping.column))
@@ -333,145 +517,214 @@ class _Reader:
         if value is None:
             if required:
                 raise self.fail(parent, f"missing '{key}'")
-            empty = _Mapping()
-            empty.line, empty.column, empty.key_marks = parent.line, parent.column, {}
-            return empty
+            return _empty_mapping(parent.line, parent.column)
         if not isinstance(value, dict):
             raise self.fail(self.mark(parent, key), f"'{key}' must be a mapping")
         return value
 
-    def value(self, parent: _Mapping, key: str, kind: Callable[[Any], Any], default: Any = ..., what: str = "") -> Any:
-        if key not in parent or parent[key] is None:
-            if default is ...:
-                raise self.fail(parent, f"missing '{key}'{what}")
-            return default
-        raw = parent[key]
-        try:
-            if kind is float and isinstance(raw, bool):
-                raise TypeError
-            return kind(raw)
-        except (TypeError, ValueError):
-            raise self.fail(self.mark(parent, key), f"'{key}' has an invalid value {raw!r}") from None
-
-    def positive(self, parent: _Mapping, key: str, default: Any = ...) -> float:
-        value = self.value(parent, key, float, default)
-        if value is not None and not (math.isfinite(value) and value >= 0):
-            raise self.fail(self.mark(parent, key), f"'{key}' must be a non-negative number, got {value}")
-        return value
-
-    def vector(self, parent: _Mapping, key: str, length: int | None, default: Any = ...) -> tuple[float, ...]:
-        """A list of finite numbers, of `length` items unless length is None."""
+    def _given(self, parent: _Mapping, key: str, default: Any) -> Any:
+        """The value of `key`; `default` when the key is absent (an error when there is none)."""
         if key not in parent:
             if default is ...:
                 raise self.fail(parent, f"missing '{key}'")
             return default
-        raw = parent[key]
-        ok = isinstance(raw, list) and len(raw) > 0 and (length is None or len(raw) == length)
-        ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in raw)
-        if not ok:
-            count = f"{length} " if length else ""
-            raise self.fail(self.mark(parent, key), f"'{key}' must be a list of {count}numbers")
-        return tuple(float(v) for v in raw)
+        if parent[key] is None:
+            raise self.fail(self.mark(parent, key), f"'{key}' has no value (leave the key out for its default)")
+        return parent[key]
 
-    def strings(self, parent: _Mapping, key: str) -> list[str]:
+    def text(self, parent: _Mapping, key: str, default: Any = ...) -> str:
+        """A name or a file name: text of 1..MAX_NAME_CHARS characters."""
+        raw = self._given(parent, key, default)
+        if key not in parent:
+            return raw
+        if not isinstance(raw, str):
+            raise self.fail(self.mark(parent, key), f"'{key}' must be text, got {_shown(raw)}")
+        self.check_name(self.mark(parent, key), f"'{key}'", raw)
+        return raw
+
+    def check_name(self, where: tuple[int, int], what: str, name: str) -> None:
+        if not name:
+            raise self.fail(where, f"{what} is empty")
+        if len(name) > MAX_NAME_CHARS:
+            raise self.fail(where, f"{what} is {len(name)} characters long, more than {MAX_NAME_CHARS}")
+        if "\0" in name or any("\ud800" <= c <= "\udfff" for c in name):
+            raise self.fail(where, f"{what} contains a NUL character or a lone surrogate")
+
+    def number(self, parent: _Mapping, key: str, quantity: Quantity, default: Any = ...) -> float:
+        raw = self._given(parent, key, default)
+        if key not in parent:
+            return raw
+        if not is_number(raw):
+            raise self.fail(self.mark(parent, key), f"'{key}' has an invalid value {_shown(raw)}")
+        return self.in_range(self.mark(parent, key), f"'{key}'", raw, quantity)
+
+    def in_range(self, where: tuple[int, int], what: str, raw: int | float, quantity: Quantity) -> float:
+        value, unit = float(raw), f" {quantity.unit}" if quantity.unit else ""
+        if math.isnan(value):
+            raise self.fail(where, f"{what} must be a number, got nan")
+        if value < quantity.low:
+            bound = "a non-negative number" if quantity.low == 0 else f"at least {quantity.low:g}{unit}"
+            raise self.fail(where, f"{what} must be {bound}, got {_shown(raw)}")
+        if quantity.above_low and value == quantity.low:
+            raise self.fail(where, f"{what} must be above {quantity.low:g}{unit}, got {_shown(raw)}")
+        if value > quantity.high:
+            raise self.fail(where, f"{what} must be at most {quantity.high:g}{unit}, got {_shown(raw)}")
+        return value
+
+    def integer(self, parent: _Mapping, key: str, low: int, high: int, what: str = "", default: Any = ...) -> int:
+        """A whole number low..high (not a bool, not 2.0)."""
+        raw = self._given(parent, key, default)
+        if key not in parent:
+            return raw
+        if isinstance(raw, bool) or not isinstance(raw, int) or not low <= raw <= high:
+            raise self.fail(self.mark(parent, key), f"{what or repr(key)} must be a whole number {low}..{high}, got {_shown(raw)}")
+        return raw
+
+    def vector(self, parent: _Mapping, key: str, length: int | None, quantity: Quantity, default: Any = ...) -> tuple[float, ...]:
+        """A list of numbers in the quantity's range, of `length` items unless length is None."""
+        if key not in parent:
+            return self._given(parent, key, default)
+        raw = parent[key]
+        where = self.mark(parent, key)
+        ok = isinstance(raw, list) and len(raw) > 0 and (length is None or len(raw) == length)
+        if not ok or not all(is_number(v) for v in raw):
+            count = f"{length} " if length else ""
+            raise self.fail(where, f"'{key}' must be a list of {count}numbers")
+        return tuple(self.in_range(where, f"'{key}' values", v, quantity) for v in raw)
+
+    def names(self, parent: _Mapping, key: str) -> list[str]:
         raw = parent.get(key, [])
+        where = self.mark(parent, key)
         if not isinstance(raw, list) or not all(isinstance(v, str) for v in raw):
-            raise self.fail(self.mark(parent, key), f"'{key}' must be a list of names")
+            raise self.fail(where, f"'{key}' must be a list of names")
+        for name in raw:
+            self.check_name(where, f"a name in '{key}'", name)
         return list(raw)
 
     def pose(self, parent: _Mapping, key: str, default: Any = ...) -> Pose:
         if key not in parent:
-            if default is ...:
-                raise self.fail(parent, f"missing '{key}'")
-            return default
+            return self._given(parent, key, default)
         node = self.mapping(parent, key)
-        position = self.vector(node, "position", 3, (0.0, 0.0, 0.0))
+        self.only(node, ("position", "orientation", "rpy_deg"), f"under '{key}'")
+        position = self.vector(node, "position", 3, POSITION, (0.0, 0.0, 0.0))
         if "orientation" in node and "rpy_deg" in node:
             raise self.fail(node, "give either 'orientation' or 'rpy_deg', not both")
         if "rpy_deg" in node:
-            roll, pitch, yaw = np.radians(self.vector(node, "rpy_deg", 3))
+            roll, pitch, yaw = np.radians(self.vector(node, "rpy_deg", 3, ANGLE))
             quat = quat_from_rpy(roll, pitch, yaw)
         else:
-            quat = np.array(self.vector(node, "orientation", 4, (0.0, 0.0, 0.0, 1.0)))
+            quat = np.array(self.vector(node, "orientation", 4, QUATERNION, (0.0, 0.0, 0.0, 1.0)))
             if not np.isclose(np.linalg.norm(quat), 1.0, atol=1e-3):
                 raise self.fail(self.mark(node, "orientation"), "'orientation' must be a unit quaternion [x, y, z, w]")
         return Pose.from_arrays(np.array(position), quat_normalize(quat)).rounded(9)
 
     def signals(self, parent: _Mapping) -> dict[str, SignalSpec]:
         node = self.mapping(parent, "signals")
-        out: dict[str, SignalSpec] = {}
-        for name, raw in node.items():
-            if not isinstance(raw, dict) or len([k for k in ("output", "input") if k in raw]) != 1:
-                raise self.fail(self.mark(node, name), f"signal '{name}' needs exactly one of 'output' or 'input'")
-            kind = "output" if "output" in raw else "input"
-            index = self.value(raw, kind, int)
-            if not 0 <= index <= 7:
-                raise self.fail(self.mark(raw, kind), f"signal '{name}': standard digital I/O index must be 0..7")
-            default_name = f"{'do' if kind == 'output' else 'di'}_{name}"
-            controller_name = self.value(raw, "abb_name", str, default_name)
-            if not RAPID_SIGNAL_NAME.fullmatch(controller_name):
-                where = self.mark(raw, "abb_name") if "abb_name" in raw else self.mark(node, name)
-                given = f"'abb_name' {controller_name!r}" if "abb_name" in raw else f"the default ABB name {controller_name!r} of signal '{name}' (give 'abb_name')"
-                raise self.fail(where, f"{given} is not a RAPID signal name: a letter, then letters, digits or '_', at most 32 characters (the name the controller's I/O configuration gives the signal)")
-            out[name] = SignalSpec(name, kind, controller_name, index)
-        return out
+        return {name: self._signal(node, name) for name in node}
+
+    def _signal(self, node: _Mapping, name: str) -> SignalSpec:
+        raw = node[name]
+        self.check_name(self.mark(node, name), "a signal name", name)
+        if not isinstance(raw, dict) or len([k for k in ("output", "input") if k in raw]) != 1:
+            raise self.fail(self.mark(node, name), f"signal '{name}' needs exactly one of 'output' or 'input'")
+        self.only(raw, ("output", "input", "abb_name"), f"under signal '{name}'")
+        kind = "output" if "output" in raw else "input"
+        index = self.integer(raw, kind, 0, 7, f"signal '{name}': the standard digital I/O index '{kind}'")
+        default_name = f"{'do' if kind == 'output' else 'di'}_{name}"
+        controller_name = self.text(raw, "abb_name", default_name)
+        if not RAPID_SIGNAL_NAME.fullmatch(controller_name):
+            where = self.mark(raw, "abb_name") if "abb_name" in raw else self.mark(node, name)
+            shown = repr(_cut(controller_name))
+            given = f"'abb_name' {shown}" if "abb_name" in raw else f"the default ABB name {shown} of signal '{_cut(name)}' (give 'abb_name')"
+            raise self.fail(where, f"{given} is not a RAPID signal name: a letter, then letters, digits or '_', at most 32 characters (the name the controller's I/O configuration gives the signal)")
+        return SignalSpec(name, kind, controller_name, index)
+
+
+def _file_text(path: str, what: str) -> str:
+    """The text of a YAML input, at most MAX_FILE_BYTES of UTF-8."""
+    file = Path(path)
+    try:
+        if not file.is_file():
+            raise DemoError(path, f"no such {what} file")
+        with file.open("rb") as stream:
+            data = stream.read(MAX_FILE_BYTES + 1)
+    except OSError as error:
+        raise DemoError(path, f"cannot read the {what}: {error.strerror or error}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise DemoError(path, f"a {what} may have at most {MAX_FILE_BYTES} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise DemoError(path, f"not valid YAML: not UTF-8 text (byte {error.start})") from None
 
 
 def read_yaml(path: str, what: str) -> tuple[_Reader, _Mapping]:
     """A YAML mapping with line and column marks, and a reader for typed access to it.
     `what` names the kind of file in diagnostics ("cell description", "board description")."""
-    file = Path(path)
-    reader = _Reader(path)
-    if not file.is_file():
-        raise DemoError(path, f"no such {what} file")
+    loader = _BoundedLoader(_file_text(path, what))
     try:
-        root = yaml.load(file.read_text(encoding="utf-8"), Loader=_MarkedLoader)
+        node = loader.get_single_node()
+        root = _build(loader, node) if node is not None else None
+    except _Refused as refused:
+        line, column = _position(refused.mark)
+        raise DemoError(path, refused.message, Location(line=line, column=column)) from None
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark
         where = Location(line=mark.line + 1, column=mark.column + 1) if mark else None
-        raise DemoError(path, f"not valid YAML: {error.problem}", where) from None
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise DemoError(path, f"not valid YAML: {error}") from None
+        raise DemoError(path, f"not valid YAML: {_cut(str(error.problem), 120)}", where) from None
+    except (yaml.YAMLError, ValueError) as error:  # ValueError: an escape such as "\U00110000"
+        raise DemoError(path, f"not valid YAML: {_cut(str(error), 120)}") from None
+    finally:
+        loader.dispose()
     if not isinstance(root, dict):
         raise DemoError(path, f"a {what} is a YAML mapping")
-    return reader, root
+    return _Reader(path), root
+
+
+CELL_KEYS = (
+    "format", "name", "world_frame", "ontologies", "robots", "end_effectors", "object_classes", "objects",
+    "markers", "cameras", "place_tolerance", "dual_arm", "table",
+)  # fmt: skip
+ROBOT_KEYS = ("model", "urdf", "controller", "base", "home_deg", "end_effectors", "skills", "limits", "speeds", "signals", "free_paths")
+LIMITS_KEYS = ("max_tcp_speed", "workspace", "joints_deg", "joint_acceleration_deg", "joint_jerk_deg")
+SPEEDS_KEYS = ("transfer", "approach", "joint", "blend")
+END_EFFECTOR_KEYS = (
+    "class", "model", "skills", "tcp", "mass", "max_width", "max_payload", "force", "run_time", "actuation_time",
+    "signals", "fingers", "bit", "body_radius",
+)  # fmt: skip
+OBJECT_CLASS_KEYS = ("size", "mass", "grasp", "tip", "tool_offset", "stroke", "marker", "two_arm_grasp")
+OBJECT_KEYS = ("class", "pose", *OBJECT_CLASS_KEYS)
+ID_SECTIONS = {"robots": "a robot", "end_effectors": "an end effector", "objects": "an object"}  # one namespace
 
 
 def load_cell(path: str) -> Cell:
     """Read and check a cell description; raises DemoError naming file, line and column."""
     file = Path(path)
     reader, root = read_yaml(path, "cell description")
-    fmt = reader.value(root, "format", str, CELL_FORMAT)
+    reader.only(root, CELL_KEYS, "at the top level")
+    fmt = reader.text(root, "format", CELL_FORMAT)
     if fmt != CELL_FORMAT:
-        raise reader.fail(reader.mark(root, "format"), f"unsupported cell format '{fmt}', expected '{CELL_FORMAT}'")
-
-    ontologies = []
-    for name in reader.strings(root, "ontologies"):
-        found = resolve_ontology(name, relative_to=file.parent)
-        if found is None:
-            raise reader.fail(
-                reader.mark(root, "ontologies"), f"ontology '{name}' is neither shipped with demo2prog nor a file next to the cell"
-            )
-        ontologies.append(found)
-
+        raise reader.fail(reader.mark(root, "format"), f"unsupported cell format '{_cut(fmt)}', expected '{CELL_FORMAT}'")
+    ontologies = _ontologies(reader, root, file.parent)
+    _check_unique_ids(reader, root)
     end_effectors = [_end_effector(reader, key, node) for key, node in _entries(reader, root, "end_effectors")]
     robots = [_robot(reader, key, node, file.parent) for key, node in _entries(reader, root, "robots")]
     dictionary = _marker_dictionary(reader, root)
-    class_specs = {key: _object_spec(reader, node, dictionary) for key, node in _entries(reader, root, "object_classes")}
+    class_specs = {key: _object_spec(reader, node, dictionary, OBJECT_CLASS_KEYS, f"under object class '{key}'") for key, node in _entries(reader, root, "object_classes")}
     objects = [_cell_object(reader, key, node, dictionary) for key, node in _entries(reader, root, "objects")]
     if not robots:
         raise reader.fail(root, "the cell needs at least one robot under 'robots'")
     _check_references(reader, root, robots, end_effectors)
     return Cell(
         path=path,
-        name=reader.value(root, "name", str, file.stem),
-        world_frame=reader.value(root, "world_frame", str, "world"),
+        name=reader.text(root, "name", file.stem),
+        world_frame=reader.text(root, "world_frame", "world"),
         ontologies=ontologies,
         robots=robots,
         end_effectors=end_effectors,
         objects=objects,
         class_specs=class_specs,
-        place_tolerance=reader.positive(root, "place_tolerance", 0.005),
+        place_tolerance=reader.number(root, "place_tolerance", LENGTH, 0.005),
         marker_dictionary=dictionary,
         cameras=_cameras(reader, root, file.parent),
         dual_arm=_dual_arm(reader, root, robots),
@@ -479,54 +732,64 @@ def load_cell(path: str) -> Cell:
     )
 
 
+def _ontologies(reader: _Reader, root: _Mapping, base_dir: Path) -> list[Path]:
+    ontologies = []
+    for name in reader.names(root, "ontologies"):
+        try:
+            found = resolve_ontology(name, relative_to=base_dir)
+        except (OSError, ValueError):  # a name the file system cannot take
+            found = None
+        if found is None:
+            raise reader.fail(reader.mark(root, "ontologies"), f"ontology '{_cut(name)}' is neither shipped with demo2prog nor a file next to the cell")
+        ontologies.append(found)
+    return ontologies
+
+
 def _entries(reader: _Reader, root: _Mapping, key: str) -> list[tuple[str, _Mapping]]:
     node = reader.mapping(root, key)
     out = []
     for name, value in node.items():
-        if not isinstance(name, str) or not name:
-            raise reader.fail(reader.mark(node, str(name)), f"names under '{key}' must be non-empty strings")
+        reader.check_name(reader.mark(node, name), f"a name under '{key}'", name)
         if not isinstance(value, dict):
-            raise reader.fail(reader.mark(node, name), f"'{key}.{name}' must be a mapping")
+            raise reader.fail(reader.mark(node, name), f"'{key}.{_cut(name)}' must be a mapping")
         out.append((name, value))
     return out
 
 
+def _check_unique_ids(reader: _Reader, root: _Mapping) -> None:
+    """Robots, end effectors and objects are individuals of one knowledge base: one id each."""
+    entries = []
+    for section, kind in ID_SECTIONS.items():
+        node = root.get(section)
+        if isinstance(node, dict):
+            entries += [(node.key_lines[name], name, kind, reader.mark(node, name)) for name in node]
+    first: dict[str, tuple[int, str]] = {}
+    for line, name, kind, where in sorted(entries, key=lambda e: e[0]):
+        if name in first:
+            other_line, other_kind = first[name]
+            raise reader.fail(where, f"'{_cut(name)}' is already the id of {other_kind} (line {other_line}): robots, end effectors and objects share one namespace")
+        first[name] = (line, kind)
+
+
 def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Robot:
-    controller = reader.value(node, "controller", str)
-    if controller not in CONTROLLERS:
-        raise reader.fail(reader.mark(node, "controller"), f"controller must be one of {', '.join(CONTROLLERS)}")
-    limits_node = reader.mapping(node, "limits", required=True)
-    workspace = reader.mapping(limits_node, "workspace", required=True)
-    low, high = reader.vector(workspace, "min", 3), reader.vector(workspace, "max", 3)
-    if not all(a < b for a, b in zip(low, high)):
-        raise reader.fail(workspace, "workspace 'min' must be below 'max' on every axis")
-    limits = _limits(reader, limits_node, low, high)
-    speeds_node = reader.mapping(node, "speeds")
-    speeds = Speeds(
-        transfer=reader.positive(speeds_node, "transfer", 0.25),
-        approach=reader.positive(speeds_node, "approach", 0.05),
-        joint=reader.positive(speeds_node, "joint", 1.0),
-        blend=reader.positive(speeds_node, "blend", 0.01),
-    )
-    for name in ("transfer", "approach"):
-        value = getattr(speeds, name)
-        if value > limits.max_tcp_speed:
-            raise reader.fail(
-                reader.mark(speeds_node, name),
-                f"robot '{robot_id}': speed '{name}' {value} m/s is above the cell's max_tcp_speed "
-                f"{limits.max_tcp_speed} m/s",
-            )
-    home = reader.vector(node, "home_deg", None, (0.0,) * 6)
+    reader.only(node, ROBOT_KEYS, f"under robot '{robot_id}'")
+    controller = _choice(reader, node, "controller", CONTROLLERS)
+    urdf, joints = _kinematic_model(reader, node, base_dir)
+    limits = _limits(reader, reader.mapping(node, "limits", required=True), joints)
+    speeds = _speeds(reader, reader.mapping(node, "speeds"), robot_id, limits)
+    home = reader.vector(node, "home_deg", None, JOINT_ANGLE, (0.0,) * joints)
+    if len(home) != joints:
+        raise reader.fail(reader.mark(node, "home_deg"), f"'home_deg' needs {joints} values, one per joint of the robot's model, got {len(home)}")
     return Robot(
         id=robot_id,
-        model=reader.value(node, "model", str),
-        urdf=_urdf(reader, node, base_dir),
+        model=reader.text(node, "model"),
+        urdf=urdf,
         free_paths=_choice(reader, node, "free_paths", ("rdp", "dmp"), "rdp"),
         controller=controller,
         base=reader.pose(node, "base", Pose()),
         home=tuple(math.radians(v) for v in home),
-        skills=reader.strings(node, "skills"),
-        tools=reader.strings(node, "end_effectors"),
+        skills=reader.names(node, "skills"),
+        tools=reader.names(node, "end_effectors"),
         limits=limits,
         speeds=speeds,
         signals=reader.signals(node),
@@ -534,63 +797,121 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Ro
     )
 
 
-def _limits(reader: _Reader, node: _Mapping, low, high) -> Limits:
-    joints = reader.mapping(node, "joints_deg")
-    joints_min = _radians(reader.vector(joints, "min", None, None))
-    joints_max = _radians(reader.vector(joints, "max", None, None))
-    if joints_min and joints_max and (len(joints_min) != len(joints_max) or not all(a < b for a, b in zip(joints_min, joints_max))):
-        raise reader.fail(joints, "'joints_deg' needs as many 'min' as 'max' values, each below its 'max'")
-    dynamics = []
-    for key in ("joint_acceleration_deg", "joint_jerk_deg"):
-        value = node.get(key)
-        vector = (reader.positive(node, key),) if isinstance(value, (int, float)) else reader.vector(node, key, None, None)
-        if vector is not None and not all(v > 0 for v in vector):
-            raise reader.fail(reader.mark(node, key), f"'{key}' must be positive")
-        dynamics.append(_radians(vector))
-    return Limits(reader.positive(node, "max_tcp_speed"), low, high, joints_min, joints_max, dynamics[0], dynamics[1], node.line)
+def _kinematic_model(reader: _Reader, node: _Mapping, base_dir: Path) -> tuple[Path, int]:
+    """The robot's URDF, its own `urdf:` file (next to the cell) or the shipped one of its
+    `model`, checked to be an arm the compiler can solve; and its number of joints."""
+    from demo2prog.robots import UrdfError, check_urdf, shipped_models, shipped_urdf
+
+    model = reader.text(node, "model")
+    if "urdf" in node:
+        path, where = _urdf_path(reader, node, base_dir), reader.mark(node, "urdf")
+    elif model in shipped_models():
+        path, where = shipped_urdf(model), reader.mark(node, "model")
+    else:
+        raise reader.fail(
+            reader.mark(node, "model"), f"unknown robot model '{_cut(model)}' (shipped: {', '.join(shipped_models())}); give your own with 'urdf:'"
+        )
+    try:
+        return path, check_urdf(path).dof
+    except UrdfError as error:
+        raise reader.fail(where, f"URDF '{_cut(path.name)}': {error}") from None
+
+
+def _urdf_path(reader: _Reader, node: _Mapping, base_dir: Path) -> Path:
+    name = reader.text(node, "urdf")
+    try:
+        path = (base_dir / name).resolve()
+        found = path.is_file()
+    except (OSError, ValueError):
+        found = False
+    if not found:
+        raise reader.fail(reader.mark(node, "urdf"), f"URDF file '{_cut(name)}' not found next to the cell")
+    return path
+
+
+def _limits(reader: _Reader, node: _Mapping, joints: int) -> Limits:
+    reader.only(node, LIMITS_KEYS, "under 'limits'")
+    workspace = reader.mapping(node, "workspace", required=True)
+    reader.only(workspace, ("min", "max"), "under 'workspace'")
+    low, high = reader.vector(workspace, "min", 3, POSITION), reader.vector(workspace, "max", 3, POSITION)
+    if not all(a < b for a, b in zip(low, high)):
+        raise reader.fail(workspace, "workspace 'min' must be below 'max' on every axis")
+    joint_range = reader.mapping(node, "joints_deg")
+    reader.only(joint_range, ("min", "max"), "under 'joints_deg'")
+    joints_min = reader.vector(joint_range, "min", joints, JOINT_ANGLE, None)
+    joints_max = reader.vector(joint_range, "max", joints, JOINT_ANGLE, None)
+    if joints_min and joints_max and not all(a < b for a, b in zip(joints_min, joints_max)):
+        raise reader.fail(joint_range, f"'joints_deg' needs {joints} 'min' and 'max' values (one per joint), each 'min' below its 'max'")
+    return Limits(
+        max_tcp_speed=reader.number(node, "max_tcp_speed", LINEAR_SPEED),
+        workspace_min=low,
+        workspace_max=high,
+        joints_min=_radians(joints_min),
+        joints_max=_radians(joints_max),
+        joint_acceleration=_radians(_per_joint(reader, node, "joint_acceleration_deg", JOINT_ACCELERATION, joints)),
+        joint_jerk=_radians(_per_joint(reader, node, "joint_jerk_deg", JOINT_JERK, joints)),
+        line=node.line,
+    )
+
+
+def _per_joint(reader: _Reader, node: _Mapping, key: str, quantity: Quantity, joints: int) -> tuple[float, ...] | None:
+    """One value for every joint or a list of one per joint."""
+    if is_number(node.get(key)):
+        return (reader.number(node, key, quantity),)
+    values = reader.vector(node, key, None, quantity, None)
+    if values is not None and len(values) not in (1, joints):
+        raise reader.fail(reader.mark(node, key), f"'{key}' takes one value or one per joint ({joints}), got {len(values)}")
+    return values
+
+
+def _speeds(reader: _Reader, node: _Mapping, robot_id: str, limits: Limits) -> Speeds:
+    reader.only(node, SPEEDS_KEYS, "under 'speeds'")
+    speeds = Speeds(
+        transfer=reader.number(node, "transfer", LINEAR_SPEED, 0.25),
+        approach=reader.number(node, "approach", LINEAR_SPEED, 0.05),
+        joint=reader.number(node, "joint", JOINT_SPEED, 1.0),
+        blend=reader.number(node, "blend", DISTANCE, 0.01),
+    )
+    for name in ("transfer", "approach"):
+        value = getattr(speeds, name)
+        if value > limits.max_tcp_speed:
+            raise reader.fail(
+                reader.mark(node, name),
+                f"robot '{robot_id}': speed '{name}' {value} m/s is above the cell's max_tcp_speed {limits.max_tcp_speed} m/s",
+            )
+    return speeds
 
 
 def _radians(values: tuple[float, ...] | None) -> tuple[float, ...] | None:
     return tuple(math.radians(v) for v in values) if values else None
 
 
-def _choice(reader: _Reader, node: _Mapping, key: str, choices: tuple[str, ...], default: str) -> str:
-    value = reader.value(node, key, str, default)
+def _choice(reader: _Reader, node: _Mapping, key: str, choices: tuple[str, ...], default: Any = ...) -> str:
+    value = reader.text(node, key, default)
     if value not in choices:
-        raise reader.fail(reader.mark(node, key), f"'{key}' must be one of {', '.join(choices)}, got '{value}'")
+        raise reader.fail(reader.mark(node, key), f"'{key}' must be one of {', '.join(choices)}, got '{_cut(value)}'")
     return value
 
 
-def _urdf(reader: _Reader, node: _Mapping, base_dir: Path) -> Path | None:
-    """The robot's URDF: its own `urdf:` file (next to the cell), else the shipped model."""
-    from demo2prog.robots import shipped_urdf
-
-    if "urdf" in node:
-        path = (base_dir / reader.value(node, "urdf", str)).resolve()
-        if not path.is_file():
-            raise reader.fail(reader.mark(node, "urdf"), f"URDF file '{node['urdf']}' not found next to the cell")
-        return path
-    return shipped_urdf(str(node.get("model", "")))
-
-
 def _end_effector(reader: _Reader, device_id: str, node: _Mapping) -> EndEffector:
+    reader.only(node, END_EFFECTOR_KEYS, f"under end effector '{device_id}'")
     return EndEffector(
         id=device_id,
-        owl_class=reader.value(node, "class", str),
-        model=reader.value(node, "model", str, ""),
-        skills=reader.strings(node, "skills"),
+        owl_class=reader.text(node, "class"),
+        model=reader.text(node, "model", ""),
+        skills=reader.names(node, "skills"),
         tcp=reader.pose(node, "tcp", Pose()),
-        mass=reader.positive(node, "mass", 0.0),
-        max_width=reader.positive(node, "max_width", 0.0),
-        max_payload=reader.positive(node, "max_payload", 0.0),
-        force=reader.positive(node, "force", 0.0),
-        run_time=reader.positive(node, "run_time", 0.0),
-        actuation_time=reader.positive(node, "actuation_time", 0.5),
+        mass=reader.number(node, "mass", MASS, 0.0),
+        max_width=reader.number(node, "max_width", LENGTH, 0.0),
+        max_payload=reader.number(node, "max_payload", MASS, 0.0),
+        force=reader.number(node, "force", FORCE, 0.0),
+        run_time=reader.number(node, "run_time", DURATION, 0.0),
+        actuation_time=reader.number(node, "actuation_time", DURATION, 0.5),
         signals=reader.signals(node),
         line=node.line,
         fingers=_dimensions(reader, node, "fingers", ("length", "thickness", "depth")),
         bit=_dimensions(reader, node, "bit", ("length", "radius")),
-        body_radius=reader.positive(node, "body_radius", 0.0),
+        body_radius=reader.number(node, "body_radius", LENGTH, 0.0),
     )
 
 
@@ -605,11 +926,7 @@ def _dimensions(reader: _Reader, node: _Mapping, key: str, names: tuple[str, ...
     reader.only(spec, names, f"under '{key}'")
     kind = {"fingers": Fingers, "bit": Bit}[key]
     default = kind()
-    values = {name: reader.positive(spec, name, getattr(default, name)) for name in names}
-    for name, value in values.items():
-        if value <= 0:
-            raise reader.fail(reader.mark(spec, name), f"{key} '{name}' must be positive (metres)")
-    return kind(**values)
+    return kind(**{name: reader.number(spec, name, LENGTH, getattr(default, name)) for name in names})
 
 
 def _marker(reader: _Reader, parent: _Mapping, object_level: bool, dictionary: str) -> MarkerSpec | None:
@@ -621,23 +938,19 @@ def _marker(reader: _Reader, parent: _Mapping, object_level: bool, dictionary: s
     if "id" in node:
         if not object_level:
             raise reader.fail(reader.mark(node, "id"), "a class's marker gives 'size' and 'pose'; the 'id' goes on each object's marker")
-        marker_id = reader.value(node, "id", int)
-        if isinstance(node["id"], bool) or marker_id != node["id"] or marker_id < 0:
-            raise reader.fail(reader.mark(node, "id"), f"marker 'id' must be a non-negative integer, got {node['id']!r}")
+        marker_id = reader.integer(node, "id", 0, max(ARUCO_DICTIONARIES.values()), "marker 'id'")
         if marker_id >= ARUCO_DICTIONARIES[dictionary]:
             raise reader.fail(reader.mark(node, "id"), f"marker id {marker_id} is not in {dictionary} (ids 0..{ARUCO_DICTIONARIES[dictionary] - 1})")
-    size = reader.positive(node, "size", None)
-    if size is not None and size <= 0:
-        raise reader.fail(reader.mark(node, "size"), "marker 'size' must be positive (metres)")
+    size = reader.number(node, "size", LENGTH, None)
     return MarkerSpec(marker_id, size, reader.pose(node, "pose", None), node.line)
 
 
 def _marker_dictionary(reader: _Reader, root: _Mapping) -> str:
     node = reader.mapping(root, "markers")
     reader.only(node, ("dictionary",), "under 'markers'")
-    name = reader.value(node, "dictionary", str, DEFAULT_DICTIONARY)
+    name = reader.text(node, "dictionary", DEFAULT_DICTIONARY)
     if name not in ARUCO_DICTIONARIES:
-        raise reader.fail(reader.mark(node, "dictionary"), f"unknown ArUco dictionary '{name}'; e.g. DICT_4X4_50, DICT_5X5_100, DICT_APRILTAG_36h11")
+        raise reader.fail(reader.mark(node, "dictionary"), f"unknown ArUco dictionary '{_cut(name)}'; e.g. DICT_4X4_50, DICT_5X5_100, DICT_APRILTAG_36h11")
     return name
 
 
@@ -647,40 +960,43 @@ def _cameras(reader: _Reader, root: _Mapping, base: Path) -> dict[str, Any]:
     node = reader.mapping(root, "cameras")
     cameras = {}
     for frame, entry in node.items():
+        reader.check_name(reader.mark(node, frame), "a camera frame", frame)
         if not isinstance(entry, dict) or "calibration" not in entry:
-            raise reader.fail(reader.mark(node, str(frame)), f"camera '{frame}' needs a 'calibration' file (written by demo2prog calibrate)")
-        name = reader.value(entry, "calibration", str)
+            raise reader.fail(reader.mark(node, frame), f"camera '{_cut(frame)}' needs a 'calibration' file (written by demo2prog calibrate)")
+        reader.only(entry, ("calibration",), f"under camera '{_cut(frame)}'")
+        name = reader.text(entry, "calibration")
         path = Path(name) if Path(name).is_absolute() else base / name
         calibration = load_camera_calibration(str(path))
         if calibration.frame_id and calibration.frame_id != frame:
-            raise reader.fail(
-                reader.mark(entry, "calibration"), f"{name} calibrates camera frame '{calibration.frame_id}', not '{frame}'"
-            )
-        cameras[str(frame)] = calibration
+            raise reader.fail(reader.mark(entry, "calibration"), f"{_cut(name)} calibrates camera frame '{_cut(calibration.frame_id)}', not '{_cut(frame)}'")
+        cameras[frame] = calibration
     return cameras
 
 
-def _object_spec(reader: _Reader, node: _Mapping, dictionary: str, object_level: bool = False) -> ObjectSpec:
-    grasp = None
-    if "grasp" in node:
-        grasp_node = reader.mapping(node, "grasp")
-        reader.only(grasp_node, ("offset", "approach", "width", "symmetry"), "under 'grasp'")
-        grasp = GraspSpec(
-            offset=reader.pose(grasp_node, "offset", Pose()),
-            approach=reader.positive(grasp_node, "approach", 0.05),
-            width=reader.positive(grasp_node, "width", 0.0),
-            symmetry=_symmetry(reader, grasp_node),
-        )
-    size = reader.vector(node, "size", 3, None)
+def _object_spec(reader: _Reader, node: _Mapping, dictionary: str, allowed: tuple[str, ...], where: str, object_level: bool = False) -> ObjectSpec:
+    reader.only(node, allowed, where)
     return ObjectSpec(
         two_arm_grasp=_two_arm_grasp(reader, node),
-        size=size,
-        mass=reader.positive(node, "mass", None),
-        grasp=grasp,
+        size=reader.vector(node, "size", 3, LENGTH, None),
+        mass=reader.number(node, "mass", MASS, None),
+        grasp=_grasp(reader, node),
         tip=reader.pose(node, "tip", None),
         place_offset=reader.pose(node, "tool_offset", None),
-        stroke=reader.positive(node, "stroke", None),
+        stroke=reader.number(node, "stroke", LENGTH, None),
         marker=_marker(reader, node, object_level, dictionary),
+    )
+
+
+def _grasp(reader: _Reader, node: _Mapping) -> GraspSpec | None:
+    if "grasp" not in node:
+        return None
+    grasp = reader.mapping(node, "grasp")
+    reader.only(grasp, ("offset", "approach", "width", "symmetry"), "under 'grasp'")
+    return GraspSpec(
+        offset=reader.pose(grasp, "offset", Pose()),
+        approach=reader.number(grasp, "approach", DISTANCE, 0.05),
+        width=reader.number(grasp, "width", DISTANCE, 0.0),
+        symmetry=_symmetry(reader, grasp),
     )
 
 
@@ -697,7 +1013,7 @@ def _symmetry(reader: _Reader, grasp: _Mapping) -> int | None:
     if raw == "round":
         return ROUND_SYMMETRY
     if isinstance(raw, bool) or not isinstance(raw, int) or not 1 <= raw <= MAX_SYMMETRY:
-        raise reader.fail(reader.mark(grasp, "symmetry"), f"grasp 'symmetry' is a whole number of turns 1..{MAX_SYMMETRY} about the approach axis, or 'round'; got {raw!r}")
+        raise reader.fail(reader.mark(grasp, "symmetry"), f"grasp 'symmetry' is a whole number of turns 1..{MAX_SYMMETRY} about the approach axis, or 'round'; got {_shown(raw)}")
     return raw
 
 
@@ -712,7 +1028,7 @@ def _two_arm_grasp(reader: _Reader, node: _Mapping) -> TwoArmGrasp | None:
             raise reader.fail(grasp, f"two_arm_grasp needs '{hand}' (the TCP of the arm doing the operator's {hand} hand)")
         reader.only(reader.mapping(grasp, hand), ("offset",), f"under two_arm_grasp '{hand}'")
         offsets[hand] = reader.pose(reader.mapping(grasp, hand), "offset", Pose())
-    return TwoArmGrasp(offsets, reader.positive(grasp, "approach", 0.05), reader.positive(grasp, "width", 0.0))
+    return TwoArmGrasp(offsets, reader.number(grasp, "approach", DISTANCE, 0.05), reader.number(grasp, "width", DISTANCE, 0.0))
 
 
 def _dual_arm(reader: _Reader, root: _Mapping, robots: list[Robot]) -> DualArm | None:
@@ -723,15 +1039,15 @@ def _dual_arm(reader: _Reader, root: _Mapping, robots: list[Robot]) -> DualArm |
     known = {r.id: r for r in robots}
     arms = {}
     for key in ("left", "right"):
-        arm = reader.value(node, key, str)
+        arm = reader.text(node, key)
         if arm not in known:
-            raise reader.fail(reader.mark(node, key), f"dual_arm '{key}' names an unknown robot '{arm}'")
+            raise reader.fail(reader.mark(node, key), f"dual_arm '{key}' names an unknown robot '{_cut(arm)}'")
         arms[key] = arm
     if arms["left"] == arms["right"]:
         raise reader.fail(node, "dual_arm needs two different robots for 'left' and 'right'")
     if known[arms["left"]].controller != known[arms["right"]].controller:
         raise reader.fail(node, "the two arms of 'dual_arm' must have the same controller")
-    master = reader.value(node, "master", str, arms["left"])
+    master = reader.text(node, "master", arms["left"])
     if master not in arms.values():
         raise reader.fail(reader.mark(node, "master"), f"dual_arm 'master' must be '{arms['left']}' or '{arms['right']}'")
     return DualArm(arms["left"], arms["right"], master, node.line)
@@ -742,21 +1058,15 @@ def _table(reader: _Reader, root: _Mapping) -> TableSpec:
         return TableSpec()
     node = reader.mapping(root, "table")
     reader.only(node, ("id", "height"), "under 'table'")
-    height = reader.value(node, "height", float, 0.0)
-    if not math.isfinite(height):
-        raise reader.fail(reader.mark(node, "height"), f"'height' must be a finite number, got {height}")
-    table_id = reader.value(node, "id", str, None)
-    if table_id is not None and not table_id:
-        raise reader.fail(reader.mark(node, "id"), "'id' must be a non-empty name")
-    return TableSpec(table_id, height, node.line)
+    return TableSpec(reader.text(node, "id", None), reader.number(node, "height", POSITION, 0.0), node.line)
 
 
 def _cell_object(reader: _Reader, object_id: str, node: _Mapping, dictionary: str) -> CellObject:
     return CellObject(
         id=object_id,
-        owl_class=reader.value(node, "class", str),
+        owl_class=reader.text(node, "class"),
         pose=reader.pose(node, "pose", None),
-        spec=_object_spec(reader, node, dictionary, object_level=True),
+        spec=_object_spec(reader, node, dictionary, OBJECT_KEYS, f"under object '{object_id}'", object_level=True),
         line=node.line,
     )
 
@@ -769,7 +1079,7 @@ def _check_references(reader: _Reader, root: _Mapping, robots: list[Robot], tool
         for tool in robot.tools:
             where = reader.mark(reader.mapping(robots_node, robot.id), "end_effectors")
             if tool not in known:
-                raise reader.fail(where, f"robot '{robot.id}' names an unknown end effector '{tool}'")
+                raise reader.fail(where, f"robot '{robot.id}' names an unknown end effector '{_cut(tool)}'")
             if tool in owners:
                 raise reader.fail(where, f"end effector '{tool}' is mounted on both '{owners[tool]}' and '{robot.id}'")
             owners[tool] = robot.id

@@ -1,0 +1,306 @@
+"""Hostile cell files (issue 15): each is refused with one located, short message, never a
+traceback, a hang or a memory blow-up; the bounds are those of docs/cell-format.md."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import CELL, DEMO, ROOT
+from demo2prog.calibration import load_camera_calibration
+from demo2prog.cell import MAX_FILE_BYTES, MAX_ITEMS, MAX_NAME_CHARS, MAX_VALUES, load_cell
+from demo2prog.diagnostics import DemoError
+
+SOURCE = CELL.read_text(encoding="utf-8")
+RGBD = ROOT / "examples" / "control_cabinet_rgbd"
+URDF_DIR = ROOT / "demo2prog" / "robots"
+# Ten times ten times ... : 10^9 strings once expanded, a few hundred bytes written.
+LAUGHS = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{name}: &{name} [{', '.join([f'*{previous}'] * 10)}]\n" for previous, name in zip("abcdefghi", "bcdefghij")
+)
+
+
+def _changed(tmp_path: Path, old: str, new: str, text: str = SOURCE) -> str:
+    """The control-cabinet cell with one thing changed, written to tmp_path."""
+    assert old in text
+    path = tmp_path / "cell.yaml"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    return str(path)
+
+
+def _refused(path: str, pattern: str) -> DemoError:
+    with pytest.raises(DemoError) as caught:
+        load_cell(path)
+    error = caught.value
+    assert re.search(pattern, error.message), error.message
+    assert len(str(error)) < 300 and "\n" not in str(error)
+    return error
+
+
+def _line_of(text: str, fragment: str) -> int:
+    return text[: text.index(fragment)].count("\n") + 1
+
+
+# ------------------------------------------------------------------ the YAML layer
+
+
+@pytest.mark.parametrize(
+    "tagged",
+    ["!!int 0.925", "!!float abc", "!!python/object/apply:os.system ['true']", "!!binary aGVsbG8=", "!!timestamp 2001-12-14", "!!set {a, b}", "!metres 0.925"],
+)
+def test_explicit_yaml_tags_are_refused_where_they_are(tmp_path, tagged):
+    tag = tagged.split()[0]
+    error = _refused(_changed(tmp_path, "mass: 0.925", f"mass: {tagged}"), rf"^YAML tags \({re.escape(tag)}\) are not supported: write the plain value$")
+    assert error.where.line == _line_of(SOURCE, "mass: 0.925")
+
+
+def test_a_billion_laughs_is_refused_at_the_alias_that_passes_the_bound(tmp_path):
+    path = tmp_path / "cell.yaml"
+    path.write_text(LAUGHS + SOURCE, encoding="utf-8")
+    error = _refused(str(path), rf"more than {MAX_VALUES} values in the file")
+    assert error.where.line == 4  # d: 10^4 values once its aliases are expanded
+
+
+def test_an_alias_tree_where_a_number_goes_is_refused_without_echoing_it(tmp_path):
+    error = _refused(_changed(tmp_path, "mass: 0.925", "mass: *j", LAUGHS + SOURCE), "more than")
+    assert "x, x" not in error.message
+    anchored = SOURCE.replace("base: {position: [0, 0, 0]", "base: {position: &origin [0, 0, 0]", 1)
+    error = _refused(_changed(tmp_path, "mass: 0.925", "mass: *origin", anchored), r"^'mass' has an invalid value a list$")
+
+
+def test_a_merge_bomb_is_refused(tmp_path):
+    bomb = "m0: &m0 {a: 1, b: 2, c: 3, d: 4}\n" + "".join(
+        f"m{i}: &m{i} {{<<: [*m{i - 1}, *m{i - 1}, *m{i - 1}, *m{i - 1}]}}\n" for i in range(1, 12)
+    )
+    path = tmp_path / "cell.yaml"
+    path.write_text(bomb + SOURCE, encoding="utf-8")
+    _refused(str(path), rf"more than {MAX_VALUES} values")
+
+
+def test_an_alias_inside_its_own_anchor_is_refused(tmp_path):
+    path = tmp_path / "cell.yaml"
+    path.write_text(SOURCE + "loop: &loop [1, *loop]\n", encoding="utf-8")
+    _refused(str(path), r"alias '\*loop' is inside its own anchor")
+
+
+def test_aliases_within_the_bound_still_work():
+    """lid_box's second gripper is its first one with other signals (`<<: *gripper`)."""
+    cell = load_cell(str(ROOT / "examples" / "lid_box" / "cell.yaml"))
+    left, right = cell.end_effector("gripper_l"), cell.end_effector("gripper_r")
+    assert (right.max_width, right.mass, right.skills) == (left.max_width, left.mass, left.skills)
+    assert right.signals["close"].controller_name == "do_grip_r_close" and right.signals["close"].index == 2
+
+
+@pytest.mark.parametrize(
+    "old, new, pattern",
+    [
+        ("name: control-cabinet", "? [a, b]\n: 1\nname: control-cabinet", r"a key must be a name, not a list or a mapping"),
+        ("  holder1:", "  tray_parts:", r"duplicate key 'tray_parts' \(first at line \d+\)"),
+        ("objects:", "deep: " + "[" * 5000 + "]" * 5000 + "\nobjects:", r"nested more than 20 deep|exceeded maximum nesting depth"),
+        ("objects:", "deep:\n" + "".join("  " * (i + 1) + f"k{i}:\n" for i in range(40)) + "objects:", r"nested more than 20 deep"),
+        ("skills: [ScrewTighten]", "skills: [" + ", ".join(["ScrewTighten"] * (MAX_ITEMS + 1)) + "]", rf"more than {MAX_ITEMS} entries in one mapping or list"),
+        ("mass: 0.925", "mass: 1" + "0" * 400, r"a number of more than 100 characters"),
+        ("mass: 0.925", "mass: 1" + "0" * 5000, r"a number of more than 100 characters"),
+        ("class: Tray, size: [0.14", 'class: "Tr\\U00110000ay", size: [0.14', r"not valid YAML"),
+    ],
+)
+def test_structures_that_would_crash_or_hang_the_loader_are_refused(tmp_path, old, new, pattern):
+    error = _refused(_changed(tmp_path, old, new), pattern)
+    assert error.where is not None and error.where.line is not None
+
+
+def test_a_file_above_the_size_bound_is_refused_unread(tmp_path):
+    path = tmp_path / "cell.yaml"
+    path.write_text(SOURCE + "#" * MAX_FILE_BYTES, encoding="utf-8")
+    _refused(str(path), rf"at most {MAX_FILE_BYTES} bytes")
+
+
+def test_camera_calibrations_go_through_the_same_loader(tmp_path):
+    text = (RGBD / "camera.yaml").read_text(encoding="utf-8")
+    path = tmp_path / "camera.yaml"
+    path.write_text(LAUGHS + text, encoding="utf-8")
+    with pytest.raises(DemoError, match=rf"camera.yaml:4:\d+: more than {MAX_VALUES} values"):
+        load_camera_calibration(str(path))
+    path.write_text(text.replace("  - [0.0, 0.0, 1.000000]", "  - [0.0, .inf, 1.0]"), encoding="utf-8")
+    with pytest.raises(DemoError, match=r"camera.yaml:\d+:\d+: 'camera_matrix' values must be at most"):
+        load_camera_calibration(str(path))
+
+
+# ------------------------------------------------------------------ numbers
+
+
+@pytest.mark.parametrize(
+    "old, new, pattern",
+    [
+        ("base: {position: [0, 0, 0]", "base: {position: [1.0e+308, 0, 0]", r"'position' values must be at most 100 m, got 1e\+308"),
+        ("base: {position: [0, 0, 0]", "base: {position: [.inf, 0, 0]", r"'position' values must be at most 100 m, got inf"),
+        ("base: {position: [0, 0, 0]", "base: {position: [.nan, 0, 0]", r"'position' values must be a number, got nan"),
+        ("rpy_deg: [0, 0, 180]", "rpy_deg: [0, 0, 1.0e+30]", r"'rpy_deg' values must be at most 360 deg"),
+        ("max_tcp_speed: 1.0 ", "max_tcp_speed: .nan ", r"'max_tcp_speed' must be a number, got nan"),
+        ("max_tcp_speed: 1.0 ", "max_tcp_speed: 1000 ", r"'max_tcp_speed' must be at most 10 m/s"),
+        ("size: [0.14, 0.16, 0.02]", "size: [0.14, -0.16, 0.02]", r"'size' values must be a non-negative number, got -0.16"),
+        ("size: [0.14, 0.16, 0.02]", "size: [0.14, 0, 0.02]", r"'size' values must be above 0 m, got 0"),
+        ("mass: 0.012", "mass: 0", r"'mass' must be above 0 kg, got 0"),
+        ("mass: 0.925", "mass: -1", r"'mass' must be a non-negative number, got -1"),
+        ("force: 40", "force: 0", r"'force' must be above 0 N"),
+        ("transfer: 1.0, approach: 0.12", "transfer: 0, approach: 0.12", r"'transfer' must be above 0 m/s, got 0"),
+        ("joint: 2.0", "joint: -2.0", r"'joint' must be a non-negative number"),
+        ("max_width: 0.085", "max_width: 0.0", r"'max_width' must be above 0 m"),
+        ("run_time: 1.5", "run_time: -1.5", r"'run_time' must be a non-negative number"),
+        ("approach: 0.06, width: 0.045}\n  GroundTerminalBlock", "approach: -0.06, width: 0.045}\n  GroundTerminalBlock", r"'approach' must be a non-negative number"),
+        ("mass: 0.925", "mass: true", r"'mass' has an invalid value True"),
+    ],
+)
+def test_numbers_must_be_finite_and_in_their_documented_range(tmp_path, old, new, pattern):
+    error = _refused(_changed(tmp_path, old, new), pattern)
+    assert error.where.line == _line_of(SOURCE, old)
+
+
+@pytest.mark.parametrize(
+    "new, pattern",
+    [
+        ("turn_out: {output: 2.7}", r"signal 'turn_out': the standard digital I/O index 'output' must be a whole number 0..7, got 2.7"),
+        ("turn_out: {output: True}", r"must be a whole number 0..7, got True"),
+        ("turn_out: {output: .inf}", r"must be a whole number 0..7, got inf"),
+        ("turn_out: {output: 8}", r"must be a whole number 0..7, got 8"),
+        ("turn_out: {output: -1}", r"must be a whole number 0..7, got -1"),
+        ("turn_out: {output: '4'}", r"must be a whole number 0..7, got '4'"),
+        ("turn_out: {output: 4, inverted: true}", r"unknown field 'inverted' under signal 'turn_out'"),
+    ],
+)
+def test_a_signal_index_is_a_whole_number_0_to_7(tmp_path, new, pattern):
+    _refused(_changed(tmp_path, "turn_out: {output: 4}", new), pattern)
+
+
+def test_home_and_joint_limits_have_one_value_per_joint_of_the_model(tmp_path):
+    _refused(_changed(tmp_path, "home_deg: [0, -90, 90, -90, -90, 0]", "home_deg: [0, -90, 90]"), r"'home_deg' needs 6 values, one per joint of the robot's model, got 3")
+    limits = "      max_tcp_speed: 1.0            # m/s\n"
+    joints = limits + "      joints_deg: {min: [-170, -170, -170], max: [170, 170, 170]}\n"
+    _refused(_changed(tmp_path, limits, joints), r"'min' must be a list of 6 numbers")
+    dynamics = limits + "      joint_acceleration_deg: [100, 100]\n"
+    _refused(_changed(tmp_path, limits, dynamics), r"'joint_acceleration_deg' takes one value or one per joint \(6\), got 2")
+    default = load_cell(_changed(tmp_path, "    home_deg: [0, -90, 90, -90, -90, 0]\n", ""))
+    assert default.robot("ur5e").home == (0.0,) * 6
+
+
+# ------------------------------------------------------------------ names and ids
+
+
+@pytest.mark.parametrize(
+    "old, new, pattern",
+    [
+        ("  holder1:", "  '':", r"a name under 'objects' is empty"),
+        ("  holder1:", "  " + "h" * (MAX_NAME_CHARS + 1) + ":", rf"a name under 'objects' is {MAX_NAME_CHARS + 1} characters long, more than {MAX_NAME_CHARS}"),
+        ("class: Tray, size: [0.14", 'class: "Tr\\0ay", size: [0.14', r"'class' contains a NUL character"),
+        ("    model: ur5e\n", "    model: " + "u" * 5000 + "\n", r"'model' is 5000 characters long, more than 200"),
+        ("abb_name: do_turn_out", "abb_name: ''", r"'abb_name' is empty"),
+        ("abb_name: do_turn_out", "abb_name: ~", r"'abb_name' has no value"),
+        ("name: control-cabinet", "name: 2024", r"'name' must be text, got 2024"),
+        ("skills: [ScrewTighten]", "skills: [ScrewTighten, '']", r"a name in 'skills' is empty"),
+    ],
+)
+def test_names_are_non_empty_bounded_text(tmp_path, old, new, pattern):
+    _refused(_changed(tmp_path, old, new), pattern)
+
+
+@pytest.mark.parametrize(
+    "old, new, first, kind",
+    [
+        ("  holder1:", "  gripper:", "  gripper:\n", "an end effector"),
+        ("  holder1:", "  irb120:", "  irb120:\n", "a robot"),
+        ("  gripper:\n    class: ParallelGripper", "  ur5e:\n    class: ParallelGripper", "  ur5e:\n", "a robot"),
+    ],
+)
+def test_robots_end_effectors_and_objects_share_one_namespace(tmp_path, old, new, first, kind):
+    name = new.split(":")[0].strip()
+    error = _refused(_changed(tmp_path, old, new), rf"^'{name}' is already the id of {kind} \(line {_line_of(SOURCE, first)}\): robots, end effectors and objects share one namespace$")
+    assert error.where.line >= _line_of(SOURCE, old)
+
+
+# ------------------------------------------------------------------ fields and models
+
+
+@pytest.mark.parametrize(
+    "old, new, pattern",
+    [
+        ("world_frame: world", "world_frame: world\ncolour: red", r"unknown field 'colour' at the top level"),
+        ("    controller: ur\n", "    controller: ur\n    controler: ur\n", r"unknown field 'controler' under robot 'ur5e'"),
+        ("      max_tcp_speed: 1.0 ", "      max_speed: 1.0\n      max_tcp_speed: 1.0 ", r"unknown field 'max_speed' under 'limits'"),
+        ("workspace: {min: [-0.1, -0.6, 0.0]", "workspace: {low: 0, min: [-0.1, -0.6, 0.0]", r"unknown field 'low' under 'workspace'"),
+        ("speeds: {transfer: 1.0, approach: 0.12", "speeds: {travel: 1.0, approach: 0.12", r"unknown field 'travel' under 'speeds'"),
+        ("    force: 40\n", "    force: 40\n    forse: 40\n", r"unknown field 'forse' under end effector 'gripper'"),
+        ("  DinRail: {size: [0.035, 0.40, 0.0075]}", "  DinRail: {size: [0.035, 0.40, 0.0075], colour: red}", r"unknown field 'colour' under object class 'DinRail'"),
+        ("  DinRail: {size: [0.035, 0.40, 0.0075]}", "  DinRail: {size: [0.035, 0.40, 0.0075], pose: {}}", r"unknown field 'pose' under object class 'DinRail'"),
+        ("holder1: {class: ToolHolder,", "holder1: {class: ToolHolder, colour: red,", r"unknown field 'colour' under object 'holder1'"),
+        ("tcp: {position: [0, 0, 0.174]}", "tcp: {position: [0, 0, 0.174], rpy: [0, 0, 0]}", r"unknown field 'rpy' under 'tcp'"),
+        ("approach: 0.06, width: 0.045}\n  GroundTerminalBlock", "approach: 0.06, widht: 0.045}\n  GroundTerminalBlock", r"unknown field 'widht' under 'grasp'"),
+    ],
+)
+def test_unknown_fields_are_refused_at_every_level(tmp_path, old, new, pattern):
+    error = _refused(_changed(tmp_path, old, new), pattern + r" \(expected ")
+    assert error.where.line >= _line_of(SOURCE, old)
+
+
+def test_an_unknown_robot_model_lists_the_shipped_ones(tmp_path):
+    _refused(_changed(tmp_path, "    model: ur5e\n", "    model: ur10\n"), r"unknown robot model 'ur10' \(shipped: irb120, ur5e\); give your own with 'urdf:'")
+
+
+def _with_urdf(tmp_path: Path, urdf_text: str) -> str:
+    (tmp_path / "arm.urdf").write_text(urdf_text, encoding="utf-8")
+    return _changed(tmp_path, "    model: ur5e\n", "    model: my_arm\n    urdf: arm.urdf\n")
+
+
+@pytest.mark.parametrize(
+    "change, pattern",
+    [
+        (None, r"URDF 'arm.urdf': not XML"),
+        (('"tool0"', '"flange"'), r"URDF 'arm.urdf': no link 'tool0' \(the flange\)"),
+        (('<child link="tool0"/>', '<child link="base_link"/>'), r"URDF 'arm.urdf': link 'base_link' is the child of two joints|one tree"),
+        (("<robot name=\"ur5e\">", "<robot>"), r"URDF 'arm.urdf': not a URDF: its root element is not <robot name=...>"),
+        (('velocity="3.141593" effort="150"/>', 'effort="150"/>'), r"URDF 'arm.urdf': joint 'shoulder_pan_joint' is revolute: it needs <limit effort=... velocity=...>"),
+        (('<axis xyz="0 0 1"/>', '<axis xyz="0 0 nan"/>'), r"URDF 'arm.urdf': <axis xyz=...> must be 3 finite number\(s\)"),
+        (('<?xml', '<!DOCTYPE robot [<!ENTITY a "aaaa">]>\n<?xml'), r"URDF 'arm.urdf': a URDF takes no document type or entity declarations"),
+    ],
+)
+def test_a_urdf_that_is_not_one_is_a_located_error(tmp_path, change, pattern):
+    text = (URDF_DIR / "ur5e.urdf").read_text(encoding="utf-8")
+    if change is not None:
+        assert change[0] in text
+        text = text.replace(*change)
+    else:
+        text = SOURCE  # the cell itself
+    cell = _with_urdf(tmp_path, text)
+    error = _refused(cell, pattern)
+    assert error.where.line == _line_of(Path(cell).read_text(), "urdf: arm.urdf")
+
+
+def test_a_urdf_without_the_chain_inverse_kinematics_needs_is_refused(tmp_path):
+    text = (URDF_DIR / "ur5e.urdf").read_text(encoding="utf-8")
+    fixed = re.sub(r'(<joint name="wrist_3_joint" type=)"revolute"', r'\1"fixed"', text)
+    assert fixed != text
+    _refused(_with_urdf(tmp_path, fixed), r"URDF 'arm.urdf': .*inverse kinematics needs six revolute joints")
+
+
+def test_a_users_urdf_of_any_model_name_is_taken(tmp_path):
+    cell = load_cell(_with_urdf(tmp_path, (URDF_DIR / "irb120.urdf").read_text(encoding="utf-8")))
+    robot = cell.robot("ur5e")
+    assert (robot.model, robot.urdf.name, len(robot.home)) == ("my_arm", "arm.urdf", 6)
+
+
+# ------------------------------------------------------------------ the command line
+
+
+def test_the_command_line_refuses_a_billion_laughs_in_one_line_and_writes_nothing(tmp_path):
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(LAUGHS + SOURCE, encoding="utf-8")
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "demo2prog.cli", "compile", str(DEMO), "--cell", str(cell), "-o", str(out)], cwd=ROOT, capture_output=True, text=True
+    )
+    assert done.returncode == 2 and not out.exists()
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"{cell}:4:" in lines[0] and f"more than {MAX_VALUES} values" in lines[0] and "Traceback" not in done.stderr
