@@ -715,6 +715,7 @@ def load_cell(path: str) -> Cell:
     if not robots:
         raise reader.fail(root, "the cell needs at least one robot under 'robots'")
     _check_references(reader, root, robots, end_effectors)
+    _check_signal_wiring(reader, root, robots, end_effectors)
     return Cell(
         path=path,
         name=reader.text(root, "name", file.stem),
@@ -774,8 +775,9 @@ def _check_unique_ids(reader: _Reader, root: _Mapping) -> None:
 def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Robot:
     reader.only(node, ROBOT_KEYS, f"under robot '{robot_id}'")
     controller = _choice(reader, node, "controller", CONTROLLERS)
-    urdf, joints = _kinematic_model(reader, node, base_dir)
-    limits = _limits(reader, reader.mapping(node, "limits", required=True), joints)
+    urdf, model = _kinematic_model(reader, node, base_dir)
+    joints = model.dof
+    limits = _limits(reader, reader.mapping(node, "limits", required=True), model)
     speeds = _speeds(reader, reader.mapping(node, "speeds"), robot_id, limits)
     home = reader.vector(node, "home_deg", None, JOINT_ANGLE, (0.0,) * joints)
     if len(home) != joints:
@@ -797,9 +799,9 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Ro
     )
 
 
-def _kinematic_model(reader: _Reader, node: _Mapping, base_dir: Path) -> tuple[Path, int]:
+def _kinematic_model(reader: _Reader, node: _Mapping, base_dir: Path) -> tuple[Path, Any]:
     """The robot's URDF, its own `urdf:` file (next to the cell) or the shipped one of its
-    `model`, checked to be an arm the compiler can solve; and its number of joints."""
+    `model`, and its robots.RobotModel, checked to be an arm the compiler can solve."""
     from demo2prog.robots import UrdfError, check_urdf, shipped_models, shipped_urdf
 
     model = reader.text(node, "model")
@@ -812,7 +814,7 @@ def _kinematic_model(reader: _Reader, node: _Mapping, base_dir: Path) -> tuple[P
             reader.mark(node, "model"), f"unknown robot model '{_cut(model)}' (shipped: {', '.join(shipped_models())}); give your own with 'urdf:'"
         )
     try:
-        return path, check_urdf(path).dof
+        return path, check_urdf(path)
     except UrdfError as error:
         raise reader.fail(where, f"URDF '{_cut(path.name)}': {error}") from None
 
@@ -829,8 +831,9 @@ def _urdf_path(reader: _Reader, node: _Mapping, base_dir: Path) -> Path:
     return path
 
 
-def _limits(reader: _Reader, node: _Mapping, joints: int) -> Limits:
+def _limits(reader: _Reader, node: _Mapping, model: Any) -> Limits:
     reader.only(node, LIMITS_KEYS, "under 'limits'")
+    joints = model.dof
     workspace = reader.mapping(node, "workspace", required=True)
     reader.only(workspace, ("min", "max"), "under 'workspace'")
     low, high = reader.vector(workspace, "min", 3, POSITION), reader.vector(workspace, "max", 3, POSITION)
@@ -842,6 +845,7 @@ def _limits(reader: _Reader, node: _Mapping, joints: int) -> Limits:
     joints_max = reader.vector(joint_range, "max", joints, JOINT_ANGLE, None)
     if joints_min and joints_max and not all(a < b for a, b in zip(joints_min, joints_max)):
         raise reader.fail(joint_range, f"'joints_deg' needs {joints} 'min' and 'max' values (one per joint), each 'min' below its 'max'")
+    _check_joint_ranges(reader, joint_range, model, joints_min, joints_max)
     return Limits(
         max_tcp_speed=reader.number(node, "max_tcp_speed", LINEAR_SPEED),
         workspace_min=low,
@@ -852,6 +856,18 @@ def _limits(reader: _Reader, node: _Mapping, joints: int) -> Limits:
         joint_jerk=_radians(_per_joint(reader, node, "joint_jerk_deg", JOINT_JERK, joints)),
         line=node.line,
     )
+
+
+def _check_joint_ranges(reader: _Reader, node: _Mapping, model: Any, low: tuple[float, ...] | None, high: tuple[float, ...] | None) -> None:
+    """`joints_deg` narrows the model's joint ranges: each must keep some of its range."""
+    from demo2prog.robots.ik import joint_limits
+
+    try:
+        joint_limits(model, _radians(low), _radians(high))
+    except ValueError:
+        lower, upper = np.degrees(model.lower), np.degrees(model.upper)
+        ranges = ", ".join(f"{a:.0f}..{b:.0f}" for a, b in zip(lower, upper))
+        raise reader.fail(node, f"'joints_deg' leaves a joint no range within the model's ({ranges} deg)") from None
 
 
 def _per_joint(reader: _Reader, node: _Mapping, key: str, quantity: Quantity, joints: int) -> tuple[float, ...] | None:
@@ -1083,3 +1099,22 @@ def _check_references(reader: _Reader, root: _Mapping, robots: list[Robot], tool
             if tool in owners:
                 raise reader.fail(where, f"end effector '{tool}' is mounted on both '{owners[tool]}' and '{robot.id}'")
             owners[tool] = robot.id
+
+
+def _check_signal_wiring(reader: _Reader, root: _Mapping, robots: list[Robot], tools: list[EndEffector]) -> None:
+    """A robot's controller has one digital input and one output of each index: its own
+    signals and those of its end effectors may not share one."""
+    signals_of = {t.id: t.signals for t in tools}
+    for robot in robots:
+        users: dict[tuple[str, int], str] = {}
+        owners = [("robots", robot.id, robot.signals)] + [("end_effectors", t, signals_of[t]) for t in robot.tools]
+        for section, owner, signals in owners:
+            node = reader.mapping(reader.mapping(reader.mapping(root, section), owner), "signals")
+            for name, signal in signals.items():
+                wire = (signal.kind, signal.index)
+                if wire in users:
+                    raise reader.fail(
+                        reader.mark(node, name),
+                        f"signal '{name}' of '{owner}' is digital {signal.kind} {signal.index} of robot '{robot.id}', as is {users[wire]}",
+                    )
+                users[wire] = f"signal '{name}' of '{owner}'"

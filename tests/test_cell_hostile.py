@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from conftest import CELL, DEMO, ROOT
 from demo2prog.calibration import load_camera_calibration
@@ -37,7 +39,7 @@ def _refused(path: str, pattern: str) -> DemoError:
         load_cell(path)
     error = caught.value
     assert re.search(pattern, error.message), error.message
-    assert len(str(error)) < 300 and "\n" not in str(error)
+    assert len(error.message) < 300 and "\n" not in str(error)
     return error
 
 
@@ -291,6 +293,34 @@ def test_a_users_urdf_of_any_model_name_is_taken(tmp_path):
     assert (robot.model, robot.urdf.name, len(robot.home)) == ("my_arm", "arm.urdf", 6)
 
 
+# ------------------------------------------------------------------ mutated cells
+
+HOSTILE_VALUES = [
+    "1" + "0" * 400, ".inf", "-.inf", ".nan", "-1", "0", "1.0e+308", "2.7", "true", "~", "''", "[]", "{}", "[a, b]",
+    "!!binary aGVsbG8=", "*nowhere", '"x\\0"', "h" * 300, "[1, 2, 3]", "{a: 1}", "[0, 0, 0, 0, 0, 0, 0]", "ur5e", "gripper",
+    "[.nan, 0, 0]", "? [a]", "&a 1", "<<: {}",
+]  # fmt: skip
+MUTATED = {name: (ROOT / "examples" / name / "cell.yaml").read_text(encoding="utf-8") for name in ("control_cabinet", "lid_box")}
+TOKENS = {name: [m.span() for m in re.finditer(r"[A-Za-z0-9_.\-]+", text)] for name, text in MUTATED.items()}
+
+
+@settings(max_examples=150, derandomize=True, database=None, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(sorted(MUTATED)), st.lists(st.tuples(st.integers(0, 10**6), st.sampled_from(HOSTILE_VALUES)), min_size=1, max_size=3))
+def test_a_mutated_cell_is_read_or_refused_in_one_short_line(tmp_path, example, changes):
+    """What the fuzzing campaign did: hostile values in place of words and numbers of the
+    example cells. Each file is read, or refused with a DemoError: nothing else escapes."""
+    text, tokens = MUTATED[example], TOKENS[example]
+    replaced = {tokens[token % len(tokens)]: value for token, value in changes}
+    for (start, end), value in sorted(replaced.items(), reverse=True):  # from the end: earlier spans stay put
+        text = text[:start] + value + text[end:]
+    path = tmp_path / "cell.yaml"
+    path.write_text(text, encoding="utf-8")
+    try:
+        load_cell(str(path))
+    except DemoError as error:
+        assert "\n" not in str(error) and len(error.message) < 300, str(error)
+
+
 # ------------------------------------------------------------------ the command line
 
 
@@ -304,3 +334,18 @@ def test_the_command_line_refuses_a_billion_laughs_in_one_line_and_writes_nothin
     assert done.returncode == 2 and not out.exists()
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and f"{cell}:4:" in lines[0] and f"more than {MAX_VALUES} values" in lines[0] and "Traceback" not in done.stderr
+
+
+def test_joint_ranges_must_overlap_the_models(tmp_path):
+    limits = "      max_tcp_speed: 1.5\n"
+    narrowed = limits + "      joints_deg: {min: [170, -10, -10, -10, -10, -10], max: [180, 10, 10, 10, 10, 10]}\n"
+    _refused(_changed(tmp_path, limits, narrowed), r"'joints_deg' leaves a joint no range within the model's \(-165..165, ")
+    inside = narrowed.replace("min: [170,", "min: [100,")
+    assert load_cell(_changed(tmp_path, limits, inside)).robot("irb120").limits.joints_min[0] > 0
+
+
+def test_two_signals_of_one_robot_may_not_share_a_digital_output(tmp_path):
+    _refused(_changed(tmp_path, "open: {output: 1}", "open: {output: 0}"), r"^signal 'open' of 'gripper' is digital output 0 of robot 'ur5e', as is signal 'close' of 'gripper'$")
+    _refused(_changed(tmp_path, "run: {output: 2,", "run: {output: 1,"), r"^signal 'run' of 'spindle' is digital output 1 of robot 'irb120', as is signal 'turn_out' of 'irb120'$")
+    other_robot = load_cell(_changed(tmp_path, "run: {output: 2,", "run: {output: 0,"))  # the UR5e's gripper has output 0
+    assert other_robot.end_effector("spindle").signals["run"].index == 0
