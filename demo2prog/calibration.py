@@ -36,6 +36,8 @@ IMAGE_SIDE = Quantity("px", 1.0, 100_000.0)
 PIXELS = Quantity("px", -1e6, 1e6)
 COEFFICIENT = Quantity("", -1e6, 1e6)
 SECONDS = Quantity("s", 0.0, 1e6)
+BOARD_KEYS = ("format", "type", "dictionary", "squares", "square_length", "marker_length", "world_frame", "world_pose", "reference")
+CAMERA_KEYS = ("format", "frame_id", "world_frame", "image_size", "camera_matrix", "distortion_model", "distortion", "pose", "rms_px")
 
 
 @dataclass
@@ -104,6 +106,7 @@ class CalibrationResult:
 
 def load_board(path: str) -> BoardSpec:
     reader, root = read_yaml(path, "board description")
+    reader.only(root, BOARD_KEYS, "in a board description")
     fmt = reader.text(root, "format", BOARD_FORMAT)
     if fmt != BOARD_FORMAT:
         raise reader.fail(reader.mark(root, "format"), f"unsupported board format '{fmt}', expected '{BOARD_FORMAT}'")
@@ -126,6 +129,7 @@ def load_board(path: str) -> BoardSpec:
     reference = None
     if "reference" in root and root["reference"] != "last":
         node = reader.mapping(root, "reference")
+        reader.only(node, ("start_s", "end_s"), "under 'reference'")
         start, end = reader.number(node, "start_s", SECONDS), reader.number(node, "end_s", SECONDS)
         if not 0 <= start <= end:
             raise reader.fail(node, "'reference' needs 0 <= start_s <= end_s (seconds since the recording's first message)")
@@ -144,6 +148,7 @@ def load_board(path: str) -> BoardSpec:
 
 def load_camera_calibration(path: str) -> CameraCalibration:
     reader, root = read_yaml(path, "camera calibration")
+    reader.only(root, CAMERA_KEYS, "in a camera calibration")
     fmt = reader.text(root, "format", CAMERA_FORMAT)
     if fmt != CAMERA_FORMAT:
         raise reader.fail(reader.mark(root, "format"), f"unsupported camera calibration format '{fmt}', expected '{CAMERA_FORMAT}'")

@@ -658,13 +658,21 @@ def _file_text(path: str, what: str) -> str:
         raise DemoError(path, f"not valid YAML: not UTF-8 text (byte {error.start})") from None
 
 
+def _load(text: str) -> Any:
+    loader = _BoundedLoader(text)  # the pure-Python reader checks the characters here
+    try:
+        node = loader.get_single_node()
+        return _build(loader, node) if node is not None else None
+    finally:
+        loader.dispose()
+
+
 def read_yaml(path: str, what: str) -> tuple[_Reader, _Mapping]:
     """A YAML mapping with line and column marks, and a reader for typed access to it.
     `what` names the kind of file in diagnostics ("cell description", "board description")."""
-    loader = _BoundedLoader(_file_text(path, what))
+    text = _file_text(path, what)
     try:
-        node = loader.get_single_node()
-        root = _build(loader, node) if node is not None else None
+        root = _load(text)
     except _Refused as refused:
         line, column = _position(refused.mark)
         raise DemoError(path, refused.message, Location(line=line, column=column)) from None
@@ -674,8 +682,6 @@ def read_yaml(path: str, what: str) -> tuple[_Reader, _Mapping]:
         raise DemoError(path, f"not valid YAML: {_cut(str(error.problem), 120)}", where) from None
     except (yaml.YAMLError, ValueError) as error:  # ValueError: an escape such as "\U00110000"
         raise DemoError(path, f"not valid YAML: {_cut(str(error), 120)}") from None
-    finally:
-        loader.dispose()
     if not isinstance(root, dict):
         raise DemoError(path, f"a {what} is a YAML mapping")
     return _Reader(path), root
@@ -852,8 +858,8 @@ def _limits(reader: _Reader, node: _Mapping, model: Any) -> Limits:
         workspace_max=high,
         joints_min=_radians(joints_min),
         joints_max=_radians(joints_max),
-        joint_acceleration=_radians(_per_joint(reader, node, "joint_acceleration_deg", JOINT_ACCELERATION, joints)),
-        joint_jerk=_radians(_per_joint(reader, node, "joint_jerk_deg", JOINT_JERK, joints)),
+        joint_acceleration=_radians(_per_joint(reader, node, "joint_acceleration_deg", JOINT_ACCELERATION)),
+        joint_jerk=_radians(_per_joint(reader, node, "joint_jerk_deg", JOINT_JERK)),
         line=node.line,
     )
 
@@ -870,14 +876,11 @@ def _check_joint_ranges(reader: _Reader, node: _Mapping, model: Any, low: tuple[
         raise reader.fail(node, f"'joints_deg' leaves a joint no range within the model's ({ranges} deg)") from None
 
 
-def _per_joint(reader: _Reader, node: _Mapping, key: str, quantity: Quantity, joints: int) -> tuple[float, ...] | None:
-    """One value for every joint or a list of one per joint."""
+def _per_joint(reader: _Reader, node: _Mapping, key: str, quantity: Quantity) -> tuple[float, ...] | None:
+    """One value for every joint or a list (of one per joint: robots.dynamics checks the count)."""
     if is_number(node.get(key)):
         return (reader.number(node, key, quantity),)
-    values = reader.vector(node, key, None, quantity, None)
-    if values is not None and len(values) not in (1, joints):
-        raise reader.fail(reader.mark(node, key), f"'{key}' takes one value or one per joint ({joints}), got {len(values)}")
-    return values
+    return reader.vector(node, key, None, quantity, None)
 
 
 def _speeds(reader: _Reader, node: _Mapping, robot_id: str, limits: Limits) -> Speeds:

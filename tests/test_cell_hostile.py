@@ -130,6 +130,9 @@ def test_camera_calibrations_go_through_the_same_loader(tmp_path):
     path.write_text(text.replace("  - [0.0, 0.0, 1.000000]", "  - [0.0, .inf, 1.0]"), encoding="utf-8")
     with pytest.raises(DemoError, match=r"camera.yaml:\d+:\d+: 'camera_matrix' values must be at most"):
         load_camera_calibration(str(path))
+    path.write_text(text + "focal_mm: 1.93\n", encoding="utf-8")
+    with pytest.raises(DemoError, match=r"camera.yaml:\d+:\d+: unknown field 'focal_mm' in a camera calibration \(expected format, "):
+        load_camera_calibration(str(path))
 
 
 # ------------------------------------------------------------------ numbers
@@ -183,8 +186,6 @@ def test_home_and_joint_limits_have_one_value_per_joint_of_the_model(tmp_path):
     limits = "      max_tcp_speed: 1.0            # m/s\n"
     joints = limits + "      joints_deg: {min: [-170, -170, -170], max: [170, 170, 170]}\n"
     _refused(_changed(tmp_path, limits, joints), r"'min' must be a list of 6 numbers")
-    dynamics = limits + "      joint_acceleration_deg: [100, 100]\n"
-    _refused(_changed(tmp_path, limits, dynamics), r"'joint_acceleration_deg' takes one value or one per joint \(6\), got 2")
     default = load_cell(_changed(tmp_path, "    home_deg: [0, -90, 90, -90, -90, 0]\n", ""))
     assert default.robot("ur5e").home == (0.0,) * 6
 
