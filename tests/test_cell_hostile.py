@@ -267,6 +267,8 @@ def _with_urdf(tmp_path: Path, urdf_text: str) -> str:
         (('velocity="3.141593" effort="150"/>', 'effort="150"/>'), r"URDF 'arm.urdf': joint 'shoulder_pan_joint' is revolute: it needs <limit effort=... velocity=...>"),
         (('<axis xyz="0 0 1"/>', '<axis xyz="0 0 nan"/>'), r"URDF 'arm.urdf': <axis xyz=...> must be 3 finite number\(s\)"),
         (('<?xml', '<!DOCTYPE robot [<!ENTITY a "aaaa">]>\n<?xml'), r"URDF 'arm.urdf': a URDF takes no document type or entity declarations"),
+        (('<limit lower="-6.283185" upper="6.283185"', '<limit lower="1" upper="-1"'), r"URDF 'arm.urdf': a joint's <limit lower=...> is above its upper=..."),
+        (('velocity="3.141593"', 'velocity="0"'), r"URDF 'arm.urdf': a joint's <limit velocity=...> is not above 0"),
     ],
 )
 def test_a_urdf_that_is_not_one_is_a_located_error(tmp_path, change, pattern):

@@ -54,9 +54,9 @@ def shipped_urdf(model: str) -> Path | None:
 
 
 def check_urdf(urdf: Path) -> "RobotModel":
-    """The (cached) model of a URDF, checked first as XML, so that pinocchio's parser never
-    prints its complaints, then as an arm: a `tool0` flange and the chain inverse
-    kinematics needs (docs/robots.md). Raises UrdfError."""
+    """The (cached) model of a URDF, checked first as XML, so that the usual mistakes never
+    reach pinocchio's parser (which prints its complaints on stderr), then as an arm: a
+    `tool0` flange and the chain inverse kinematics needs (docs/robots.md). Raises UrdfError."""
     from demo2prog.robots.ik import _chain
 
     _check_urdf_tree(_urdf_root(urdf))
@@ -64,6 +64,10 @@ def check_urdf(urdf: Path) -> "RobotModel":
         model = load_robot(str(urdf))
     except (ValueError, RuntimeError):
         raise UrdfError("pinocchio cannot read it as a robot model") from None
+    if np.any(model.lower > model.upper):
+        raise UrdfError("a joint's <limit lower=...> is above its upper=...")
+    if np.any(model.velocity <= 0):
+        raise UrdfError("a joint's <limit velocity=...> is not above 0")
     try:
         _chain(model)  # built once per model, here rather than in the middle of a compile
     except ValueError as error:
