@@ -700,6 +700,7 @@ END_EFFECTOR_KEYS = (
 )  # fmt: skip
 OBJECT_CLASS_KEYS = ("size", "mass", "grasp", "tip", "tool_offset", "stroke", "marker", "two_arm_grasp")
 OBJECT_KEYS = ("class", "pose", *OBJECT_CLASS_KEYS)
+HOME_TOLERANCE = 1e-5  # rad: a URDF's limit written with six decimals (6.283185) still takes 360 deg
 ID_SECTIONS = {"robots": "a robot", "end_effectors": "an end effector", "objects": "an object"}  # one namespace
 
 
@@ -782,12 +783,8 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Ro
     reader.only(node, ROBOT_KEYS, f"under robot '{robot_id}'")
     controller = _choice(reader, node, "controller", CONTROLLERS)
     urdf, model = _kinematic_model(reader, node, base_dir)
-    joints = model.dof
     limits = _limits(reader, reader.mapping(node, "limits", required=True), model)
     speeds = _speeds(reader, reader.mapping(node, "speeds"), robot_id, limits)
-    home = reader.vector(node, "home_deg", None, JOINT_ANGLE, (0.0,) * joints)
-    if len(home) != joints:
-        raise reader.fail(reader.mark(node, "home_deg"), f"'home_deg' needs {joints} values, one per joint of the robot's model, got {len(home)}")
     return Robot(
         id=robot_id,
         model=reader.text(node, "model"),
@@ -795,7 +792,7 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Ro
         free_paths=_choice(reader, node, "free_paths", ("rdp", "dmp"), "rdp"),
         controller=controller,
         base=reader.pose(node, "base", Pose()),
-        home=tuple(math.radians(v) for v in home),
+        home=_home(reader, node, model, limits),
         skills=reader.names(node, "skills"),
         tools=reader.names(node, "end_effectors"),
         limits=limits,
@@ -803,6 +800,25 @@ def _robot(reader: _Reader, robot_id: str, node: _Mapping, base_dir: Path) -> Ro
         signals=reader.signals(node),
         line=node.line,
     )
+
+
+def _home(reader: _Reader, node: _Mapping, model: Any, limits: Limits) -> tuple[float, ...]:
+    """`home_deg` (rad): one angle per joint of the model, each within its joint range
+    (the URDF's, narrowed by `joints_deg`). Default: all 0."""
+    from demo2prog.robots.ik import joint_limits
+
+    joints = model.dof
+    degrees = reader.vector(node, "home_deg", None, JOINT_ANGLE, (0.0,) * joints)
+    where = reader.mark(node, "home_deg")
+    if len(degrees) != joints:
+        raise reader.fail(where, f"'home_deg' needs {joints} values, one per joint of the robot's model, got {len(degrees)}")
+    home = tuple(math.radians(v) for v in degrees)
+    lower, upper = joint_limits(model, limits.joints_min, limits.joints_max)
+    for axis, (angle, low, high) in enumerate(zip(home, lower, upper), start=1):
+        if not low - HOME_TOLERANCE <= angle <= high + HOME_TOLERANCE:
+            span = f"{math.degrees(low):.1f}..{math.degrees(high):.1f}"
+            raise reader.fail(where, f"'home_deg': joint {axis} at {degrees[axis - 1]:g} deg is outside its range {span} deg")
+    return home
 
 
 def _kinematic_model(reader: _Reader, node: _Mapping, base_dir: Path) -> tuple[Path, Any]:

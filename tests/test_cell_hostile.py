@@ -188,6 +188,9 @@ def test_home_and_joint_limits_have_one_value_per_joint_of_the_model(tmp_path):
     _refused(_changed(tmp_path, limits, joints), r"'min' must be a list of 6 numbers")
     default = load_cell(_changed(tmp_path, "    home_deg: [0, -90, 90, -90, -90, 0]\n", ""))
     assert default.robot("ur5e").home == (0.0,) * 6
+    _refused(_changed(tmp_path, "home_deg: [0, 0, 0, 0, 30, 0]", "home_deg: [0, 0, 100, 0, 30, 0]"), r"^'home_deg': joint 3 at 100 deg is outside its range -110.0..70.0 deg$")
+    full_turn = load_cell(_changed(tmp_path, "home_deg: [0, -90, 90, -90, -90, 0]", "home_deg: [-360, -90, 90, -90, -90, 360]"))
+    assert full_turn.robot("ur5e").home[5] == pytest.approx(2 * 3.141592653589793)
 
 
 # ------------------------------------------------------------------ names and ids
@@ -291,7 +294,9 @@ def test_a_urdf_without_the_chain_inverse_kinematics_needs_is_refused(tmp_path):
 
 
 def test_a_users_urdf_of_any_model_name_is_taken(tmp_path):
-    cell = load_cell(_with_urdf(tmp_path, (URDF_DIR / "irb120.urdf").read_text(encoding="utf-8")))
+    path = Path(_with_urdf(tmp_path, (URDF_DIR / "irb120.urdf").read_text(encoding="utf-8")))
+    path.write_text(path.read_text().replace("home_deg: [0, -90, 90, -90, -90, 0]", "home_deg: [0, -10, 20, 0, 60, 0]", 1))
+    cell = load_cell(str(path))
     robot = cell.robot("ur5e")
     assert (robot.model, robot.urdf.name, len(robot.home)) == ("my_arm", "arm.urdf", 6)
 
@@ -341,10 +346,11 @@ def test_the_command_line_refuses_a_billion_laughs_in_one_line_and_writes_nothin
 
 def test_joint_ranges_must_overlap_the_models(tmp_path):
     limits = "      max_tcp_speed: 1.5\n"
-    narrowed = limits + "      joints_deg: {min: [170, -10, -10, -10, -10, -10], max: [180, 10, 10, 10, 10, 10]}\n"
+    narrowed = limits + "      joints_deg: {min: [170, -10, -10, -10, -10, -10], max: [180, 10, 10, 10, 40, 10]}\n"
     _refused(_changed(tmp_path, limits, narrowed), r"'joints_deg' leaves a joint no range within the model's \(-165..165, ")
-    inside = narrowed.replace("min: [170,", "min: [100,")
-    assert load_cell(_changed(tmp_path, limits, inside)).robot("irb120").limits.joints_min[0] > 0
+    inside = narrowed.replace("min: [170,", "min: [-10,")  # and the home [0, 0, 0, 0, 30, 0] within
+    assert load_cell(_changed(tmp_path, limits, inside)).robot("irb120").limits.joints_max[4] == pytest.approx(0.6981317, abs=1e-6)
+    _refused(_changed(tmp_path, limits, inside.replace("40, 10]}", "20, 10]}")), r"^'home_deg': joint 5 at 30 deg is outside its range -10.0..20.0 deg$")
 
 
 def test_two_signals_of_one_robot_may_not_share_a_digital_output(tmp_path):
