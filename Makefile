@@ -5,7 +5,7 @@ BIN = $(VENV)/bin
 EXAMPLE = examples/control_cabinet
 RGBD = examples/control_cabinet_rgbd
 
-.PHONY: setup run test examples goldens check-goldens check-manifest benchmarks
+.PHONY: setup run test fuzz examples goldens check-goldens check-manifest benchmarks
 
 setup:
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +19,17 @@ TEST_JOBS ?= 2
 
 test:
 	$(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadfile
+
+# The fuzzing harness with its long profile (docs/reliability.md): FUZZ_EXAMPLES cases per
+# reading test, FUZZ_COMPILES whole runs per CLI test, each failing input kept in FUZZ_FINDINGS.
+# `make test` runs the same tests on the fixed seed and budget of the ci profile.
+FUZZ_EXAMPLES ?= 2000
+FUZZ_COMPILES ?= 40
+FUZZ_FINDINGS ?= $(CURDIR)/out/fuzz-findings
+
+fuzz:
+	HYPOTHESIS_PROFILE=fuzz FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) FUZZ_COMPILES=$(FUZZ_COMPILES) FUZZ_FINDINGS=$(FUZZ_FINDINGS) \
+		$(BIN)/python -m pytest tests/fuzz -q
 
 # Regenerate the bundled recordings (deterministic: same seed, same bytes). The rendered
 # RGB-D example (demo, ChArUco board, and the calibration from it) takes about a minute.
