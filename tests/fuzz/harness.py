@@ -16,6 +16,7 @@ The properties checked for every case:
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import os
@@ -279,6 +280,7 @@ def _home_template() -> Path:
     writes its font cache there once; that cache is made here, so that a write to HOME
     in a case is the compiler's."""
     home = Path(tempfile.mkdtemp(prefix="demo2prog-fuzz-home-"))
+    atexit.register(shutil.rmtree, home, True)
     env = dict(os.environ, HOME=str(home))
     env.pop("MPLCONFIGDIR", None)
     subprocess.run([sys.executable, "-c", "import matplotlib.font_manager"], env=env, capture_output=True, check=False)
