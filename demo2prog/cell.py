@@ -655,7 +655,13 @@ def _file_text(path: str, what: str) -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as error:
-        raise DemoError(path, f"not valid YAML: not UTF-8 text (byte {error.start})") from None
+        line = data.count(b"\n", 0, error.start) + 1
+        column = error.start - (data.rfind(b"\n", 0, error.start) + 1) + 1
+        raise DemoError(path, f"not valid YAML: not UTF-8 text (byte {error.start})", Location(line=line, column=column)) from None
+
+
+def _code_point(character: int | str) -> int:
+    return character if isinstance(character, int) else ord(character)
 
 
 def _load(text: str) -> Any:
@@ -676,6 +682,10 @@ def read_yaml(path: str, what: str) -> tuple[_Reader, _Mapping]:
     except _Refused as refused:
         line, column = _position(refused.mark)
         raise DemoError(path, refused.message, Location(line=line, column=column)) from None
+    except yaml.reader.ReaderError as error:  # a character YAML does not allow (NUL, C1 controls)
+        line = text.count("\n", 0, error.position) + 1
+        column = error.position - (text.rfind("\n", 0, error.position) + 1) + 1
+        raise DemoError(path, f"not valid YAML: character U+{_code_point(error.character):04X} is not allowed", Location(line=line, column=column)) from None
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark
         where = Location(line=mark.line + 1, column=mark.column + 1) if mark else None

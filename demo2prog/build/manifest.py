@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,11 +132,21 @@ def load_manifest(path: str, root: str | None = None) -> Manifest:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise _syntax_error(path, error) from None
+    except ValueError:  # Python's limit on the digits of an integer (4,300)
+        raise _overlong_integer(path, text) from None
     lines = _Lines(text)
     deep = deepest_path(data)
     if deep is not None:
         raise DemoError(path, f"tables and arrays nested more than {MAX_NESTING} deep", Location(line=lines.mention(deep[-1])))
     return _Reader(path, file.parent, data, lines, Path(root) if root else build_root(file.parent)).manifest()
+
+
+def _overlong_integer(path: str, text: str) -> DemoError:
+    """An integer longer than Python converts: located at the first run of that many digits."""
+    digits = sys.get_int_max_str_digits()
+    found = re.search(r"[0-9_]{%d,}" % (digits + 1), text)
+    line, column = line_and_column(text, found.start()) if found else (None, None)
+    return DemoError(path, f"an integer of more than {digits} digits", Location(line=line, column=column))
 
 
 def _read(path: str) -> str:
