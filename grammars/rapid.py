@@ -26,6 +26,8 @@ A syntax error raises `pyparsing.ParseException` (its `lineno` and `col` say whe
 
 from __future__ import annotations
 
+import re
+
 import pyparsing as pp
 
 
@@ -40,8 +42,17 @@ IDENT = pp.Regex(r"[A-Za-z][A-Za-z0-9_]*").add_condition(lambda t: t[0].upper() 
 TRAILING = pp.Regex(r"[ \t]*![^\n]*").leave_whitespace().set_parse_action(lambda t: t[0].strip()[1:].strip())
 LINE_COMMENT = pp.Regex(r"![^\n]*").set_parse_action(lambda t: t[0][1:].strip())
 
+def _unquote(literal: str) -> str:
+    def replace(match) -> str:
+        code = match.group(0)
+        return {'""': '"', "\\\\": "\\"}.get(code) or chr(int(code[1:], 16))
+
+    return re.sub(r'""|\\\\|\\[0-9A-Fa-f]{2}', replace, literal[1:-1])
+
+
 NUMBER = pp.Regex(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?").set_parse_action(lambda t: float(t[0])).set_name("number")
-STRING = pp.QuotedString('"', esc_char="\\", unquote_results=True).set_name("string")
+# RAPID strings: '""' is a quote, '\\\\' a backslash, '\\HH' the character of code HH.
+STRING = pp.Regex(r'"(?:[^"\\\n]|""|\\\\|\\[0-9A-Fa-f]{2})*"').set_parse_action(lambda t: _unquote(t[0])).set_name("string")
 BOOL = (pp.CaselessKeyword("TRUE") | pp.CaselessKeyword("FALSE")).set_parse_action(lambda t: t[0].upper() == "TRUE")
 NAME_VALUE = IDENT.copy().set_parse_action(lambda t: {"ident": t[0]})
 

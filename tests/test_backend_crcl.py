@@ -16,6 +16,7 @@ import xmlschema
 
 from demo2prog.backends.base import EmitContext, number
 from demo2prog.backends.crcl import BACKEND, json_to_xml
+from demo2prog.backends.mangle import unescape
 from demo2prog.cell import load_cell
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
@@ -259,8 +260,9 @@ def test_hostile_names_stay_data(schema):
     xml = files["crcl/evil_Name_EndCanon_prog.xml"]
     schema.validate(xml)
     root = ET.fromstring(xml)
-    assert root.find("Name").text == 'evil</Name><EndCanon/>" prog'
-    assert root.find("MiddleCommand[3]/Name").text == 'a"]]><x/>? 0.5-1.25s t<1>'
-    assert root.find("MiddleCommand[5]/Message").text == "digital output sig </Message>: on"
+    assert root.find("Name").text == 'evil</Name><EndCanon/>"\\nprog'  # escaped, so it reads back
+    assert unescape(root.find("Name").text) == program.name
+    assert root.find("MiddleCommand[3]/Name").text == 'a"]]><x/>\\x01 0.5-1.25s t<1>'
+    assert root.find("MiddleCommand[5]/Message").text == "digital output sig\\n</Message>: on"
     assert root.find("MiddleCommand[6]/Setting").text == "0"  # unknown gripper: closed
     assert len(root.findall("MiddleCommand")) == 2 + 1 + 1 + 1 + 1 + 1  # units, speed, move, message, gripper, dwell

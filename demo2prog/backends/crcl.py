@@ -42,7 +42,7 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 
 from demo2prog.backends.base import Capabilities, EmitContext, number
-from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.backends.mangle import WINDOWS_DEVICE, Mangler, escape_name, escape_text
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
     AwaitTurn,
@@ -76,8 +76,9 @@ def _num(value: float, decimals: int) -> int | float:
 
 
 def _text(value: str) -> str:
-    """Printable ASCII on one line: safe in JSON and in XML 1.0 text."""
-    return quote_comment(value)
+    """Printable ASCII on one line (escape_text, reversible): safe in JSON and in XML 1.0
+    text and attributes, whatever characters a name has."""
+    return escape_text(value)
 
 
 def pose_type(pose: Pose) -> dict:
@@ -109,7 +110,7 @@ class CRCLBackend:
 
     def emit(self, context: EmitContext) -> dict[str, str]:
         out = {}
-        file_names = Mangler(MAX_FILE_NAME, frozenset(), case_sensitive=False)
+        file_names = Mangler(MAX_FILE_NAME, frozenset(), case_sensitive=False, reserved_patterns=(WINDOWS_DEVICE,))
         xml = context.options.get("crcl_xml") == "True"
         for program in context.programs.programs:
             name = file_names(program.name)
@@ -279,12 +280,13 @@ class _Translator:
 
 def _source_map(i: Instruction) -> str:
     s = i.source
-    return _text(f"{s.segment} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {s.task}")
+    return f"{escape_name(s.segment)} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {escape_name(s.task)}"
 
 
 # ------------------------------------------------------------------ JSON -> XML
 
 _XML_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
+_XML_ILLEGAL = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 
 
 def json_to_xml(data: dict, comment: str | None = None) -> str:
@@ -294,7 +296,7 @@ def json_to_xml(data: dict, comment: str | None = None) -> str:
     ((root, content),) = data.items()
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     if comment:
-        lines.append(f"<!-- {_text(comment).replace('--', '- -')} -->")
+        lines.append(f"<!-- {re.sub('-(?=-)', '- ', _text(comment))} -->")  # a comment holds no "--"
     _element(lines, root, content, 0, namespaces=f" xmlns:xsi={quoteattr(XSI)}")
     return "\n".join(lines) + "\n"
 
@@ -334,6 +336,8 @@ def _scalar(value: JSONValue) -> str:
         text = format(Decimal(repr(value)), "f")
         return text.rstrip("0").rstrip(".") if "." in text else text
     if isinstance(value, str):
+        if _XML_ILLEGAL.search(value):
+            raise ValueError(f"a character XML 1.0 does not allow in {value!r}")
         return escape(value)
     raise ValueError(f"no XML text for {type(value).__name__} {value!r}")
 

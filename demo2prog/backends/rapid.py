@@ -2,7 +2,10 @@
 
 Units are converted to RAPID's (mm, degrees, quaternions [q1..q4] = [w, x, y, z]).
 Identifiers are mangled to RAPID's rules: letters, digits and '_', starting with a
-letter, at most 32 characters, case-insensitive, no reserved words.
+letter, at most 32 characters, case-insensitive, no reserved words, no names of the
+predefined data (v100, z10, tool0, ...) or of the robot's I/O signals. The strings a
+module holds (motion task and mechanical unit names) are made from mangled robot ids and
+written by `rapid_string`; comments carry names through `escape_name`.
 """
 
 from __future__ import annotations
@@ -12,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from demo2prog.backends.base import Capabilities, EmitContext, named_files, number, programs_for, render
-from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.backends.mangle import WINDOWS_DEVICE, Mangler, escape_name, escape_text
+from demo2prog.cell import Cell
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
@@ -48,9 +52,12 @@ RESERVED = frozenset(
     main num bool string pos orient pose confdata extjoint robtarget jointtarget speeddata
     zonedata tooldata wobjdata loaddata signaldo signaldi tool0 wobj0 load0 fine
     tasks syncident MoveJ MoveL MoveC MoveAbsJ SearchL SetDO WaitDI WaitTime GripLoad ConfJ ConfL
-    WaitSyncTask SyncMoveOn SyncMoveOff search_hit home""".split()
+    WaitSyncTask SyncMoveOn SyncMoveOff search_hit home TASK tasknames vmax""".split()
 )
+PREDEFINED_DATA = (r"v\d+", r"z\d+", r"vrot\d+", r"vlin\d+")  # speeddata v100, zonedata z10, ... of the BASE module
 MAX_IDENTIFIER = 32
+MAX_STRING = 80  # characters of a RAPID string
+TASK_PREFIX = "T_"
 NINE_E9 = "9E+09"
 
 
@@ -99,25 +106,55 @@ def _joint_target(joints: tuple[float, ...]) -> str:
     return f"[[{', '.join(robax)}], [{', '.join([NINE_E9] * 6)}]]"
 
 
-def motion_task(robot_id: str) -> str:
-    """The RAPID motion task of a robot of a MultiMove controller, e.g. T_ROB_L."""
-    return f"T_{robot_id.upper()}"
+def rapid_names(max_length: int = MAX_IDENTIFIER, patterns: tuple[str, ...] = ()) -> Mangler:
+    return Mangler(max_length, RESERVED, case_sensitive=False, reserved_patterns=PREDEFINED_DATA + patterns)
 
 
-def mechanical_unit(robot_id: str) -> str:
-    return robot_id.upper()
+def rapid_string(text: str) -> str:
+    """A RAPID string literal: '"' doubled, '\\' doubled, any other character outside
+    printable ASCII as \\HH (a character code up to 255), at most 80 characters."""
+    if len(text) > MAX_STRING or any(ord(c) > 0xFF for c in text):
+        raise ValueError(f"no RAPID string holds {text!r}: at most {MAX_STRING} characters of code 0-255")
+    return '"' + "".join(_string_char(c) for c in text) + '"'
 
 
-def _multimove(program: Program, names: Mangler) -> dict | None:
+def _string_char(c: str) -> str:
+    if c in ('"', "\\"):
+        return c + c
+    return c if " " <= c <= "~" else f"\\{ord(c):02X}"
+
+
+class RobotUnits:
+    """The controller's names for the cell's robots: the mechanical unit (the robot id as
+    a RAPID name, upper case: ROB_L) and its motion task (T_ROB_L), the same in every module."""
+
+    def __init__(self, robot_ids: list[str]):
+        self.names = rapid_names(max_length=MAX_IDENTIFIER - len(TASK_PREFIX))
+        for robot_id in robot_ids:
+            self.names(robot_id)
+
+    @classmethod
+    def of(cls, cell: Cell) -> "RobotUnits":
+        return cls([r.id for r in cell.robots])
+
+    def mechanical_unit(self, robot_id: str) -> str:
+        return self.names(robot_id).upper()
+
+    def motion_task(self, robot_id: str) -> str:
+        """The RAPID motion task of a robot of a MultiMove controller, e.g. T_ROB_L."""
+        return TASK_PREFIX + self.mechanical_unit(robot_id)
+
+
+def _multimove(program: Program, names: Mangler, units: RobotUnits) -> dict | None:
     """The MultiMove data of a program that synchronises with the other arm: the PERS
     task list (the same in every task) and a syncident per meeting."""
     syncs = [i for i in program.all_instructions() if isinstance(i, (SyncPoint, SyncMoveOn, SyncMoveOff))]
     if not syncs:
         return None
     arms = sorted({a for i in syncs for a in i.arms})
-    idents = list(dict.fromkeys(names(sync_ident(i)) for i in syncs))
-    tasks = ", ".join(f'["{motion_task(a)}"]' for a in arms)
-    return {"task_list": f"tasks{{{len(arms)}}} := [{tasks}]", "idents": idents, "task": motion_task(program.robot)}
+    idents = list(dict.fromkeys(names(sync_ident(i), "sync") for i in syncs))
+    tasks = ", ".join(f"[{rapid_string(units.motion_task(a))}]" for a in arms)
+    return {"task_list": f"tasks{{{len(arms)}}} := [{tasks}]", "idents": idents, "task": units.motion_task(program.robot)}
 
 
 def sync_ident(i: SyncPoint | SyncMoveOn | SyncMoveOff) -> str:
@@ -128,19 +165,33 @@ def sync_ident(i: SyncPoint | SyncMoveOn | SyncMoveOff) -> str:
     return i.name
 
 
+def _signal_names(program: Program) -> list[str]:
+    return [s.controller_name for s in program.signals]
+
+
 def module_name(program: Program) -> str:
-    return Mangler(MAX_IDENTIFIER, RESERVED, case_sensitive=False)(program.name)
+    """The module's name, which is also its file's name (so no Windows device name)."""
+    names = rapid_names(patterns=(WINDOWS_DEVICE,))
+    names.reserve(*_signal_names(program))
+    return names(program.name)
 
 
 def program_names(program: Program) -> Mangler:
-    """The identifiers of one module: tools, work objects, targets in this order, then
-    whatever the instructions name (payloads, joint targets, routines)."""
-    names = Mangler(MAX_IDENTIFIER, RESERVED | {module_name(program)}, case_sensitive=False)
+    """The identifiers of one module: tools, work objects, targets, routines and
+    syncidents in this order, then what the writer adds (speeds, zones, payloads, joint
+    targets, under their own kinds). Names of the robot's signals are taken."""
+    names = rapid_names()
+    names.reserve(module_name(program), *_signal_names(program))
     for name in [t.name for t in program.tools] + [w.name for w in program.wobjs]:
         names(name)
     for t in program.targets:
         names(t.name)
         names(t.wobj)
+    for r in program.routines:
+        names(r.name)
+    for i in program.all_instructions():
+        if isinstance(i, (SyncPoint, SyncMoveOn, SyncMoveOff)):
+            names(sync_ident(i), "sync")
     return names
 
 
@@ -158,14 +209,16 @@ class RapidBackend:
         return {path: self.module(context, program, module_name(program)) for path, program in files}
 
     def module(self, context: EmitContext, program: Program, module: str) -> str:
+        _check_signal_names(context, program)
         names = program_names(program)
-        multimove = _multimove(program, names)
+        units = RobotUnits.of(context.cell)
+        multimove = _multimove(program, names, units)
         tools = [
             {
                 "name": names(t.name),
                 "tcp": f"[{_position_mm(t.tcp)}, {_orient(t.tcp)}]",
                 "load": f"[{number(t.mass, 3)}, [{', '.join(number(v * 1000.0, 1) for v in t.cog)}], [1, 0, 0, 0], 0, 0, 0]",
-                "comment": quote_comment(t.device),
+                "comment": escape_name(t.device),
             }
             for t in program.tools
         ]
@@ -174,9 +227,9 @@ class RapidBackend:
                 "name": names(w.name),
                 "uframe": f"[{_position_mm(w.pose)}, {_orient(w.pose)}]",
                 # robhold, ufprog, ufmec: a frame the other arm carries moves with that mechanical unit
-                "frame": f'FALSE, FALSE, "{mechanical_unit(w.moved_by)}"' if w.moved_by else 'FALSE, TRUE, ""',
+                "frame": f"FALSE, FALSE, {rapid_string(units.mechanical_unit(w.moved_by))}" if w.moved_by else 'FALSE, TRUE, ""',
                 "carried": bool(w.moved_by),
-                "comment": quote_comment(w.object_id if not w.moved_by else f"{w.object_id}, carried by {w.moved_by}"),
+                "comment": escape_name(w.object_id) if not w.moved_by else f"{escape_name(w.object_id)}, carried by {escape_name(w.moved_by)}",
             }
             for w in program.wobjs
         ]
@@ -194,11 +247,11 @@ class RapidBackend:
         routines = [{"name": names(r.name), "instructions": writer.routine(r.instructions)} for r in program.routines]
         return render(
             "rapid/module.mod.j2",
-            header=quote_comment(context.header),
+            header=context.header,
             module=module,
-            robot=quote_comment(program.robot),
+            robot=escape_name(program.robot),
             base=f"[{_position_mm(program.base)}, {_orient(program.base)}]",
-            signals=[{"name": quote_comment(s.name), "kind": s.kind, "index": s.index, "controller_name": quote_comment(s.controller_name)} for s in program.signals],
+            signals=[{"name": escape_name(s.name), "kind": s.kind, "index": s.index, "controller_name": s.controller_name} for s in program.signals],
             tools=tools,
             wobjs=wobjs,
             targets=targets,
@@ -218,7 +271,21 @@ class RapidBackend:
 
 def _source_map(i: Instruction) -> str:
     s = i.source
-    return quote_comment(f"{s.segment} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {s.task}")
+    return f"{escape_name(s.segment)} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {escape_name(s.task)}"
+
+
+def _check_signal_names(context: EmitContext, program: Program) -> None:
+    """The controller's signal names are written as they are (they name its I/O
+    configuration): each must be a RAPID name that no word of the module is."""
+    rules = rapid_names()
+    for s in program.signals:
+        if not rules.valid(s.controller_name):
+            raise DemoError(
+                context.cell.path,
+                f"signal '{escape_text(s.name)}' of robot '{escape_text(program.robot)}': its ABB name '{escape_text(s.controller_name)}' "
+                "is not a RAPID name the module can use (a letter, then letters, digits or '_', at most 32 characters, no RAPID word "
+                "or predefined data such as v100, tool0, home); give it another abb_name",
+            )
 
 
 class _Writer:
@@ -243,7 +310,7 @@ class _Writer:
         for i in instructions:
             why = CAPABILITIES.why_not(i) or self._why_not(i)
             if why is not None:
-                out.append({"lines": [], "note": quote_comment(self.context.unsupported("RAPID", i, why)), "comment": _source_map(i)})
+                out.append({"lines": [], "note": escape_text(self.context.unsupported("RAPID", i, why)), "comment": _source_map(i)})
             else:
                 self.current = i
                 out.append({"lines": self.lines(i), "note": None, "comment": _source_map(i)})
@@ -263,18 +330,19 @@ class _Writer:
         if isinstance(i, GuardedSearch) and i.signal not in self.signals:
             missing.append(i.signal)
         if missing:
-            return f"the robot's cell has no signal {', '.join(quote_comment(m) for m in missing)}"
+            return f"the robot's cell has no signal {', '.join(escape_text(m) for m in missing)}"
         return None
 
     def _speed(self, value: float) -> str:
-        name = _speed_name(value)
+        name = self.names(_speed_name(value), "speed")
         self.speeds[name] = _speeddata(value)
         return name
 
     def _zone(self, value: float) -> str:
-        name = _zone_name(value)
-        if name != "fine":
-            self.zones[name] = _zonedata(value)
+        if value <= 0:
+            return "fine"
+        name = self.names(_zone_name(value), "zone")
+        self.zones[name] = _zonedata(value)
         return name
 
     def _do(self, signal: str, value: bool) -> str:
@@ -286,8 +354,8 @@ class _Writer:
             known = ", ".join(sorted(f"{s.name} ({s.kind})" for s in self.signals.values())) or "none"
             raise DemoError(
                 self.context.cell.path,
-                f"RAPID for robot '{quote_comment(self.program.robot)}' needs a digital {kind} '{quote_comment(name)}' "
-                f"(for {_source_map(self.current)} of {quote_comment(Path(self.context.demo).name)}); the program has: {quote_comment(known)}",
+                f"RAPID for robot '{escape_text(self.program.robot)}' needs a digital {kind} '{escape_text(name)}' "
+                f"(for {_source_map(self.current)} of {escape_text(Path(self.context.demo).name)}); the program has: {escape_text(known)}",
             )
         return signal
 
@@ -297,7 +365,7 @@ class _Writer:
             return "home"
         known = {v: k for k, v in self.joint_targets.items()}
         if value not in known:
-            known[value] = self.names(f"jt_{len(self.joint_targets) + 1}")
+            known[value] = self.names(f"jt_{len(self.joint_targets) + 1}", "jointtarget")
             self.joint_targets[known[value]] = value
         return known[value]
 
@@ -336,11 +404,11 @@ class _Writer:
         if isinstance(i, CallRoutine):
             return [f"{names(i.routine)};"]
         if isinstance(i, SyncPoint):
-            return [f"WaitSyncTask {names(sync_ident(i))}, tasks;"]
+            return [f"WaitSyncTask {names(sync_ident(i), 'sync')}, tasks;"]
         if isinstance(i, SyncMoveOn):
-            return [f"SyncMoveOn {names(sync_ident(i))}, tasks;"]
+            return [f"SyncMoveOn {names(sync_ident(i), 'sync')}, tasks;"]
         if isinstance(i, SyncMoveOff):
-            return [f"SyncMoveOff {names(sync_ident(i))};"]
+            return [f"SyncMoveOff {names(sync_ident(i), 'sync')};"]
         raise AssertionError(f"RAPID capability table lists {i.OP} as written but the writer has no case for it")
 
     def _payload(self, i: SetPayload) -> str:
@@ -348,7 +416,7 @@ class _Writer:
             return "GripLoad load0;"
         tool = self.program.tool(i.tool)
         cog_tool = tool.tcp.inverse().compose(Pose(tuple(i.cog))).p  # payload cog in the tool frame
-        name = self.names(f"load_{number(i.mass * 1000, 1)}g")
+        name = self.names(f"load_{number(i.mass * 1000, 1)}g", "load")
         self.loads[name] = f"[{number(i.mass, 4)}, [{', '.join(number(v * 1000.0, 1) for v in cog_tool)}], [1, 0, 0, 0], 0, 0, 0]"
         return f"GripLoad {name};"
 

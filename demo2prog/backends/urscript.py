@@ -17,7 +17,10 @@ SetPayload is what the tool carries in addition to itself: the backend adds the 
 and combines the centres of gravity.
 
 Identifiers are mangled to URScript's rules: letters, digits and '_', starting with a
-letter, case-sensitive, at most 63 characters, no keywords and no built-in function names.
+letter, case-sensitive, at most 63 characters, no keywords, no built-in function names,
+no names the helper functions use and nothing starting like them (rq_, d2p_). A target's
+joints are `<target>_q`: the mangler holds that name for the target. Comments carry names
+through `escape_name`.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from demo2prog.backends.base import Capabilities, EmitContext, named_files, number, programs_for, render
-from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.backends.mangle import WINDOWS_DEVICE, Mangler, escape_name, escape_text
 from demo2prog.diagnostics import DemoError
 from demo2prog.ir.geometry import Pose
 from demo2prog.ir.program import (
@@ -70,8 +73,11 @@ RESERVED = frozenset(
     zero_ftsensor point_dist stopl speedl get_actual_tcp_pose
     rq_set rq_get rq_byte rq_activate_and_wait rq_move_and_wait rq_open_and_wait
     rq_close_and_wait rq_max_width rq_min_force rq_max_force
-    d2p_search_until_contact d2p_press_to""".split()
+    d2p_search_until_contact d2p_press_to
+    ack reply position start distance direction contact to speed force_limit signal width name value""".split()
 )
+HELPER_PREFIXES = ("rq_", "d2p_")  # the helper functions' names: readback tells a sub-program from them by these
+JOINTS_SUFFIX = "_q"
 MAX_IDENTIFIER = 63
 JOINT_ACCEL = 1.4  # rad/s^2, every movej
 LINEAR_ACCEL = 1.2  # m/s^2, every movel
@@ -173,21 +179,32 @@ def _cycle_time(program: Program) -> str | None:
     return f"{number(program.cycle_time, 1)} s (moving {number(t.motion, 1)} s, time-optimal bound {number(t.optimal_motion, 1)} s; dwell {number(t.dwell, 1)} s; waiting {number(t.waiting, 1)} s)"
 
 
+def urscript_names(patterns: tuple[str, ...] = ()) -> Mangler:
+    return Mangler(MAX_IDENTIFIER, RESERVED, reserved_prefixes=HELPER_PREFIXES, reserved_patterns=patterns)
+
+
 def script_name(program: Program) -> str:
-    return Mangler(MAX_IDENTIFIER, RESERVED)(program.name)
+    """The program's name, which is also its file's name (so no Windows device name)."""
+    return urscript_names((WINDOWS_DEVICE,))(program.name)
 
 
 def program_names(program: Program) -> Mangler:
-    """The identifiers of one script: tools, work objects, then per target its pose, its
-    work object and its joints (`<target>_q`), in this order."""
-    names = Mangler(MAX_IDENTIFIER, RESERVED | {script_name(program)})
+    """The identifiers of one script: tools, work objects, targets (each holding
+    `<target>_q` for its joints) and routines, in this order."""
+    names = urscript_names()
+    names.reserve(script_name(program))
     for name in [t.name for t in program.tools] + [w.name for w in program.wobjs]:
         names(name)
     for t in program.targets:
-        names(t.name)
+        names(t.name, companions=(JOINTS_SUFFIX,))
         names(t.wobj)
-        names(f"{t.name}_q")
+    for r in program.routines:
+        names(r.name)
     return names
+
+
+def joints_name(names: Mangler, target: str) -> str:
+    return names(target, companions=(JOINTS_SUFFIX,)) + JOINTS_SUFFIX
 
 
 class URScriptBackend:
@@ -206,15 +223,15 @@ class URScriptBackend:
     def script(self, context: EmitContext, program: Program, name: str) -> str:
         names = program_names(program)
         tools = [
-            {"name": names(t.name), "tcp": pose_literal(t.tcp), "comment": quote_comment(t.device), "mass": number(t.mass, 6), "cog": _vector(t.cog)}
+            {"name": names(t.name), "tcp": pose_literal(t.tcp), "comment": escape_name(t.device), "mass": number(t.mass, 6), "cog": _vector(t.cog)}
             for t in program.tools
         ]
         wobjs = [
-            {"name": names(w.name), "pose": pose_literal(w.pose), "comment": quote_comment(w.object_id)}
+            {"name": names(w.name), "pose": pose_literal(w.pose), "comment": escape_name(w.object_id)}
             for w in program.wobjs
         ]
         targets = [
-            {"name": names(t.name), "pose": pose_literal(t.pose), "wobj": names(t.wobj), "joints": _vector(t.joints) if t.joints else None, "joints_name": names(f"{t.name}_q")}
+            {"name": names(t.name), "pose": pose_literal(t.pose), "wobj": names(t.wobj), "joints": _vector(t.joints) if t.joints else None, "joints_name": joints_name(names, t.name)}
             for t in program.targets
         ]
         writer = _Writer(context, program, names)
@@ -222,10 +239,10 @@ class URScriptBackend:
         instructions = writer.routine(program.instructions)
         return render(
             "urscript/program.script.j2",
-            header=quote_comment(context.header),
-            robot=quote_comment(program.robot),
+            header=context.header,
+            robot=escape_name(program.robot),
             base=pose_literal(program.base),
-            signals=[{"name": quote_comment(s.name), "kind": s.kind, "index": s.index} for s in program.signals],
+            signals=[{"name": escape_name(s.name), "kind": s.kind, "index": s.index} for s in program.signals],
             name=name,
             joint_accel=number(JOINT_ACCEL, 3),
             linear_accel=number(LINEAR_ACCEL, 3),
@@ -246,7 +263,7 @@ def _accel(i, default: float) -> float:
 
 def _source_map(i: Instruction) -> str:
     s = i.source
-    return f"{s.segment} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {s.task}"
+    return f"{escape_name(s.segment)} {number(s.start_s, 2)}-{number(s.end_s, 2)}s {escape_name(s.task)}"
 
 
 class _Writer:
@@ -259,7 +276,7 @@ class _Writer:
         self.names = names
         self.signals = {s.name: s for s in program.signals}
         self.wobj_of = {t.name: names(t.wobj) for t in program.targets}
-        self.joints_of = {t.name: names(f"{t.name}_q") for t in program.targets if t.joints}
+        self.joints_of = {t.name: joints_name(names, t.name) for t in program.targets if t.joints}
         self.tool: str | None = None
         self.robotiq = {e.id: e for e in context.cell.end_effectors if is_robotiq(e)}
         self.robotiq_device: str | None = None  # the one the rq_* functions are written for
@@ -273,19 +290,19 @@ class _Writer:
         for k, i in enumerate(instructions):
             why = CAPABILITIES.why_not(i) or self._why_not(i)
             if why is not None:
-                out.append({"lines": [], "note": quote_comment(self.context.unsupported("URScript", i, why)), "comment": quote_comment(_source_map(i))})
+                out.append({"lines": [], "note": escape_text(self.context.unsupported("URScript", i, why)), "comment": _source_map(i)})
             else:
                 self.current = i
-                out.append({"lines": self.lines(k, i), "note": None, "comment": quote_comment(_source_map(i))})
+                out.append({"lines": self.lines(k, i), "note": None, "comment": _source_map(i)})
         return out
 
     def _why_not(self, i: Instruction) -> str | None:
         if isinstance(i, FingerPosition) and i.device not in self.robotiq:
             return "an I/O gripper opens or closes; it has no finger position (a Robotiq gripper has)"
         if isinstance(i, (GripperOpen, GripperClose, FingerPosition)) and self.robotiq_device not in (None, i.device) and i.device in self.robotiq:
-            return f"the script's rq_* functions drive Robotiq gripper '{quote_comment(self.robotiq_device)}'; a second one needs its own"
+            return f"the script's rq_* functions drive Robotiq gripper '{escape_text(self.robotiq_device)}'; a second one needs its own"
         if isinstance(i, NativeCode) and i.controller != "ur":
-            return f"the code is for '{quote_comment(i.controller)}' controllers"
+            return f"the code is for '{escape_text(i.controller)}' controllers"
         return None
 
     def helpers(self) -> list[str]:
@@ -382,15 +399,15 @@ class _Writer:
 
     def _signal(self, name: str, kind: str) -> Signal:
         signal = self.signals.get(name)
-        robot = quote_comment(self.program.robot)
-        at = f" (for {quote_comment(_source_map(self.current))} of {quote_comment(Path(self.context.demo).name)})"
+        robot = escape_text(self.program.robot)
+        at = f" (for {_source_map(self.current)} of {escape_text(Path(self.context.demo).name)})"
         if signal is None:
             known = ", ".join(sorted(self.signals)) or "none"
-            raise DemoError(self.context.cell.path, f"URScript for robot '{robot}' needs a signal '{quote_comment(name)}'{at}; the program has: {quote_comment(known)}")
+            raise DemoError(self.context.cell.path, f"URScript for robot '{robot}' needs a signal '{escape_text(name)}'{at}; the program has: {escape_text(known)}")
         if signal.kind != kind or signal.index not in STANDARD_IO:
             raise DemoError(
                 self.context.cell.path,
-                f"signal '{quote_comment(name)}' of robot '{robot}' must be a standard digital {kind} 0-7, not {signal.kind} {signal.index}{at}",
+                f"signal '{escape_text(name)}' of robot '{robot}' must be a standard digital {kind} 0-7, not {signal.kind} {signal.index}{at}",
             )
         return signal
 
@@ -409,7 +426,7 @@ def robotiq_functions(gripper) -> list[str]:
     model = gripper.model.lower().replace("robotiq", "").strip()
     low, high = ROBOTIQ_FORCE.get(model, (20.0, 235.0))
     return [
-        f"# {quote_comment(gripper.model)} gripper '{quote_comment(gripper.id)}' through the Robotiq URCap's socket server",
+        f"# {escape_text(gripper.model)} gripper '{escape_text(gripper.id)}' through the Robotiq URCap's socket server",
         f"rq_max_width = {number(gripper.max_width, 4)}  # m, fingers fully open (position 0; 255 closed)",
         f"rq_min_force = {number(low, 1)}  # N at force 0",
         f"rq_max_force = {number(high, 1)}  # N at force 255",
