@@ -17,7 +17,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from demo2prog.backends.mangle import Mangler, quote_comment
+from demo2prog.backends.mangle import Mangler
 from demo2prog.backends.urscript import JOINT_ACCEL, LINEAR_ACCEL, _accel
 from demo2prog.cell import Cell
 from demo2prog.ir.geometry import Pose
@@ -39,7 +39,6 @@ from demo2prog.ir.program import (
     Routine,
     SetPayload,
     Signal,
-    SourceRef,
     SyncMoveOff,
     SyncMoveOn,
     SyncPoint,
@@ -88,7 +87,7 @@ class _Expected:
         self.robotiq = {e.id for e in self.cell.end_effectors if urscript.is_robotiq(e)} if not self.rapid else set()
         names = self.names
         configured = bool(p.targets) and all(t.config is not None for t in p.targets)
-        tools = [dataclasses.replace(t, name=names(t.name), device=quote_comment(t.device)) for t in p.tools]
+        tools = [dataclasses.replace(t, name=names(t.name)) for t in p.tools]
         wobjs = [self._wobj(w) for w in p.wobjs]
         targets = [
             dataclasses.replace(
@@ -101,7 +100,6 @@ class _Expected:
             for t in p.targets
         ]
         signals = [s if self.rapid else Signal(s.name, s.kind, s.name, s.index) for s in p.signals]
-        signals = [dataclasses.replace(s, name=quote_comment(s.name), controller_name=quote_comment(s.controller_name)) for s in signals]
         self.turns = {"out": 0, "in": 0}
         instructions = self._instructions(p.instructions)
         routines = [Routine(names(r.name), self._instructions(r.instructions)) for r in p.routines]
@@ -109,7 +107,7 @@ class _Expected:
         if not self.rapid:  # the script has no home of its own: the first joint move's positions
             home = next((i.joints for i in p.all_instructions() if isinstance(i, AbsJointMove)), ())
         name = rapid.module_name(p) if self.rapid else urscript.script_name(p)
-        return Program(name, quote_comment(p.robot), p.controller, p.base, home, tools, wobjs, targets, signals, instructions, routines)
+        return Program(name, p.robot, p.controller, p.base, home, tools, wobjs, targets, signals, instructions, routines)
 
     def _wobj(self, w):
         """RAPID names the mechanical unit that carries a frame (the readback takes the
@@ -117,8 +115,8 @@ class _Expected:
         from demo2prog.backends import rapid
 
         if self.rapid and w.moved_by:
-            return dataclasses.replace(w, name=self.names(w.name), object_id=quote_comment(w.object_id), moved_by=rapid.mechanical_unit(w.moved_by))
-        return dataclasses.replace(w, name=self.names(w.name), object_id=quote_comment(w.object_id), moved_by=None)
+            return dataclasses.replace(w, name=self.names(w.name), moved_by=rapid.RobotUnits.of(self.cell).mechanical_unit(w.moved_by))
+        return dataclasses.replace(w, name=self.names(w.name), moved_by=None)
 
     def _instructions(self, instructions: list[Instruction]) -> list[Instruction]:
         from demo2prog.backends.urscript import blend_radii
@@ -129,14 +127,14 @@ class _Expected:
             if self.capabilities.why_not(i) or (isinstance(i, FingerPosition) and i.device not in self.robotiq):
                 continue  # not written: a diagnostic, or a comment under --unsupported warn
             if isinstance(i, NativeCode):  # reads back line by line
-                out += [NativeCode(i.controller, line.strip(), _source(i.source)) for line in i.code.strip().splitlines() if line.strip()]
+                out += [NativeCode(i.controller, line.strip(), i.source) for line in i.code.strip().splitlines() if line.strip()]
                 continue
             out.append(self._instruction(i, radii.get(k, 0.0)))
         return out
 
     def _instruction(self, i: Instruction, radius: float) -> Instruction:
         names = self.names
-        changes: dict = {"source": _source(i.source)}
+        changes: dict = {"source": i.source}
         for key in ("target", "via", "tool", "routine"):
             if hasattr(i, key):
                 changes[key] = names(getattr(i, key))
@@ -155,9 +153,10 @@ class _Expected:
     def _rapid(self, i: Instruction) -> dict:
         from demo2prog.backends import rapid
 
-        if isinstance(i, (SyncPoint, SyncMoveOn, SyncMoveOff)):  # the syncident; the task list by motion task
-            arms = () if isinstance(i, SyncMoveOff) else tuple(rapid.motion_task(a) for a in i.arms)
-            return {"name": self.names(rapid.sync_ident(i)), "arms": arms}
+        if isinstance(i, (SyncPoint, SyncMoveOn, SyncMoveOff)):  # the syncident; the task list (by robot id) by motion task
+            units = rapid.RobotUnits.of(self.cell)
+            arms = () if isinstance(i, SyncMoveOff) else tuple(units.motion_task(a) for a in sorted(i.arms))
+            return {"name": self.names(rapid.sync_ident(i), "sync"), "arms": arms}
         if isinstance(i, (AbsJointMove, JointMove)):
             return {"joint_speed": 0.0, "acceleration": None}
         if isinstance(i, (LinearMove, CircularMove)):
@@ -196,10 +195,6 @@ class _Expected:
         cog_total = np.round((tool.mass * np.array(tool.cog) + i.mass * np.array(i.cog)) / (tool.mass + i.mass), 6)
         tool_mass, tool_cog = round(tool.mass, 6), np.round(np.array(tool.cog), 6)
         return tuple(float(v) for v in (total * cog_total - tool_mass * tool_cog) / (total - tool_mass))
-
-
-def _source(source: SourceRef) -> SourceRef:
-    return SourceRef(quote_comment(source.segment), quote_comment(source.task), source.start_s, source.end_s)
 
 
 # ---------------------------------------------------------------------------- comparing
@@ -252,8 +247,12 @@ def _pose_differences(expected: Pose, actual: Pose, path: str) -> list[str]:
 
 
 def pddl_differences(model: PlanningModel, domain: dict, problem: dict) -> list[str]:
-    """The planning model against its domain and problem as grammars/pddl.py reads them
-    (names are case-insensitive in PDDL: compared in lower case)."""
+    """The planning model against its domain and problem as grammars/pddl.py reads them:
+    the model's names as the backend mangles them (backends.pddl.pddl_model), compared in
+    lower case (PDDL ignores case)."""
+    from demo2prog.backends.pddl import pddl_model
+
+    model = pddl_model(model)
 
     def low(values: Iterable) -> list:
         return [tuple(v.lower() for v in value) if isinstance(value, tuple) else value.lower() for value in values]
