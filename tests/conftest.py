@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -41,3 +43,13 @@ def scenario():
     from demo2prog.synth import SCENARIOS
 
     return SCENARIOS["control-cabinet"]()
+
+
+@pytest.fixture(scope="session")
+def sandbox_base():
+    """The folder tests/fuzz makes its cases' sandboxes in (each removed after its case).
+    Here, not in a tests/fuzz/conftest.py: a second module named conftest would hide this one
+    from the tests that import its constants."""
+    base = Path(tempfile.mkdtemp(prefix="demo2prog-fuzz-"))
+    yield base
+    shutil.rmtree(base, ignore_errors=True)

@@ -12,7 +12,7 @@ read back as the program they were written from.
 
 The renamed programs are the golden IR of two examples given to the backends directly;
 three full compiles take hostile names through the whole pipeline. Examples are drawn
-derandomised; HYPOTHESIS_PROFILE=long draws many more.
+derandomised; HYPOTHESIS_PROFILE=fuzz (`make fuzz`) or long draws many more.
 """
 
 from __future__ import annotations
@@ -48,9 +48,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = Path(__file__).resolve().parent / "data" / "crcl" / "CRCLProgramInstance.xsd"
 
 SLOW = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.large_base_example]  # a name for every entity of a program
-settings.register_profile("ci", max_examples=5, derandomize=True, deadline=None, phases=[Phase.explicit, Phase.generate], suppress_health_check=SLOW)
-settings.register_profile("long", max_examples=300, derandomize=False, deadline=None, suppress_health_check=SLOW)
-PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+# Own settings (tests/fuzz registers the profiles by name): a few derandomised examples,
+# or many random ones under HYPOTHESIS_PROFILE=fuzz (`make fuzz`) or long.
+CI_SETTINGS = settings(max_examples=5, derandomize=True, deadline=None, phases=[Phase.explicit, Phase.generate], suppress_health_check=SLOW)
+LONG_SETTINGS = settings(max_examples=300, derandomize=False, deadline=None, suppress_health_check=SLOW)
+NAME_SETTINGS = LONG_SETTINGS if os.environ.get("HYPOTHESIS_PROFILE") in ("fuzz", "long") else CI_SETTINGS
 
 # Fields that hold no name (or a name the controller defines, checked instead of mangled).
 NOT_NAMES = {"controller", "code", "kind", "model", "OP", "controller_name", "owl_class", "path", "urdf", "free_paths", "world_frame"}
@@ -263,7 +265,7 @@ def test_hostile_names_stay_data_in_every_target(name, ordinary, schema, tmp_pat
     example = EXAMPLES[name]
     counts = (len(program_entities(example.programs, example.cell)), len(planning_entities(example.tasks.planning)) + 2)  # and the domain, the problem
 
-    @settings(settings.get_profile(PROFILE))
+    @settings(NAME_SETTINGS)
     @given(st.tuples(hostile_names(counts[0]), hostile_names(counts[1])))
     def check(names):
         hostile = example.renamed(*names)

@@ -1,4 +1,4 @@
-"""Hypothesis profiles of the fuzzing harness (docs/reliability.md), loaded by conftest.py.
+"""Hypothesis profiles of the fuzzing harness (docs/reliability.md), loaded by the test modules that import it.
 
 HYPOTHESIS_PROFILE=ci (the default, what `make test` runs): derandomised, so every run
 draws the same cases, and sized to a few minutes on two cores. HYPOTHESIS_PROFILE=fuzz
