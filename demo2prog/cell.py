@@ -637,6 +637,9 @@ class _Reader:
             shown = repr(_cut(controller_name))
             given = f"'abb_name' {shown}" if "abb_name" in raw else f"the default ABB name {shown} of signal '{_cut(name)}' (give 'abb_name')"
             raise self.fail(where, f"{given} is not a RAPID signal name: a letter, then letters, digits or '_', at most 32 characters (the name the controller's I/O configuration gives the signal)")
+        if _is_rapid_word(controller_name):
+            where = self.mark(raw, "abb_name") if "abb_name" in raw else self.mark(node, name)
+            raise self.fail(where, f"ABB signal name '{controller_name}' is a RAPID word or predefined data (such as ENDPROC, v100, tool0, home): give another 'abb_name'")
         return SignalSpec(name, kind, controller_name, index)
 
 
@@ -658,6 +661,12 @@ def _file_text(path: str, what: str) -> str:
         line = data.count(b"\n", 0, error.start) + 1
         column = error.start - (data.rfind(b"\n", 0, error.start) + 1) + 1
         raise DemoError(path, f"not valid YAML: not UTF-8 text (byte {error.start})", Location(line=line, column=column)) from None
+
+
+def _is_rapid_word(name: str) -> bool:
+    from demo2prog.backends.rapid import rapid_names  # the words a RAPID module reserves
+
+    return not rapid_names().valid(name)
 
 
 def _code_point(character: int | str) -> int:

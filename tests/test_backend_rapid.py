@@ -92,7 +92,9 @@ def _cell_with_name(compiled, name):
     ("signals", "message"),
     [
         ('{output: 1, abb_name: "do_turn_out;\\n  TPWrite \\"pwned\\";"}', "'abb_name' 'do_turn_out;"),
-        ("{output: 1, abb_name: 9lives}", "'abb_name' '9lives'"),
+        ("{output: 1, abb_name: 9lives}", "'abb_name' '9lives' is not a RAPID signal name"),
+        ("{output: 1, abb_name: ENDPROC}", "'ENDPROC' is a RAPID word or predefined data"),
+        ("{output: 1, abb_name: v100}", "'v100' is a RAPID word or predefined data"),
     ],
 )
 def test_an_abb_signal_name_that_is_not_a_rapid_name_is_refused_at_its_line(tmp_path, signals, message):
@@ -113,4 +115,4 @@ def test_an_abb_signal_name_that_is_not_a_rapid_name_is_refused_at_its_line(tmp_
         load_cell(str(cell))
     shown = str(error.value)
     assert re.match(rf"\S*cell\.yaml:{line}(:\d+)?: ", shown) and "\n" not in shown, shown
-    assert message in shown and "is not a RAPID signal name" in shown
+    assert message in shown

@@ -6,16 +6,21 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from demo2prog.backends.mangle import escape_text
 from demo2prog.ir.program import Program, Programs
 from demo2prog.ir.tasks import Tasks
 
 
 def listing(ir: Any) -> str:
+    """One line per item; names from the cell or the recording are escaped (backends/mangle.py)
+    so that a name holding a line break or a control character stays on its line."""
     if isinstance(ir, Tasks):
-        return _tasks(ir)
-    if isinstance(ir, Programs):
-        return "\n".join(_program(p) for p in ir.programs)
-    raise TypeError(f"no listing for {type(ir).__name__}")
+        text = _tasks(ir)
+    elif isinstance(ir, Programs):
+        text = "\n".join(_program(p) for p in ir.programs)
+    else:
+        raise TypeError(f"no listing for {type(ir).__name__}")
+    return "\n".join(escape_text(line) for line in text.split("\n"))
 
 
 def _tasks(tasks: Tasks) -> str:

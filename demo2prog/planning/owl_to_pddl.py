@@ -64,26 +64,35 @@ class Names:
         groups: dict[str, list[str]] = {}
         for iri in iris:
             groups.setdefault(_pddl_safe(_local(iri)).lower(), []).append(iri)
+        taken = {ROOT_TYPE}  # a user class named 'object' is not PDDL's root type
         for group in groups.values():
             for iri in group:
-                self.of[iri] = _pddl_safe(_local(iri)) if len(group) == 1 else _pddl_safe(f"{_prefix(iri)}{SEPARATOR}{_local(iri)}")
+                base = _pddl_safe(_local(iri)) if len(group) == 1 else _pddl_safe(f"{_prefix(iri)}{SEPARATOR}{_local(iri)}")
+                self.of[iri] = _unique(base, taken)  # 'a b' and 'a_b' of one namespace are two names
 
     def _name_objects(self, iris: list[str], preferred: dict[str, str]) -> None:
-        taken = {name.lower() for name in self.of.values()}
+        taken = {ROOT_TYPE} | {name.lower() for name in self.of.values()}
         for iri in sorted(iris, key=lambda i: (_pddl_safe(preferred.get(i, _local(i))), i)):
-            name = base = _pddl_safe(preferred.get(iri, _local(iri)))
-            count = 1
-            while name.lower() in taken:
-                count += 1
-                name = f"{base}_{count}"
-            taken.add(name.lower())
-            self.of[iri] = name
+            self.of[iri] = _unique(_pddl_safe(preferred.get(iri, _local(iri))), taken)
 
     def __call__(self, iri: str) -> str:
         return self.of[iri]
 
     def table(self) -> dict[str, str]:
         return {name: iri for iri, name in sorted(self.of.items(), key=lambda kv: kv[1])}
+
+
+ROOT_TYPE = "object"
+
+
+def _unique(base: str, taken: set[str]) -> str:
+    """`base`, or `base_2`, `base_3`, ...: the first not in `taken` (PDDL ignores case); taken."""
+    name, count = base, 1
+    while name.lower() in taken:
+        count += 1
+        name = f"{base}_{count}"
+    taken.add(name.lower())
+    return name
 
 
 def _local(iri: str) -> str:

@@ -123,7 +123,10 @@ class Executor:
         rehearsal: Rehearsal | None = None,
     ):  # fmt: skip
         self.scene, self.cell, self.programs, self.specs = scene, cell, programs, specs
+        from demo2prog.backends.rapid import RobotUnits
         from demo2prog.robots.ik import COMPILED_SINGULAR_TOLERANCE, SINGULAR_TOLERANCE
+
+        self.units = RobotUnits.of(cell)  # how RAPID names the robots, as read back
 
         self.rehearsal = rehearsal
         self.clearance = rehearsal.clearance if rehearsal else VALIDATION
@@ -211,7 +214,12 @@ class Executor:
         read back); a SyncMoveOff without a task list: the arms of the block it ends."""
         if isinstance(instruction, SyncMoveOff) and not instruction.arms:
             return self._move_partners(arm)
-        return [a for a in self.arms if a is not arm and _named(a.program.robot, instruction.arms)]
+        return [a for a in self.arms if a is not arm and any(self._names(a.program.robot, n) for n in instruction.arms)]
+
+    def _names(self, robot_id: str, name: str) -> bool:
+        """Whether `name` (a robot id, or the RAPID mechanical unit or motion task read back) is the robot's."""
+        spelt = (robot_id, self.units.mechanical_unit(robot_id), self.units.motion_task(robot_id))
+        return name.upper() in {s.upper() for s in spelt}
 
     @staticmethod
     def _at_sync(arm: _Arm, name: str) -> bool:
@@ -478,7 +486,7 @@ class Executor:
         wobj = arm.program.wobj(target.wobj)
         allowed = {wobj.object_id}
         if wobj.moved_by:
-            leader = next((v for robot, v in (leaders or {}).items() if robot.upper() == wobj.moved_by.upper()), None)
+            leader = next((v for robot, v in (leaders or {}).items() if self._names(robot, wobj.moved_by)), None)
             if leader is None:
                 result.failures.append(Failure("interlock", f"target {target.name} is in a frame moved by '{wobj.moved_by}', which makes no synchronised motion with this one"))
                 return None, allowed
@@ -847,11 +855,6 @@ def _config_matches(model, q: np.ndarray, config: tuple[int, ...]) -> bool:
         if tuple(abb_confdata(model, nudged)) == wanted:
             return True
     return False
-
-
-def _named(robot_id: str, names) -> bool:
-    """Whether `names` (robot ids or RAPID motion tasks) include the robot."""
-    return any(n.upper() in (robot_id.upper(), f"T_{robot_id.upper()}") for n in names)
 
 
 def _resample(path: np.ndarray, count: int) -> np.ndarray:
