@@ -131,7 +131,7 @@ def load_manifest(path: str, root: str | None = None) -> Manifest:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise _syntax_error(path, error) from None
+        raise _syntax_error(path, error, text) from None
     except ValueError:  # Python's limit on the digits of an integer (4,300)
         raise _overlong_integer(path, text) from None
     lines = _Lines(text)
@@ -172,12 +172,15 @@ def _shown(text: str, most: int = 80) -> str:
     return text if len(text) <= most else text[: most - 1] + "…"
 
 
-def _syntax_error(path: str, error: tomllib.TOMLDecodeError) -> DemoError:
+def _syntax_error(path: str, error: tomllib.TOMLDecodeError, text: str) -> DemoError:
     message = str(error)
     found = re.search(r"\(at line (\d+), column (\d+)\)", message)
     if found:
         message = message[: found.start()].strip()
         return DemoError(path, f"not valid TOML: {message}", Location(line=int(found[1]), column=int(found[2])))
+    if message.endswith("(at end of document)"):  # e.g. a string never closed: where the text ends
+        line, column = line_and_column(text, len(text))
+        return DemoError(path, f"not valid TOML: {message.removesuffix('(at end of document)').strip()} at the end of the file", Location(line=line, column=column))
     return DemoError(path, f"not valid TOML: {message}")
 
 

@@ -60,7 +60,9 @@ def hostile_scalars() -> st.SearchStrategy:
         st.sampled_from(WRONG_TYPES),
         st.sampled_from(UNICODE),
         st.integers(),
-        st.floats(allow_nan=True, allow_infinity=True),
+        # subnormals come from NUMBERS (5e-324): a library built with -ffast-math (in the same
+        # test process) flushes them to zero, and hypothesis then refuses to draw them
+        st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=False),
         st.text(max_size=12),
     )
 
