@@ -93,6 +93,19 @@ def _quiet():
         yield
 
 
+@contextlib.contextmanager
+def _own_temporary_folder():
+    """owlready2 hands the KB to the reasoner in a temporary file that it leaves behind when
+    the reasoner fails (an inconsistent KB): here it goes to a folder of ours, removed after."""
+    previous = tempfile.tempdir
+    with tempfile.TemporaryDirectory(prefix="demo2prog-reasoner-") as folder:
+        tempfile.tempdir = folder
+        try:
+            yield
+        finally:
+            tempfile.tempdir = previous
+
+
 def _parse_error(found: OntologyFile, message: str, traceback: str) -> DemoError:
     """`cannot load ontology (RDF/XML parsing error: <cause>)` at owlready2's line and column."""
     where = re.search(r"line (\d+)(?:, column (\d+))?", message)
@@ -394,7 +407,7 @@ class KnowledgeBase:
         owl = self._owl
         reasoner_jvm.route_if_warm()
         try:
-            with self._reasoner_view(), _quiet():
+            with self._reasoner_view(), _quiet(), _own_temporary_folder():
                 if reasoner == "pellet":
                     owl.sync_reasoner_pellet(self.world, infer_property_values=False, debug=0)
                 else:

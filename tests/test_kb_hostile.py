@@ -238,6 +238,20 @@ def test_a_class_disjoint_with_itself_with_a_member_is_explained_in_the_users_fi
     assert "java" not in error.value.message.lower()
 
 
+@pytest.mark.parametrize("reasoner", ["hermit", "pellet"])
+def test_an_inconsistent_kb_leaves_no_temporary_file(tmp_path, monkeypatch, reasoner):
+    """owlready2 gives the reasoner the KB in a temporary file that it did not remove when
+    the reasoner found the KB inconsistent (tests/fuzz saw it left in TMPDIR)."""
+    import tempfile
+
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))
+    with pytest.raises(DemoError):
+        _classify([_ontology(tmp_path, "odd", SELF_DISJOINT)], reasoner)
+    assert list(temporary.iterdir()) == []
+
+
 def test_the_explanation_is_minimal_and_names_the_classes_involved(tmp_path):
     """An inconsistency among several unrelated classes: the explanation holds only the
     axioms it needs (HermiT finds the rest consistent)."""

@@ -43,6 +43,19 @@ def has_nul(value: str) -> bool:
     return "\0" in value
 
 
+NAME_MAX_BYTES = 255  # one name in a path, as Linux and macOS file systems allow
+PATH_MAX_BYTES = 4095
+
+
+def overlong(value: str) -> str | None:
+    """Why `value` cannot be a path on the file system (a name or the whole too long), or None."""
+    if len(value.encode("utf-8", "surrogatepass")) > PATH_MAX_BYTES:
+        return f"the path is longer than {PATH_MAX_BYTES} bytes"
+    if any(len(part.encode("utf-8", "surrogatepass")) > NAME_MAX_BYTES for part in value.split("/")):
+        return f"a name in the path is longer than {NAME_MAX_BYTES} bytes"
+    return None
+
+
 def entries(root: Path) -> Iterator[tuple[str, os.DirEntry]]:
     """Every entry below `root` (relative POSIX path, entry), symbolic links not followed."""
     pending = [(root, "")]

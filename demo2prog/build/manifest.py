@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from demo2prog.build.confine import build_root, contains, has_nul, is_inside
+from demo2prog.build.confine import build_root, contains, has_nul, is_inside, overlong
 from demo2prog.build.limits import MAX_MANIFEST_BYTES, MAX_NESTING, deep_bracket, deepest_path, line_and_column
 from demo2prog.diagnostics import UNSUPPORTED_LEVELS, DemoError, Location
 
@@ -223,6 +223,8 @@ class _Reader:
             raise self.fail(f"'{key}' must be a string", self.lines.key(key, after))
         if value is not None and has_nul(value):
             raise self.fail(f"'{key}' holds a NUL character", self.lines.key(key, after))
+        if value is not None and overlong(value):
+            raise self.fail(f"'{key}': {overlong(value)}", self.lines.key(key, after))
         return value
 
     def _cache(self, value: str) -> str:
@@ -263,8 +265,14 @@ class _Reader:
             raise self.fail(f"{what} must be a path (a string)", line)
         if has_nul(value):
             raise self.fail(f"{what}: the path holds a NUL character", line)
+        if overlong(value):
+            raise self.fail(f"{what}: {overlong(value)}", line)
         path = self.folder / value
-        if not path.is_file():
+        try:
+            is_file = path.is_file()
+        except OSError as error:
+            raise self.fail(f"{what}: '{_shown(value)}' cannot be read ({error.strerror})", line) from None
+        if not is_file:
             raise self.fail(f"{what}: no such file '{_shown(value)}'", line)
         return str(path)
 
@@ -291,6 +299,8 @@ class _Reader:
             for cell_name, cell in names:
                 self._path_component(cell_name, "cell name", header)
                 out = output.replace("{demo}", name).replace("{cell}", cell_name)
+                if overlong(out):
+                    raise self.fail(f"job '{_shown(name)}': its output {_shown(out)}: {overlong(out)}", header)
                 job = Job(name, demo, cell, cell_name, targets, os.path.normpath(self.folder / out), golden and os.path.normpath(self.folder / golden), header, str(self.root))
                 real = Path(os.path.realpath(job.output))
                 self._output_confined(job, real)
@@ -303,6 +313,8 @@ class _Reader:
         not '.' or '..' (a job named '..' would have its output replace the manifest's folder)."""
         if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
             raise self.fail(f"{what} {_shown(name)!r} must be a plain file name (no '/', '\\', NUL, '.' or '..'): it names the job's output folder", line)
+        if overlong(name):
+            raise self.fail(f"{what} {_shown(name)!r}: {overlong(name)}", line)
 
     def _output_confined(self, job: Job, real: Path) -> None:
         """The output resolves inside the build's root and is not a symbolic link (the
@@ -333,10 +345,14 @@ class _Reader:
         line = self.lines.key("glob", header)
         if not isinstance(pattern, str) or not pattern or has_nul(pattern) or Path(pattern).is_absolute() or ".." in Path(pattern).parts:
             raise self.fail("'glob' must be a non-empty pattern relative to the manifest's folder, without '..' or NUL", line)
+        if overlong(pattern):
+            raise self.fail(f"'glob': {overlong(pattern)}", line)
         try:
             found = sorted(str(p) for p in self.folder.glob(pattern) if p.is_file())
         except ValueError as error:  # e.g. '**' inside a name
             raise self.fail(f"'glob' is not a pattern ({error})", line) from None
+        except OSError as error:
+            raise self.fail(f"'glob' = '{_shown(pattern)}' cannot be searched ({error.strerror})", line) from None
         if not found:
             raise self.fail(f"'glob' = '{_shown(pattern)}' matches no file", line)
         for match in found:
