@@ -20,7 +20,7 @@ try:
 except ImportError:  # a PyYAML built without libyaml
     _LIBYAML_PARSER = None
 
-from demo2prog.diagnostics import DemoError, Location
+from demo2prog.diagnostics import DemoError, Location, line_and_column, shortened
 from demo2prog.ir.geometry import Pose, quat_from_rpy, quat_normalize
 from demo2prog.kb import resolve_ontology
 
@@ -315,10 +315,6 @@ def _position(mark: yaml.Mark) -> tuple[int, int]:
     return mark.line + 1, mark.column + 1
 
 
-def _cut(text: str, limit: int = 40) -> str:
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
 def _shown(value: Any) -> str:
     """A value as a message may echo it: a scalar cut to a few dozen characters, a
     collection only by its kind (never the whole of it)."""
@@ -326,7 +322,7 @@ def _shown(value: Any) -> str:
         return "a mapping"
     if isinstance(value, list):
         return "a list"
-    return _cut(repr(value[:60] if isinstance(value, str) else value))
+    return shortened(repr(value[:60] if isinstance(value, str) else value))
 
 
 def _shown_tag(tag: str) -> str:
@@ -357,7 +353,7 @@ class _BoundedComposer(yaml.composer.Composer, yaml.constructor.SafeConstructor,
         if isinstance(event, yaml.AliasEvent):
             return self._compose_alias(event, parent, index)
         if event.tag is not None:
-            raise _Refused(event.start_mark, f"YAML tags ({_cut(_shown_tag(event.tag))}) are not supported: write the plain value")
+            raise _Refused(event.start_mark, f"YAML tags ({shortened(_shown_tag(event.tag))}) are not supported: write the plain value")
         if self._depth >= MAX_DEPTH:
             raise _Refused(event.start_mark, f"mappings and lists nested more than {MAX_DEPTH} deep")
         self._count(1, event.start_mark)
@@ -379,7 +375,7 @@ class _BoundedComposer(yaml.composer.Composer, yaml.constructor.SafeConstructor,
     def _compose_alias(self, event: yaml.AliasEvent, parent: yaml.Node | None, index: Any) -> yaml.Node:
         size = self._anchor_sizes.get(event.anchor)
         if size is None and event.anchor in self.anchors:
-            raise _Refused(event.start_mark, f"alias '*{_cut(event.anchor)}' is inside its own anchor")
+            raise _Refused(event.start_mark, f"alias '*{shortened(event.anchor)}' is inside its own anchor")
         self._count(size or 0, event.start_mark)  # an undefined alias is PyYAML's error
         return super().compose_node(parent, index)
 
@@ -424,7 +420,7 @@ def _check_keys(node: yaml.MappingNode) -> None:
         if key.tag == _MERGE_TAG:
             continue
         if key.value in first_lines:
-            raise _Refused(key.start_mark, f"duplicate key '{_cut(key.value)}' (first at line {first_lines[key.value]})")
+            raise _Refused(key.start_mark, f"duplicate key '{shortened(key.value)}' (first at line {first_lines[key.value]})")
         first_lines[key.value] = key.start_mark.line + 1
 
 
@@ -507,7 +503,7 @@ class _Reader:
         """A misspelt field is an error at its line, not a silent default."""
         for key in node:
             if key not in allowed:
-                raise self.fail(self.mark(node, key), f"unknown field '{_cut(key)}' {where} (expected {', '.join(allowed)})")
+                raise self.fail(self.mark(node, key), f"unknown field '{shortened(key)}' {where} (expected {', '.join(allowed)})")
 
     def mark(self, mapping: _Mapping, key: str) -> tuple[int, int]:
         return mapping.key_marks.get(key, (mapping.line, mapping.column))
@@ -634,8 +630,8 @@ class _Reader:
         controller_name = self.text(raw, "abb_name", default_name)
         if not RAPID_SIGNAL_NAME.fullmatch(controller_name):
             where = self.mark(raw, "abb_name") if "abb_name" in raw else self.mark(node, name)
-            shown = repr(_cut(controller_name))
-            given = f"'abb_name' {shown}" if "abb_name" in raw else f"the default ABB name {shown} of signal '{_cut(name)}' (give 'abb_name')"
+            shown = repr(shortened(controller_name))
+            given = f"'abb_name' {shown}" if "abb_name" in raw else f"the default ABB name {shown} of signal '{shortened(name)}' (give 'abb_name')"
             raise self.fail(where, f"{given} is not a RAPID signal name: a letter, then letters, digits or '_', at most 32 characters (the name the controller's I/O configuration gives the signal)")
         if _is_rapid_word(controller_name):
             where = self.mark(raw, "abb_name") if "abb_name" in raw else self.mark(node, name)
@@ -658,8 +654,7 @@ def _file_text(path: str, what: str) -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as error:
-        line = data.count(b"\n", 0, error.start) + 1
-        column = error.start - (data.rfind(b"\n", 0, error.start) + 1) + 1
+        line, column = line_and_column(data, error.start)
         raise DemoError(path, f"not valid YAML: not UTF-8 text (byte {error.start})", Location(line=line, column=column)) from None
 
 
@@ -692,15 +687,14 @@ def read_yaml(path: str, what: str) -> tuple[_Reader, _Mapping]:
         line, column = _position(refused.mark)
         raise DemoError(path, refused.message, Location(line=line, column=column)) from None
     except yaml.reader.ReaderError as error:  # a character YAML does not allow (NUL, C1 controls)
-        line = text.count("\n", 0, error.position) + 1
-        column = error.position - (text.rfind("\n", 0, error.position) + 1) + 1
+        line, column = line_and_column(text, error.position)
         raise DemoError(path, f"not valid YAML: character U+{_code_point(error.character):04X} is not allowed", Location(line=line, column=column)) from None
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark
         where = Location(line=mark.line + 1, column=mark.column + 1) if mark else None
-        raise DemoError(path, f"not valid YAML: {_cut(str(error.problem), 120)}", where) from None
+        raise DemoError(path, f"not valid YAML: {shortened(str(error.problem), 120)}", where) from None
     except (yaml.YAMLError, ValueError) as error:  # ValueError: an escape such as "\U00110000"
-        raise DemoError(path, f"not valid YAML: {_cut(str(error), 120)}") from None
+        raise DemoError(path, f"not valid YAML: {shortened(str(error), 120)}") from None
     if not isinstance(root, dict):
         raise DemoError(path, f"a {what} is a YAML mapping")
     return _Reader(path), root
@@ -730,7 +724,7 @@ def load_cell(path: str) -> Cell:
     reader.only(root, CELL_KEYS, "at the top level")
     fmt = reader.text(root, "format", CELL_FORMAT)
     if fmt != CELL_FORMAT:
-        raise reader.fail(reader.mark(root, "format"), f"unsupported cell format '{_cut(fmt)}', expected '{CELL_FORMAT}'")
+        raise reader.fail(reader.mark(root, "format"), f"unsupported cell format '{shortened(fmt)}', expected '{CELL_FORMAT}'")
     ontologies = _ontologies(reader, root, file.parent)
     _check_unique_ids(reader, root)
     end_effectors = [_end_effector(reader, key, node) for key, node in _entries(reader, root, "end_effectors")]
@@ -767,7 +761,7 @@ def _ontologies(reader: _Reader, root: _Mapping, base_dir: Path) -> list[Path]:
         except (OSError, ValueError):  # a name the file system cannot take
             found = None
         if found is None:
-            raise reader.fail(reader.mark(root, "ontologies"), f"ontology '{_cut(name)}' is neither shipped with demo2prog nor a file next to the cell")
+            raise reader.fail(reader.mark(root, "ontologies"), f"ontology '{shortened(name)}' is neither shipped with demo2prog nor a file next to the cell")
         ontologies.append(found)
     return ontologies
 
@@ -778,7 +772,7 @@ def _entries(reader: _Reader, root: _Mapping, key: str) -> list[tuple[str, _Mapp
     for name, value in node.items():
         reader.check_name(reader.mark(node, name), f"a name under '{key}'", name)
         if not isinstance(value, dict):
-            raise reader.fail(reader.mark(node, name), f"'{key}.{_cut(name)}' must be a mapping")
+            raise reader.fail(reader.mark(node, name), f"'{key}.{shortened(name)}' must be a mapping")
         out.append((name, value))
     return out
 
@@ -794,7 +788,7 @@ def _check_unique_ids(reader: _Reader, root: _Mapping) -> None:
     for line, name, kind, where in sorted(entries, key=lambda e: e[0]):
         if name in first:
             other_line, other_kind = first[name]
-            raise reader.fail(where, f"'{_cut(name)}' is already the id of {other_kind} (line {other_line}): robots, end effectors and objects share one namespace")
+            raise reader.fail(where, f"'{shortened(name)}' is already the id of {other_kind} (line {other_line}): robots, end effectors and objects share one namespace")
         first[name] = (line, kind)
 
 
@@ -852,12 +846,12 @@ def _kinematic_model(reader: _Reader, node: _Mapping, base_dir: Path) -> tuple[P
         path, where = shipped_urdf(model), reader.mark(node, "model")
     else:
         raise reader.fail(
-            reader.mark(node, "model"), f"unknown robot model '{_cut(model)}' (shipped: {', '.join(shipped_models())}); give your own with 'urdf:'"
+            reader.mark(node, "model"), f"unknown robot model '{shortened(model)}' (shipped: {', '.join(shipped_models())}); give your own with 'urdf:'"
         )
     try:
         return path, check_urdf(path)
     except UrdfError as error:
-        raise reader.fail(where, f"URDF '{_cut(path.name)}': {error}") from None
+        raise reader.fail(where, f"URDF '{shortened(path.name)}': {error}") from None
 
 
 def _urdf_path(reader: _Reader, node: _Mapping, base_dir: Path) -> Path:
@@ -868,7 +862,7 @@ def _urdf_path(reader: _Reader, node: _Mapping, base_dir: Path) -> Path:
     except (OSError, ValueError):
         found = False
     if not found:
-        raise reader.fail(reader.mark(node, "urdf"), f"URDF file '{_cut(name)}' not found next to the cell")
+        raise reader.fail(reader.mark(node, "urdf"), f"URDF file '{shortened(name)}' not found next to the cell")
     return path
 
 
@@ -943,7 +937,7 @@ def _radians(values: tuple[float, ...] | None) -> tuple[float, ...] | None:
 def _choice(reader: _Reader, node: _Mapping, key: str, choices: tuple[str, ...], default: Any = ...) -> str:
     value = reader.text(node, key, default)
     if value not in choices:
-        raise reader.fail(reader.mark(node, key), f"'{key}' must be one of {', '.join(choices)}, got '{_cut(value)}'")
+        raise reader.fail(reader.mark(node, key), f"'{key}' must be one of {', '.join(choices)}, got '{shortened(value)}'")
     return value
 
 
@@ -1004,7 +998,7 @@ def _marker_dictionary(reader: _Reader, root: _Mapping) -> str:
     reader.only(node, ("dictionary",), "under 'markers'")
     name = reader.text(node, "dictionary", DEFAULT_DICTIONARY)
     if name not in ARUCO_DICTIONARIES:
-        raise reader.fail(reader.mark(node, "dictionary"), f"unknown ArUco dictionary '{_cut(name)}'; e.g. DICT_4X4_50, DICT_5X5_100, DICT_APRILTAG_36h11")
+        raise reader.fail(reader.mark(node, "dictionary"), f"unknown ArUco dictionary '{shortened(name)}'; e.g. DICT_4X4_50, DICT_5X5_100, DICT_APRILTAG_36h11")
     return name
 
 
@@ -1016,13 +1010,13 @@ def _cameras(reader: _Reader, root: _Mapping, base: Path) -> dict[str, Any]:
     for frame, entry in node.items():
         reader.check_name(reader.mark(node, frame), "a camera frame", frame)
         if not isinstance(entry, dict) or "calibration" not in entry:
-            raise reader.fail(reader.mark(node, frame), f"camera '{_cut(frame)}' needs a 'calibration' file (written by demo2prog calibrate)")
-        reader.only(entry, ("calibration",), f"under camera '{_cut(frame)}'")
+            raise reader.fail(reader.mark(node, frame), f"camera '{shortened(frame)}' needs a 'calibration' file (written by demo2prog calibrate)")
+        reader.only(entry, ("calibration",), f"under camera '{shortened(frame)}'")
         name = reader.text(entry, "calibration")
         path = Path(name) if Path(name).is_absolute() else base / name
         calibration = load_camera_calibration(str(path))
         if calibration.frame_id and calibration.frame_id != frame:
-            raise reader.fail(reader.mark(entry, "calibration"), f"{_cut(name)} calibrates camera frame '{_cut(calibration.frame_id)}', not '{_cut(frame)}'")
+            raise reader.fail(reader.mark(entry, "calibration"), f"{shortened(name)} calibrates camera frame '{shortened(calibration.frame_id)}', not '{shortened(frame)}'")
         cameras[frame] = calibration
     return cameras
 
@@ -1095,7 +1089,7 @@ def _dual_arm(reader: _Reader, root: _Mapping, robots: list[Robot]) -> DualArm |
     for key in ("left", "right"):
         arm = reader.text(node, key)
         if arm not in known:
-            raise reader.fail(reader.mark(node, key), f"dual_arm '{key}' names an unknown robot '{_cut(arm)}'")
+            raise reader.fail(reader.mark(node, key), f"dual_arm '{key}' names an unknown robot '{shortened(arm)}'")
         arms[key] = arm
     if arms["left"] == arms["right"]:
         raise reader.fail(node, "dual_arm needs two different robots for 'left' and 'right'")
@@ -1133,7 +1127,7 @@ def _check_references(reader: _Reader, root: _Mapping, robots: list[Robot], tool
         for tool in robot.tools:
             where = reader.mark(reader.mapping(robots_node, robot.id), "end_effectors")
             if tool not in known:
-                raise reader.fail(where, f"robot '{robot.id}' names an unknown end effector '{_cut(tool)}'")
+                raise reader.fail(where, f"robot '{robot.id}' names an unknown end effector '{shortened(tool)}'")
             if tool in owners:
                 raise reader.fail(where, f"end effector '{tool}' is mounted on both '{owners[tool]}' and '{robot.id}'")
             owners[tool] = robot.id

@@ -58,6 +58,17 @@ class CheckFailed(DemoError):
     exit_status = EXIT_CHECK_FAILED
 
 
+def line_and_column(text: str | bytes, offset: int) -> tuple[int, int]:
+    """The 1-based line and column of `offset` in a file's text (or its bytes)."""
+    newline = b"\n" if isinstance(text, bytes) else "\n"
+    return text.count(newline, 0, offset) + 1, offset - (text.rfind(newline, 0, offset) + 1) + 1
+
+
+def shortened(text: str, limit: int = 40) -> str:
+    """Text from an input as a message echoes it: at most `limit` characters, never a whole file."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def current_umask() -> int:
     """The process umask (files the compiler writes get the usual permissions)."""
     mask = os.umask(0)

@@ -17,7 +17,7 @@ from pathlib import Path
 from urllib.parse import urljoin
 from xml.parsers import expat
 
-from demo2prog.diagnostics import DemoError, Location
+from demo2prog.diagnostics import DemoError, Location, line_and_column
 
 MAX_BYTES = 64 * 1024 * 1024  # an ontology file of more is refused (owlready2 holds it all in memory)
 MAX_DEPTH = 500  # XML elements nested deeper are refused (class expressions that deep are a fuzzer's)
@@ -143,13 +143,10 @@ def _utf8(found: OntologyFile) -> str:
     try:
         return found.data.decode("utf-8")
     except UnicodeDecodeError as error:
-        line, column = _position(found.data, error.start)
+        line, column = line_and_column(found.data, error.start)
         raise found.error(f"not UTF-8 (byte 0x{found.data[error.start]:02x}); declare the file's encoding or convert it", line, column) from None
 
 
-def _position(data: bytes, offset: int) -> tuple[int, int]:
-    line_start = data.rfind(b"\n", 0, offset) + 1
-    return data.count(b"\n", 0, offset) + 1, offset - line_start + 1
 
 
 # -- XML

@@ -32,11 +32,6 @@ def deep_bracket(text: str, limit: int = MAX_NESTING) -> int | None:
     return None
 
 
-def line_and_column(text: str, offset: int) -> tuple[int, int]:
-    line = text.count("\n", 0, offset) + 1
-    return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
-
-
 def deepest_path(data: dict, limit: int = MAX_NESTING) -> list[str] | None:
     """The keys down to the first value nested more than `limit` levels deep, or None.
     Walked with a stack, not by recursion: the data may be as deep as dotted keys go."""

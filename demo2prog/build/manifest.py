@@ -35,8 +35,8 @@ from pathlib import Path
 from typing import Any
 
 from demo2prog.build.confine import build_root, contains, has_nul, is_inside, overlong
-from demo2prog.build.limits import MAX_MANIFEST_BYTES, MAX_NESTING, deep_bracket, deepest_path, line_and_column
-from demo2prog.diagnostics import UNSUPPORTED_LEVELS, DemoError, Location
+from demo2prog.build.limits import MAX_MANIFEST_BYTES, MAX_NESTING, deep_bracket, deepest_path
+from demo2prog.diagnostics import UNSUPPORTED_LEVELS, DemoError, Location, line_and_column
 
 DEFAULT_OUTPUT = "build/{demo}"
 DEFAULT_CACHE = ".demo2prog-cache"
@@ -163,8 +163,8 @@ def _read(path: str) -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as error:
-        line = data.count(b"\n", 0, error.start) + 1
-        raise DemoError(path, f"cannot read the manifest (not UTF-8: {error.reason})", Location(line=line)) from None
+        line, column = line_and_column(data, error.start)
+        raise DemoError(path, f"cannot read the manifest (not UTF-8: {error.reason})", Location(line=line, column=column)) from None
 
 
 def _shown(text: str, most: int = 80) -> str:

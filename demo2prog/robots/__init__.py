@@ -18,6 +18,7 @@ from xml.etree import ElementTree
 
 import numpy as np
 
+from demo2prog.diagnostics import shortened
 from demo2prog.ir.geometry import Pose
 
 ROBOTS_DIR = Path(__file__).resolve().parent
@@ -71,12 +72,8 @@ def check_urdf(urdf: Path) -> "RobotModel":
     try:
         _chain(model)  # built once per model, here rather than in the middle of a compile
     except ValueError as error:
-        raise UrdfError(_shortened(str(error))) from None
+        raise UrdfError(shortened(str(error), 160)) from None
     return model
-
-
-def _shortened(text: str, limit: int = 160) -> str:
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _urdf_root(urdf: Path) -> ElementTree.Element:
@@ -114,7 +111,7 @@ def _check_urdf_tree(root: ElementTree.Element) -> None:
     for joint in root.findall("joint"):
         child, parent = _joint_links(joint, set(links))
         if child in parents:
-            raise UrdfError(f"link '{_shortened(child, 40)}' is the child of two joints")
+            raise UrdfError(f"link '{shortened(child, 40)}' is the child of two joints")
         parents[child] = parent
     if not any(joint.get("type") != "fixed" for joint in root.findall("joint")):
         raise UrdfError("no joint moves")
@@ -127,7 +124,7 @@ def _check_urdf_tree(root: ElementTree.Element) -> None:
 
 def _joint_links(joint: ElementTree.Element, links: set[str]) -> tuple[str, str]:
     name, kind = joint.get("name"), joint.get("type")
-    what = f"joint '{_shortened(name, 40)}'" if name else "a joint"
+    what = f"joint '{shortened(name, 40)}'" if name else "a joint"
     if not name or kind not in JOINT_TYPES:
         raise UrdfError(f"{what} needs a name and a type ({', '.join(JOINT_TYPES)})")
     ends = [joint.find(tag) for tag in ("child", "parent")]
@@ -164,7 +161,7 @@ def _check_attributes(element: ElementTree.Element) -> None:
                 continue
             raise UrdfError(f"<{element.tag}> needs '{attribute}'")
         if count and not _numbers(value, count):
-            raise UrdfError(f"<{element.tag} {attribute}=...> must be {count} finite number(s), got '{_shortened(value, 40)}'")
+            raise UrdfError(f"<{element.tag} {attribute}=...> must be {count} finite number(s), got '{shortened(value, 40)}'")
 
 
 def _numbers(text: str, count: int) -> bool:
