@@ -599,17 +599,10 @@ def _refuse_to_replace_foreign_files(target: Path, files: dict[str, str | bytes]
     """An existing output is replaced only when it holds nothing but what demo2prog writes
     there (a folder per target, ir/, validation/, report.html, or this write's files):
     `-o ~` must not delete a home folder, and a link inside is never followed."""
-    from demo2prog.build.confine import OUTPUT_FILES, OUTPUT_FOLDERS, foreign_entry
+    from demo2prog.build.confine import foreign_entry, written_by_a_build
 
-    tops = {relative.partition("/")[0] for relative in files if "/" in relative}
-    folders = tops | set(backends.BUILTIN) | set(OUTPUT_FOLDERS) | set(keep)
-    ours = set(files) | set(OUTPUT_FILES) | set(VALIDATION_REPORT_FILES)
-
-    def written(relative: str, is_folder: bool) -> bool:
-        top, _, rest = relative.partition("/")
-        return relative in ours or (top in folders if (rest or is_folder) else False)
-
-    foreign = foreign_entry(target, written)
+    folders = {relative.partition("/")[0] for relative in files if "/" in relative} | set(backends.BUILTIN) | set(keep)
+    foreign = foreign_entry(target, written_by_a_build(tuple(folders), set(files) | set(VALIDATION_REPORT_FILES)))
     if foreign is not None:
         raise DemoError(str(target), f"the output folder holds {foreign[:80]}, which demo2prog does not write: not replacing it (remove it, or choose another output)")
 
