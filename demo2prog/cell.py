@@ -82,7 +82,7 @@ class Robot:
     speeds: Speeds
     signals: dict[str, SignalSpec]
     line: int
-    urdf: Path | None = None  # kinematic model: the cell's `urdf:` file, or the one shipped for `model`
+    urdf: Path  # kinematic model: the cell's `urdf:` file, or the one shipped for `model` (a cell refuses any other)
     free_paths: str = "rdp"  # taught free-form paths: "rdp" (simplified) or "dmp" (movement primitive)
 
 

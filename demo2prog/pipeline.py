@@ -390,12 +390,7 @@ def _inconsistency(demo: str, problem: Inconsistent, segments: Segments, recordi
 def _robot_models(cell: Cell) -> dict:
     from demo2prog.robots import load_robot
 
-    models = {}
-    for robot in cell.robots:
-        if robot.urdf is None:
-            raise DemoError(cell.path, f"robot '{robot.id}': no URDF for model '{robot.model}'; give one with 'urdf:'", Location(line=robot.line))
-        models[robot.id] = load_robot(str(robot.urdf))
-    return models
+    return {robot.id: load_robot(str(robot.urdf)) for robot in cell.robots}
 
 
 def _robot_features(demo: str, recording: Recording, cell: Cell, models: dict) -> Features:

@@ -118,7 +118,7 @@ class Inputs:
             from demo2prog.resources import ontology_dir
 
             cell = load_cell(path)
-            urdfs = [self.files.digest(r.urdf) for r in cell.robots if r.urdf is not None]
+            urdfs = [self.files.digest(r.urdf) for r in cell.robots]
             front = _front(cell)
             ontologies = [ontology_dir() / f"{n}.owl" for n in BASE_ONTOLOGIES] + list(cell.ontologies) + [Path(o) for o in self.options.get("ontologies", ())]
             self._cells[path] = (

@@ -586,8 +586,6 @@ def _reaches(builder: _Builder, gripper: EndEffector, tcp: Pose) -> bool:
     from demo2prog.robots.ik import joint_limits, unreachable_reason
 
     robot = builder.robot
-    if robot.urdf is None:
-        return True
     model = load_robot(str(robot.urdf))
     lower, upper = joint_limits(model, robot.limits.joints_min, robot.limits.joints_max)
     flange = robot.base.inverse().compose(tcp).compose(gripper.tcp.inverse())

@@ -50,9 +50,6 @@ class SolveKinematics:
         carried: dict[tuple[str, int], Pose] = {}
         for program in sorted(programs.programs, key=lambda p: p.name in followers):
             robot = context.cell.robot(program.robot)
-            if robot.urdf is None:
-                programs.warnings.append(f"robot '{robot.id}' has no kinematic model (model or urdf): its targets carry no joints")
-                continue
             if self.elbow not in ("any", "up", "down"):
                 raise DemoError("--pass-option", f"{self.name}.elbow: '{self.elbow}' is not one of any, up, down")
             if self.shoulder not in ("any", "front", "back"):

@@ -98,7 +98,7 @@ class TimeMotions:
         optimal: dict[str, list[float]] = {}
         for program in programs.programs:
             robot = context.cell.robot(program.robot)
-            if robot.urdf is None or any(t.joints is None for t in program.targets):
+            if any(t.joints is None for t in program.targets):
                 programs.warnings.append(f"robot '{robot.id}': no joints for its targets, so no timing (run solve-kinematics first)")
                 continue
             durations[program.name], optimal[program.name] = _ProgramTimer(program, robot, context, self.grid_points).time()
