@@ -283,6 +283,10 @@ class Cell:
     def robot_of(self, device_id: str) -> Robot:
         return next(r for r in self.robots if device_id in r.tools)
 
+    def gives_appearances(self) -> bool:
+        """An object or an object class of the cell has an appearance (perception/appearance.py)."""
+        return any(spec.appearance is not None for spec in [*self.class_specs.values(), *(o.spec for o in self.objects)])
+
     def spec_for(self, object_id: str, owl_classes: list[str]) -> ObjectSpec:
         """Merge the object's own spec over its classes' (most specific class first)."""
         merged = ObjectSpec()

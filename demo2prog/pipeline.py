@@ -11,7 +11,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Callable
 
 import numpy as np
 
@@ -35,7 +35,8 @@ from demo2prog.passes import PassContext, Pipeline
 from demo2prog.perception import PerceptionOptions, perceive
 from demo2prog.perception.hands.stage import EstimatedHands, HandStageOptions, needs_estimation, with_estimated_hands
 from demo2prog.perception.markers import locate_marked_objects
-from demo2prog.perception.objects_from_hand import INFERRED_FROM_HAND, FoundObjects, HandInferenceOptions, ObjectSightings, declared_parts, objects_from_hand
+from demo2prog.perception.appearance import ObjectSightings
+from demo2prog.perception.objects_from_hand import INFERRED_FROM_HAND, DeclaredPart, FoundObjects, HandInferenceOptions, declared_parts, objects_from_hand
 from demo2prog.segmentation import ObjectGeometry, SegmentationOptions, TableTop, segment
 from demo2prog.segmentation.observed import observed
 
@@ -119,7 +120,7 @@ def compile_demo(demo: str, cell_path: str, options: CompileOptions | None = Non
         recording = timer.run("frontend", lambda: read_stage(demo, cell, options))
         estimated = timer.run("hands", lambda: hands_stage(demo, recording, cell, options))
         with _unnamed_frames_told(with_estimated_hands(recording, estimated)):
-            result = _compile(demo, cell, recording, targets, kb, passes, options, timer)
+            result = _compile(demo, cell, recording, estimated, targets, kb, passes, options, timer)
         if estimated:
             result.warnings[:0] = estimated.warnings
             result.hand_frames = estimated.frames
@@ -141,10 +142,12 @@ def _unnamed_frames_told(recording: Recording):
 
 
 def _compile(
-    demo: str, cell: Cell, recording: Recording, targets: list[str], kb: KnowledgeBase, passes: Pipeline, options: CompileOptions, timer: _Timer
+    demo: str, cell: Cell, recording: Recording, estimated: EstimatedHands | None, targets: list[str], kb: KnowledgeBase, passes: Pipeline,
+    options: CompileOptions, timer: _Timer,
 ) -> CompileResult:
     taxonomy = taxonomy_stage(demo, recording, cell, kb)
-    perceived = perception_stage(demo, recording, cell, taxonomy, options, timer)
+    sighted = timer.run("appearance", lambda: appearance_stage(demo, recording, cell, taxonomy, estimated, options))
+    perceived = perception_stage(demo, recording, cell, taxonomy, options, timer, sighted)
     segments = timer.run("segmentation", lambda: segmentation_stage(demo, perceived, cell, taxonomy, options))
     classified = kb_stage(demo, perceived, segments, cell, kb, taxonomy, passes, options, timer)
     lowered = lowering_stage(demo, perceived, segments, classified, cell, taxonomy, passes, timer)
@@ -183,9 +186,11 @@ def recognise(demo: str, cell_path: str, options: CompileOptions | None = None) 
     kb = _knowledge_base(demo, cell, options)
     try:
         recording = read_stage(demo, cell, options)
-        with_estimated_hands(recording, hands_stage(demo, recording, cell, options))
+        estimated = hands_stage(demo, recording, cell, options)
+        with_estimated_hands(recording, estimated)
         taxonomy = taxonomy_stage(demo, recording, cell, kb)
-        perceived = perception_stage(demo, recording, cell, taxonomy, options)
+        sighted = appearance_stage(demo, recording, cell, taxonomy, estimated, options)
+        perceived = perception_stage(demo, recording, cell, taxonomy, options, sighted=sighted)
         segments = segmentation_stage(demo, perceived, cell, taxonomy, options)
         actions = classify_stage(demo, perceived, segments, cell, kb, taxonomy, options)
         kb.save()
@@ -213,6 +218,16 @@ class Taxonomy:
 
     def __call__(self, class_name: str) -> list[str]:
         return self.ancestors[class_name]
+
+
+@dataclass
+class Sighted:
+    """The appearance stage's output: where the colour images saw the declared parts the
+    hand is to find (no wall time: the same images give the same output)."""
+
+    sightings: dict[str, ObjectSightings]  # object id -> its sightings (none: never seen)
+    notes: list[str] = field(default_factory=list)  # one per object looked for
+    warnings: list[str] = field(default_factory=list)  # an object never seen; the camera's
 
 
 @dataclass
@@ -276,15 +291,43 @@ def taxonomy_stage(demo: str, recording: Recording, cell: Cell, kb: KnowledgeBas
     return Taxonomy({name: kb.ancestors(name) for name in names}, table, table_class, grasps)
 
 
+def appearance_stage(
+    demo: str, recording: Recording, cell: Cell, taxonomy: Taxonomy, estimated: EstimatedHands | None, options: CompileOptions
+) -> Sighted | None:
+    """The declared parts the hand is to find that have an appearance, found in the
+    recording's colour images (perception/appearance.py), with the camera and its poses the
+    hands stage found if it ran (`estimated`). None: no hands, no images or no such part."""
+    if not recording.hands or not recording.cameras:
+        return None
+    from demo2prog.perception.appearance import find_cell_objects
+
+    parts = {p.id for p in parts_to_find(recording, cell, taxonomy)}
+    camera = (estimated.camera, estimated.poses) if estimated is not None and estimated.poses is not None else None
+    found = find_cell_objects(demo, recording, cell, taxonomy, fov=options.hands.fov, only=parts, camera=camera)
+    if not found.sightings:
+        return None
+    return Sighted(found.sightings, found.notes, found.warnings)
+
+
+def parts_to_find(recording: Recording, cell: Cell, taxonomy: Taxonomy) -> list[DeclaredPart]:
+    """The parts the cell declares without a pose that neither the recording nor a marker
+    of the cell locates: the hand is to find them."""
+    tracked = {o.id for o in recording.objects} | {m.object_id for m in cell.markers(taxonomy)}
+    return declared_parts(cell, tracked, taxonomy, taxonomy.grasps)
+
+
 def perception_stage(
     demo: str, recording: Recording, cell: Cell, taxonomy: Taxonomy, options: CompileOptions, timer: _Timer | None = None,
-    sightings: Mapping[str, ObjectSightings] | None = None,
+    sighted: Sighted | None = None,
 ) -> Perceived:
     """Object poses from markers (in place), then the per-frame features, with the tracks
     of the declared parts no pose source locates found by the hand (in place too), told
-    apart by where the images saw them (`sightings`, object id -> sightings) if given."""
+    apart by where the images saw them (`sighted`: the appearance stage's) if given."""
     timer = timer or _Timer()
     warnings = timer.run("markers", lambda: locate_marked_objects(demo, recording, cell, taxonomy))
+    if sighted is not None:
+        recording.notes.extend(sighted.notes)
+        warnings += sighted.warnings
     if recording.hands:
         parts = declared_parts(cell, {o.id for o in recording.objects}, taxonomy, taxonomy.grasps)
         if not recording.objects and not parts and not recording.cameras:
@@ -296,7 +339,8 @@ def perception_stage(
         def by_hand(features: Features) -> list[ObjectTrack]:
             geometry = {k: ObjectGeometry(s.size, s.tip.position if s.tip else None) for k, s in specs.items()}
             inference = HandInferenceOptions(options.segmentation, options.assume_order)
-            found.append(objects_from_hand(demo, options.topics.hands, features, parts, geometry, taxonomy.table, inference, sightings))
+            seen = sighted.sightings if sighted is not None else None
+            found.append(objects_from_hand(demo, options.topics.hands, features, parts, geometry, taxonomy.table, inference, seen))
             return found[0].tracks
 
         features = timer.run("perception", lambda: perceive(recording, sizes, options.perception, by_hand if parts else None))

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
+from synthetic_objects import GREEN, GREEN_HSV, RED, RED_HSV
 from untracked_parts import planned, sightings_from_truth, untracked_case
 
 from demo2prog.diagnostics import DemoError
@@ -168,6 +169,50 @@ def test_sightings_tell_alike_parts_apart(folder):
     assert _signature(found.tasks) == _signature(_tracked(folder, "control-cabinet", 1, only).tasks)
     for part, track in _inferred(found).items():
         assert np.linalg.norm((track.position[0] - case.start[part].p)[:2]) * 1000 <= HORIZONTAL_MM, part
+
+
+@cache
+def _coloured(folder: Path, seed: int = 5):
+    """A lid-box layout whose right hand takes two alike toy blocks (seed 5), untracked and
+    rendered (synth --render), the block taken first red and the other green, declared
+    the other way round; the cell as it is and with the blocks' colours as appearances."""
+    blocks = [step.obj for step in draw_layout("lid-box", seed).scenario.steps if step.obj.startswith("block")]
+    first, second = blocks
+    case = untracked_case("lid-box", seed, folder / f"coloured-{seed}", order=[second, first], only=set(blocks), colours={first: RED, second: GREEN})
+    cell = yaml.safe_load(case.cell.read_text())
+    cell["objects"][first]["appearance"] = {"hsv": RED_HSV}
+    cell["objects"][second]["appearance"] = {"hsv": GREEN_HSV}
+    seen = case.cell.with_name("appearances.yaml")
+    seen.write_text(yaml.safe_dump(cell, sort_keys=False))
+    return case, seen
+
+
+def test_alike_parts_told_apart_only_by_colour_in_the_images_are_the_right_pick(folder):
+    case, seen = _coloured(folder)
+    found = planned(case.untracked, seen)
+    moved = [next(p.value for p in t.parameters if p.name == "part") for t in found.tasks]
+    assert moved == [step.obj for step in draw_layout("lid-box", case.seed).scenario.steps]  # the generator's order of the parts
+    inferred = _inferred(found)
+    assert sorted(inferred) == sorted(case.parts)
+    for part, track in inferred.items():
+        assert np.linalg.norm((track.position[0] - case.start[part].p)[:2]) * 1000 <= HORIZONTAL_MM, part
+        assert np.linalg.norm((track.position[-1] - case.end[part].p)[:2]) * 1000 <= HORIZONTAL_MM, part
+    for part in case.parts:
+        (looked_for,) = [n for n in found.notes if n.startswith(f"{part}: found in ")]
+        assert re.search(r"found in [1-9]\d* of \d+ frames by its colour hsv", looked_for)
+        (told,) = [n for n in found.notes if n.startswith(f"{part}: inferred from ")]
+        assert re.search(r"\(the images saw it \d+ mm from the hand's grasp then\)", told)
+    assert not [w for w in found.warnings if "--assume-order" in w]
+
+
+def test_alike_parts_in_images_without_appearances_are_the_located_ambiguity_error(folder):
+    case, _ = _coloured(folder)
+    with pytest.raises(DemoError) as raised:
+        planned(case.untracked, case.cell)
+    message = str(raised.value)
+    assert message.startswith(f"{case.untracked}:/demo/hands t=")
+    named = re.search(r"the right hand's grasp could have taken (\w+) or (\w+) \(", message)
+    assert named and set(named.groups()) == set(case.parts)
 
 
 def test_a_carry_no_declared_part_is_left_for_is_a_located_error(folder):

@@ -36,12 +36,18 @@ class UntrackedCase:
     sizes: dict[str, tuple[float, float, float]]  # part -> its box
 
 
-def untracked_case(scenario_name: str, seed: int, folder: Path, order: list[str] | None = None, only: set[str] | None = None) -> UntrackedCase:
+def untracked_case(
+    scenario_name: str, seed: int, folder: Path, order: list[str] | None = None, only: set[str] | None = None, colours: dict | None = None
+) -> UntrackedCase:
     """A random layout of `scenario_name` at `seed`, tracked and untracked, in `folder`.
     `order`: the parts in the order the variant cell declares them (default: as first taken).
-    `only`: leave only these parts untracked (the others keep their poses on /demo/objects)."""
+    `only`: leave only these parts untracked (the others keep their poses on /demo/objects).
+    `colours` (object id -> RGBA; may be empty): the untracked recording also carries RGB-D
+    images of the scene (synth --render), these objects in these colours."""
     from demo2prog.synth import generate, write_demonstration
     from demo2prog.synth.layouts import draw_layout
+    from demo2prog.synth.render import OVERHEAD_CAMERA, render_demonstration
+    from demo2prog.synth.writer import RenderedImages
 
     drawn = draw_layout(scenario_name, seed)
     scenario = drawn.scenario
@@ -50,10 +56,11 @@ def untracked_case(scenario_name: str, seed: int, folder: Path, order: list[str]
     tracked, untracked = folder / f"{scenario_name}-{seed}-tracked.mcap", folder / f"{scenario_name}-{seed}-untracked.mcap"
     write_demonstration(demo, tracked)
     parts = [p for p in dict.fromkeys(step.obj for step in scenario.steps) if only is None or p in only]
+    images = None if colours is None else RenderedImages(OVERHEAD_CAMERA, render_demonstration(demo, colours=colours))
     if only is None:
-        write_demonstration(demo, untracked, object_channel="none")
+        write_demonstration(demo, untracked, object_channel="none", images=images)
     else:
-        write_demonstration(replace(demo, object_events=[e for e in demo.object_events if e.object_id not in only]), untracked)
+        write_demonstration(replace(demo, object_events=[e for e in demo.object_events if e.object_id not in only]), untracked, images=images)
     end = {step.obj: step.place for step in scenario.steps}
     example = ROOT / "examples" / scenario_name.replace("-", "_") / "cell.yaml"
     cell = folder / f"{scenario_name}-{seed}-cell.yaml"
@@ -99,7 +106,8 @@ class Planned:
 
 def planned(demo: Path, cell_path: Path, options=None, sightings=None) -> Planned:
     """The stages of a compile up to the task passes (pipeline.py), whatever lowering makes
-    of the tasks; `sightings` (object id -> ObjectSightings) for the objects found by the hand."""
+    of the tasks; `sightings` (object id -> ObjectSightings) for the objects found by the
+    hand (None: the appearance stage's)."""
     from demo2prog import pipeline
     from demo2prog.cell import load_cell
     from demo2prog.passes import Pipeline
@@ -110,7 +118,11 @@ def planned(demo: Path, cell_path: Path, options=None, sightings=None) -> Planne
     try:
         recording = pipeline.read_stage(str(demo), cell, options)
         taxonomy = pipeline.taxonomy_stage(str(demo), recording, cell, kb)
-        perceived = pipeline.perception_stage(str(demo), recording, cell, taxonomy, options, sightings=sightings)
+        if sightings is None:  # the images' own, if the recording has images and the cell appearances
+            sighted = pipeline.appearance_stage(str(demo), recording, cell, taxonomy, None, options)
+        else:
+            sighted = pipeline.Sighted(dict(sightings))
+        perceived = pipeline.perception_stage(str(demo), recording, cell, taxonomy, options, sighted=sighted)
         segments = pipeline.segmentation_stage(str(demo), perceived, cell, taxonomy, options)
         classified = pipeline.kb_stage(str(demo), perceived, segments, cell, kb, taxonomy, Pipeline.build(), options)
     finally:
@@ -124,13 +136,15 @@ def sightings_from_truth(tracked: Path, parts: list[str], seed: int, fps: float 
     has each part, `noise` m off (seeded), score 0.9 (what perception/appearance.py gives
     from real images; here from the generator's truth, to test how the hand uses them)."""
     from demo2prog.frontend import read_recording
-    from demo2prog.perception.objects_from_hand import ObjectSightings
+    from demo2prog.perception.appearance import ObjectSightings
 
     recording = read_recording(str(tracked))
     rng = np.random.default_rng(seed)
     t_ns = np.arange(recording.start_ns, recording.end_ns, int(1e9 / fps))
     tracks = {o.id: o for o in recording.objects}
     return {
-        part: ObjectSightings(t_ns, tracks[part].positions_at(t_ns) + rng.normal(0.0, noise, (len(t_ns), 3)), np.full(len(t_ns), 0.9))
+        part: ObjectSightings(
+            part, t_ns, tracks[part].positions_at(t_ns) + rng.normal(0.0, noise, (len(t_ns), 3)), np.full(len(t_ns), 0.9), np.zeros(len(t_ns), dtype=bool)
+        )
         for part in parts
     }

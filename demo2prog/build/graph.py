@@ -1,8 +1,10 @@
 """The stage graph of one job (a demonstration in a cell) and each stage's cache key.
 
-    hands ─────────────────────┐
-    recording ─▶ taxonomy ─▶ perception ─▶ segmentation ─▶ kb ─▶ lowering ─▶ backend:<target>…
-                                                                         └─▶ ir ─▶ validate ─▶ report
+    hands ──────────────┬────────────────┐
+    recording ─▶ taxonomy ─▶ (appearance) ─▶ perception ─▶ segmentation ─▶ kb ─▶ lowering ─▶ backend:<target>…
+                                                                                          └─▶ ir ─▶ validate ─▶ report
+
+(`appearance`: only in a job whose cell gives an object or class an appearance.)
 
 `recording` (the decoded MCAP) is not stored: it is cheap to decode again and large
 with images. Every other stage's output is stored in the cache under its key, a sha256
@@ -37,7 +39,8 @@ from demo2prog.diagnostics import DemoError
 DEPENDS: dict[str, tuple[str, ...]] = {
     "hands": (),
     "taxonomy": ("recording",),
-    "perception": ("recording", "hands", "taxonomy"),
+    "appearance": ("recording", "hands", "taxonomy"),
+    "perception": ("recording", "hands", "taxonomy", "appearance"),
     "segmentation": ("perception", "taxonomy"),
     "kb": ("perception", "segmentation", "taxonomy"),
     "lowering": ("perception", "segmentation", "kb", "taxonomy"),
@@ -53,6 +56,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "hands": ("demo", "cell-camera"),
     "recording": ("demo", "cell-front"),
     "taxonomy": ("cell-front", "ontologies"),
+    "appearance": ("cell-front",),  # the appearances as loaded: a crop's pixels, not its file's name
     "perception": ("cell-front",),
     "segmentation": ("cell-front",),
     "kb": ("cell", "ontologies"),
@@ -68,6 +72,7 @@ OPTIONS: dict[str, tuple[str, ...]] = {
     "hands": ("topics", "image_fps", "fov", "hand_length"),
     "recording": ("topics", "image_fps"),
     "taxonomy": (),
+    "appearance": ("fov",),  # the camera's, when the hands stage did not run
     "perception": ("confidence", "grasp_classifier", "assume_order"),
     "segmentation": ("velocity_threshold", "learned_segmentation"),
     "kb": ("reasoner", "passes", "pass_options"),
@@ -89,9 +94,11 @@ class JobSpec:
     targets: tuple[str, ...]
     options: dict[str, Any]
     inputs: dict[str, str]  # input name -> content digest
+    appearances: bool = False  # the cell gives an object or class an appearance: the job searches the images for them
 
     def stages(self) -> list[str]:
-        stages = ["hands", "taxonomy", "perception", "segmentation", "kb", "lowering"] + [f"backend:{t}" for t in self.targets]
+        stages = ["hands", "taxonomy", *(["appearance"] if self.appearances else []), "perception", "segmentation", "kb", "lowering"]
+        stages += [f"backend:{t}" for t in self.targets]
         if self.options.get("emit_ir"):
             stages.append("ir")
         if self.options.get("validate") and set(self.targets) & set(VALIDATED_TARGETS):
@@ -330,8 +337,11 @@ class JobGraph:
                 return pipeline.taxonomy_stage(demo, self.value("recording"), cell, kb)
             finally:
                 kb.close()
+        if name == "appearance":  # None when there is nothing to look for in the images
+            return pipeline.appearance_stage(demo, self.value("recording"), cell, self.value("taxonomy"), self.value("hands"), options)
         if name == "perception":
-            return pipeline.perception_stage(demo, self.value("recording"), cell, self.value("taxonomy"), options)
+            sighted = self.value("appearance") if self.spec.appearances else None
+            return pipeline.perception_stage(demo, self.value("recording"), cell, self.value("taxonomy"), options, sighted=sighted)
         if name == "segmentation":
             return pipeline.segmentation_stage(demo, self.value("perception"), cell, self.value("taxonomy"), options)
         if name == "kb":

@@ -145,7 +145,7 @@ class Inputs:
             "ontologies": ontologies,
             "validation": self._validation(job.output) if options.get("report") and not options.get("validate") else "",
         }
-        return JobSpec(job, targets, options, inputs)
+        return JobSpec(job, targets, options, inputs, appearances=cell.gives_appearances())
 
     def _targets(self, job: Job, cell, cell_digest: str) -> tuple[str, ...]:
         """The targets of a job: the ones it asks for, checked against the cell's robots,

@@ -68,7 +68,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
@@ -153,6 +153,15 @@ class ObjectSightings:
         inside = (self.t_ns >= start_ns) & (self.t_ns <= end_ns)
         return np.median(self.position[inside], axis=0) if inside.any() else None
 
+    def seen_at(self, t_ns: int, window_ns: int) -> np.ndarray | None:
+        """(3,) the score-weighted mean position of the sightings in the `window_ns` up to
+        `t_ns`, or None (the hand's inference: which part lay where a grasp began)."""
+        rows = (self.t_ns >= t_ns - window_ns) & (self.t_ns <= t_ns) & (self.score > 0)
+        if not rows.any():
+            return None
+        weights = self.score[rows] / self.score[rows].sum()
+        return weights @ self.position[rows]
+
 
 @dataclass
 class FoundObjects:
@@ -178,21 +187,28 @@ def find_cell_objects(
     ancestors: Callable[[str], list[str]] | None = None,
     options: AppearanceOptions | None = None,
     fov: float | None = None,
+    only: Collection[str] | None = None,
+    camera: tuple[CameraModel, CameraPoses] | None = None,
 ) -> FoundObjects:
     """The cell's objects that have an appearance (their own or their classes',
-    `ancestors(owl_class)` most specific first), found in the recording's first colour
-    stream. The camera as the hand-estimation stage gets it (`fov`: --fov). No images or
-    no appearance: nothing found, no notes."""
+    `ancestors(owl_class)` most specific first), or of them `only` those named, found in
+    the recording's first colour stream. `camera`: the camera model and its poses at the
+    frames of that stream as the hand-estimation stage found them (None: found here as
+    that stage finds them; `fov`: --fov). No images or no appearance: nothing found, no
+    notes."""
     from demo2prog.perception.hands.stage import camera_poses, stream_camera, table_surface
 
     options = options or AppearanceOptions()
     targets = appearance_targets(cell, ancestors or (lambda owl_class: [owl_class]))
+    targets = [t for t in targets if only is None or t.object_id in only]
     if not targets or not recording.cameras:
         return FoundObjects({})
     stream = recording.cameras[0]
-    camera, warnings = stream_camera(demo, recording, stream, cell, fov)
-    poses = camera_poses(demo, recording, stream, cell, camera)
-    found = find_objects(stream.frames(options.every), camera, poses, table_surface(cell), targets, options, stream.topic)
+    warnings: list[str] = []
+    if camera is None:
+        model, warnings = stream_camera(demo, recording, stream, cell, fov)
+        camera = model, camera_poses(demo, recording, stream, cell, model)
+    found = find_objects(stream.frames(options.every), *camera, table_surface(cell), targets, options, stream.topic)
     found.warnings[:0] = warnings
     return found
 

@@ -61,7 +61,7 @@ def locate_marked_objects(demo: str, recording: Recording, cell: Cell, ancestors
     stream = recording.cameras[0]
     markers = cell.markers(ancestors)
     if not markers:
-        recording.notes.append(f"ignored {stream.frame_count} colour images on {stream.topic}: the cell defines no markers")
+        recording.notes.append(f"no marker looked for in the {stream.frame_count} colour images on {stream.topic}: the cell defines none")
         _require_objects(demo, recording, stream, cell, ancestors)
         return []
     camera = camera_model(demo, recording, stream, cell)

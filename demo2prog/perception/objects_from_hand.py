@@ -42,6 +42,7 @@ from demo2prog.diagnostics import DemoError, Location
 from demo2prog.ir.features import Features, HandFeatures
 from demo2prog.ir.geometry import Pose, quat_from_axis_angle, quat_from_rpy, quat_multiply, quat_normalize, quat_to_matrix
 from demo2prog.ir.recording import ObjectTrack
+from demo2prog.perception.appearance import ObjectSightings
 from demo2prog.segmentation.fsm import IDLE, RELEASE
 from demo2prog.segmentation.hands import hand_episodes
 from demo2prog.segmentation.options import ObjectGeometry, SegmentationOptions, TableTop
@@ -54,24 +55,6 @@ TO_TCP = tuple(quat_from_axis_angle([0.0, 0.0, 1.0], np.pi / 2))  # palm axes ->
 PUT_DOWN_REACH = 0.01  # m beyond a put-down part's inscribed disc a grasp may close to take it again
 ROTATED = np.radians(5.0)  # a tracked object turned this far moved (a crank turned in place)
 SIGHTING_MARGIN = 0.01  # m: two parts seen under the hand this close to equally far are both candidates
-
-
-@dataclass(frozen=True)
-class ObjectSightings:
-    """Where the images saw one declared object: world positions over time, each with a
-    score in [0, 1] (perception/appearance.py gives these)."""
-
-    t_ns: np.ndarray  # (K,) int64
-    position: np.ndarray  # (K, 3) world frame
-    score: np.ndarray  # (K,)
-
-    def seen_at(self, t_ns: int, window_ns: int) -> np.ndarray | None:
-        """The score-weighted mean position of the sightings in the `window_ns` before t_ns."""
-        rows = (self.t_ns >= t_ns - window_ns) & (self.t_ns <= t_ns) & (self.score > 0)
-        if not rows.any():
-            return None
-        weights = self.score[rows] / self.score[rows].sum()
-        return weights @ self.position[rows]
 
 
 @dataclass(frozen=True)
@@ -350,20 +333,27 @@ class _Finder:
     def _seen_there(self, grasp: _Grasp, free: list[DeclaredPart]) -> list[DeclaredPart]:
         """The free parts the images saw where the grasp began, nearest first; if none was,
         those the images did not see elsewhere then."""
-        window = int(self.options.sighting_window * 1e9)
         near, unseen = [], []
         for part in free:
-            seen = self.sightings[part.id].seen_at(grasp.start_ns, window) if part.id in self.sightings else None
-            if seen is None:
+            distance = self._seen_from(part, grasp)
+            if distance is None:
                 unseen.append(part)
-                continue
-            distance = float(np.linalg.norm((seen - grasp.start.p)[:2]))
-            if distance <= _half_footprint(part.size) + self.options.sighting_reach:
+            elif self._under_hand(part, distance):
                 near.append((distance, part))
         if not near:
             return unseen
         near.sort(key=lambda pair: pair[0])
         return [part for distance, part in near if distance - near[0][0] < SIGHTING_MARGIN]
+
+    def _seen_from(self, part: DeclaredPart, grasp: _Grasp) -> float | None:
+        """How far (m, horizontally) from where the grasp began the images saw the part in
+        the `sighting_window` before; None: they did not see it then."""
+        sightings = self.sightings.get(part.id)
+        seen = sightings.seen_at(grasp.start_ns, int(self.options.sighting_window * 1e9)) if sightings is not None else None
+        return None if seen is None else float(np.linalg.norm((seen - grasp.start.p)[:2]))
+
+    def _under_hand(self, part: DeclaredPart, distance: float) -> bool:
+        return distance <= _half_footprint(part.size) + self.options.sighting_reach
 
     def _assumed(self, grasp: _Grasp, part: DeclaredPart, candidates: list[DeclaredPart], why: str) -> DeclaredPart:
         self.warnings.append(f"{_told(grasp, self.features.start_ns)} could have taken {_listed(candidates, 'or')} ({why}): took {part.id}, the first the cell declares (--assume-order)")
@@ -385,6 +375,13 @@ class _Finder:
         boxes += [(pose, self.sizes.get(other)) for other, pose in self.resting.items() if other != part_id and self.held_until[other] < t_ns]
         return [(pose, size) for pose, size in boxes if size is not None]
 
+    def _where_seen(self, part: DeclaredPart, grasp: _Grasp) -> str:
+        """For a note: how far from the hand the images saw the part when the grasp began."""
+        distance = self._seen_from(part, grasp)
+        if distance is None or not self._under_hand(part, distance):
+            return ""
+        return f" (the images saw it {distance * 1000:.0f} mm from the hand's grasp then)"
+
     def found(self) -> FoundObjects:
         tracks, notes = [], []
         for part in self.parts:
@@ -393,7 +390,7 @@ class _Finder:
                 notes.append(f"{part.id}: declared without a pose, and no hand carried it: left out")
                 continue
             tracks.append(_track(part, carries, self.features.start_ns))
-            grasps = " and ".join(_told(c.grasp, self.features.start_ns) for c in carries)
+            grasps = " and ".join(_told(c.grasp, self.features.start_ns) + self._where_seen(part, c.grasp) for c in carries)
             notes.append(f"{part.id}: inferred from {grasps}: start {_point(carries[0].start)}, end {_point(carries[-1].end)}")
         return FoundObjects(tracks, notes, self.warnings)
 

@@ -25,6 +25,7 @@ import ctypes
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Self
@@ -269,14 +270,18 @@ def image_times(demo, fps: float) -> np.ndarray:
     return demo.hands[0].t_ns[::step]
 
 
-def render_demonstration(demo, fps: float = 3.0, camera: CameraSpec = OVERHEAD_CAMERA, supersample: int = 2) -> list[Frame]:
-    """RGB-D frames of a demonstration's objects (boxes, marker labels) at `fps`."""
+def render_demonstration(
+    demo, fps: float = 3.0, camera: CameraSpec = OVERHEAD_CAMERA, supersample: int = 2, colours: Mapping[str, tuple[float, ...]] | None = None
+) -> list[Frame]:
+    """RGB-D frames of a demonstration's objects (boxes, marker labels) at `fps`, each in
+    its class's colour, or in `colours[object id]` (RGBA, 0..1) where given."""
     scenario = demo.scenario
+    colours = colours or {}
     frames = []
     with Renderer(camera, supersample) as renderer:
         items: dict[str, SceneItem] = {}
         for obj in scenario.objects:
-            item = SceneItem(renderer.box(obj.size, CLASS_RGBA.get(obj.owl_class, DEFAULT_RGBA)))
+            item = SceneItem(renderer.box(obj.size, colours.get(obj.id, CLASS_RGBA.get(obj.owl_class, DEFAULT_RGBA))))
             if obj.marker is not None:
                 item.marker_body = renderer.marker(scenario.marker_dictionary, obj.marker.id, obj.marker.size)
                 item.marker_pose = obj.marker.pose

@@ -24,6 +24,7 @@ from demo2prog.ir.recording import CameraStream, HandTrack, Recording
 from demo2prog.perception.markers import CameraModel
 
 if TYPE_CHECKING:  # the estimator imports OpenCV: only when the stage runs
+    from demo2prog.perception.camera_poses import CameraPoses
     from demo2prog.perception.hands.estimator import HandEstimatorOptions, HandFrame
 
 PROGRESS_AFTER_S = 2.0  # a progress bar on stderr once the estimation has taken this long
@@ -45,6 +46,8 @@ class EstimatedHands:
     frames: list[HandFrame]  # the estimator's frames (image landmarks, for the report's keyframes)
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    camera: CameraModel | None = None  # the camera the hands were lifted with, and its pose at each frame:
+    poses: CameraPoses | None = None  # what a later search of the same images reuses (perception/appearance.py)
 
 
 def needs_estimation(recording: Recording) -> bool:
@@ -84,7 +87,7 @@ def estimate_hands(demo: str, recording: Recording, cell: Cell | None, options: 
     if not found:
         raise DemoError(demo, f"no hand found in {len(hand_frames)} frames of {stream.topic}", Location(topic=stream.topic))
     notes = [f"hands estimated from {len(hand_frames)} frames of {stream.topic} (a hand in {found})", lifted.note(poses.source)]
-    return EstimatedHands(lifted.tracks, hand_frames, notes, warnings + lifted.warnings)
+    return EstimatedHands(lifted.tracks, hand_frames, notes, warnings + lifted.warnings, camera, poses)
 
 
 def with_estimated_hands(recording: Recording, estimated: EstimatedHands | None) -> Recording:
