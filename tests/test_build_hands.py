@@ -9,6 +9,7 @@ there, at 5 frames a second."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import shutil
@@ -170,6 +171,50 @@ def test_the_stages_that_read_the_recordings_hands_read_the_hands_stage():
     digests = {stage: f"output of {stage}" for stage in ("recording", *spec.stages())}
     changed = {**digests, "hands": "other hands"}
     assert {s for s in spec.stages() if stage_key(spec, s, digests) != stage_key(spec, s, changed)} == {"perception", "ir", "report"}
+
+
+def test_a_cell_with_appearances_searches_the_images_between_the_taxonomy_and_perception():
+    plain, seeing = _spec({}), dataclasses.replace(_spec({}), appearances=True)
+    assert "appearance" not in plain.stages()
+    assert seeing.stages()[:4] == ["hands", "taxonomy", "appearance", "perception"]
+    digests = {stage: f"output of {stage}" for stage in ("recording", *seeing.stages())}
+    changed = {**digests, "appearance": "other sightings"}
+    rerun = {s for s in seeing.stages() if stage_key(seeing, s, digests) != stage_key(seeing, s, changed)}
+    assert rerun == {"perception"}  # it alone reads the sightings; what follows reads its output
+    fov = dataclasses.replace(seeing, options={**seeing.options, "fov": 60.0})
+    assert {s for s in seeing.stages() if stage_key(seeing, s, digests) != stage_key(fov, s, digests)} == {"hands", "appearance"}
+
+
+def _crop(path: Path, shade: int) -> None:
+    import cv2
+
+    pixels = np.zeros((16, 16, 3), np.uint8)
+    pixels[4:12, 4:12] = shade
+    assert cv2.imwrite(str(path), pixels)
+
+
+def test_an_appearance_crops_pixels_are_in_the_appearance_stages_key_not_the_hands(tmp_path):
+    """The cell's digests hash the cell as loaded, a crop's pixels with it: another image
+    under the same file name searches the images again; the hands stay cached."""
+    from demo2prog.build.cache import Cache
+    from demo2prog.build.runner import Inputs
+
+    shutil.copy(DUPLO / "demo.mcap", tmp_path / "demo.mcap")
+    text = (DUPLO / "cell.yaml").read_text(encoding="utf-8")
+    text = text.replace("  DuploBasePlate: {size: [0.19, 0.19, 0.01]}", "  DuploBasePlate: {size: [0.19, 0.19, 0.01], appearance: {image: crop.png}}")
+    (tmp_path / "cell.yaml").write_text(text, encoding="utf-8")
+    manifest = load_manifest(str(_manifest(tmp_path, "demo.mcap", "cell.yaml")))
+
+    def keys(shade: int) -> dict[str, str]:
+        _crop(tmp_path / "crop.png", shade)
+        spec = Inputs(Cache(str(tmp_path / "cache")), {}).spec(manifest.jobs[0], {})
+        assert spec.appearances
+        digests = {stage: f"output of {stage}" for stage in spec.stages()} | {"recording": "decoded"}
+        return {stage: stage_key(spec, stage, digests) for stage in spec.stages()}
+
+    dark, light = keys(60), keys(200)
+    assert dark["hands"] == light["hands"]
+    assert dark["appearance"] != light["appearance"] and keys(60) == dark
 
 
 # ------------------------------------------------------------------ builds
