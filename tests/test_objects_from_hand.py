@@ -215,6 +215,22 @@ def test_alike_parts_in_images_without_appearances_are_the_located_ambiguity_err
     assert named and set(named.groups()) == set(case.parts)
 
 
+def test_a_carry_where_the_images_saw_no_part_is_a_located_error_saying_how_far_they_saw_each(folder):
+    """Every sighting 0.3 m off along x: no part lies under the hand where its first grasp began."""
+    only = frozenset({"lid1", "sponge1"})
+    case = _case(folder, "kitchen", 1, only)
+    sightings = sightings_from_truth(case.tracked, sorted(only), 1)
+    for seen in sightings.values():
+        seen.position[:, 0] += 0.3
+    with pytest.raises(DemoError) as raised:
+        planned(case.untracked, case.cell, sightings=sightings)
+    message = str(raised.value)
+    assert message.startswith(f"{case.untracked}:/demo/hands t=")
+    far = re.search(r"the images see none of the declared parts under \(they saw (\w+) (\d+) mm away, (\w+) (\d+) mm away, farther than", message)
+    assert far and {far.group(1), far.group(3)} == only, message
+    assert 250 <= min(int(far.group(2)), int(far.group(4))) <= 350
+
+
 def test_a_carry_no_declared_part_is_left_for_is_a_located_error(folder):
     """The lid and the spoon untracked, only the spoon declared: one of the two carries has no part."""
     case = _case(folder, "kitchen", 1, frozenset({"spoon1", "lid1"}))

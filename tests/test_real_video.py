@@ -131,3 +131,57 @@ def test_the_camera_file_is_what_calibrate_writes_from_the_mat_corners(tmp_path)
     axis = world_camera[:3, 2]
     hit = world_camera[:3, 3] + axis * (-z / axis[2])  # where the optical axis meets the mat's plane
     assert abs(hit[0]) < 0.4 and abs(hit[1]) < 0.2
+
+
+# ------------------------------------------------------------------ the cell without the mug's pose
+
+MARKERLESS = BENCHMARK / "primitive_actions.markerless.cell.yaml"
+README_MUG = (-0.18, -0.07)  # README.md, "Cell": where the mug stands in the first frame
+
+
+def test_the_markerless_cell_declares_the_mug_for_the_hand_and_the_bowl_as_an_everyday_container():
+    from demo2prog.perception.appearance import appearance_targets
+    from demo2prog.perception.objects_from_hand import declared_parts
+    from demo2prog.pipeline import CompileOptions, _knowledge_base
+
+    cell = load_cell(str(MARKERLESS))
+    assert [path.name for path in cell.ontologies] == ["everyday.owl"]  # tableware.owl's Mug and Bowl would clash with everyday's
+    kb = _knowledge_base(str(CLIP), cell, CompileOptions())
+    try:
+        assert [p.id for p in declared_parts(cell, set(), kb.ancestors, {})] == ["mug1"]
+        assert kb.is_subclass("Bowl", "Container") and kb.is_subclass("Mug", "Container")
+        assert "Pour" in cell.end_effectors[0].skills
+        bowl = cell.object("bowl1")
+        assert bowl.pose is not None and bowl.pose.p[2] - cell.spec_for("bowl1", ["Bowl"]).size[2] / 2 == pytest.approx(cell.table.height)
+        assert [t.object_id for t in appearance_targets(cell, kb.ancestors)] == ["mug1", "bowl1"]
+    finally:
+        kb.close()
+
+
+@pytest.mark.skipif(not CLIP.is_file(), reason="the real clips are not next to the repository (../shared/real-video/)")
+def test_the_compile_finds_the_mug_in_the_clip_with_the_hands_stages_camera():
+    """The appearance stage as a compile runs it on the clip (after the hands stage, with its
+    camera): the blue mug is seen in most frames, where the README places it at the start,
+    and at the end 0.5-3 cm to the left of there (the README: put down 1-2 cm left)."""
+    from demo2prog import pipeline
+    from demo2prog.perception.hands.models import missing_files
+
+    if missing_files():
+        pytest.skip("the hand models are not installed")
+    cell = load_cell(str(MARKERLESS))
+    options = pipeline.CompileOptions()
+    kb = pipeline._knowledge_base(str(CLIP), cell, options)
+    try:
+        recording = pipeline.read_stage(str(CLIP), cell, options)
+        estimated = pipeline.hands_stage(str(CLIP), recording, cell, options)
+        pipeline.with_estimated_hands(recording, estimated)
+        sighted = pipeline.appearance_stage(str(CLIP), recording, cell, pipeline.taxonomy_stage(str(CLIP), recording, cell, kb), estimated, options)
+    finally:
+        kb.close()
+    (note,) = sighted.notes
+    assert list(sighted.sightings) == ["mug1"] and not sighted.warnings, note
+    mug = sighted.sightings["mug1"]
+    assert len(mug) > 300 and note.startswith(f"mug1: found in {len(mug)} of 390 frames by its colour hsv [100, 45, 40, 120, 255, 255]")
+    start, end = mug.median_between(0, 900_000_000), mug.median_between(12_000_000_000, 13_000_000_000)
+    assert np.linalg.norm(start[:2] - README_MUG) < 0.03
+    assert -0.03 < end[0] - start[0] < -0.005 and abs(end[1] - start[1]) < 0.01

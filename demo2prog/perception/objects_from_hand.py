@@ -319,7 +319,9 @@ class _Finder:
         if not candidates:
             if self.options.assume_order:
                 return self._assumed(grasp, free[0], free, "none is seen where it began")
-            raise _Untied(f"the {grasp.side} hand carried something the images see none of the declared parts under ({_listed(free)})")
+            seen = ", ".join(f"{p.id} {self._seen_from(p, grasp) * 1000:.0f} mm away" for p in free)
+            raise _Untied(f"the {grasp.side} hand carried something the images see none of the declared parts under (they saw {seen}, "
+                          f"farther than each one's half footprint and {self.options.sighting_reach * 1000:.0f} mm)")  # fmt: skip
         candidates = _by_grasp_type(candidates, grasp.grasp_type)
         if len(candidates) == 1:
             return candidates[0]
