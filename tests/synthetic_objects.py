@@ -24,10 +24,14 @@ FPS = 10.0
 BLUE = (0.15, 0.30, 0.85, 1.0)
 RED = (0.85, 0.12, 0.10, 1.0)
 SKIN = (0.80, 0.60, 0.45, 1.0)
-GREEN = (0.20, 0.70, 0.25, 1.0)  # in none of the scenes here (a block of a generated demonstration: test_objects_from_hand.py)
+GREEN = (0.20, 0.70, 0.25, 1.0)  # these in none of the scenes here (parts of generated demonstrations: tests/untracked_parts.py)
+YELLOW = (0.85, 0.80, 0.10, 1.0)
+MAGENTA = (0.75, 0.15, 0.70, 1.0)
 BLUE_HSV = [100, 120, 60, 130, 255, 255]  # OpenCV's HSV ranges of the colours as rendered
 RED_HSV = [170, 120, 60, 8, 255, 255]  # a hue range through 0
 GREEN_HSV = [45, 100, 60, 75, 255, 255]
+YELLOW_HSV = [20, 120, 60, 35, 255, 255]
+MAGENTA_HSV = [140, 120, 60, 165, 255, 255]
 
 
 @dataclass

@@ -21,7 +21,7 @@ import pytest
 import yaml
 
 from synthetic_objects import GREEN, GREEN_HSV, RED, RED_HSV
-from untracked_parts import planned, sightings_from_truth, untracked_case
+from untracked_parts import planned, sightings_from_truth, untracked_case, with_appearances
 
 from demo2prog.diagnostics import DemoError
 from demo2prog.frontend import read_recording
@@ -179,12 +179,7 @@ def _coloured(folder: Path, seed: int = 5):
     blocks = [step.obj for step in draw_layout("lid-box", seed).scenario.steps if step.obj.startswith("block")]
     first, second = blocks
     case = untracked_case("lid-box", seed, folder / f"coloured-{seed}", order=[second, first], only=set(blocks), colours={first: RED, second: GREEN})
-    cell = yaml.safe_load(case.cell.read_text())
-    cell["objects"][first]["appearance"] = {"hsv": RED_HSV}
-    cell["objects"][second]["appearance"] = {"hsv": GREEN_HSV}
-    seen = case.cell.with_name("appearances.yaml")
-    seen.write_text(yaml.safe_dump(cell, sort_keys=False))
-    return case, seen
+    return case, with_appearances(case, {first: RED_HSV, second: GREEN_HSV})
 
 
 def test_alike_parts_told_apart_only_by_colour_in_the_images_are_the_right_pick(folder):

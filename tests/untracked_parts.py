@@ -70,6 +70,17 @@ def untracked_case(
     return UntrackedCase(seed, tracked, untracked, example, cell, parts, start, end, sizes)
 
 
+def with_appearances(case: UntrackedCase, hsv: dict[str, list[int]]) -> Path:
+    """The case's variant cell with a colour appearance (object id -> OpenCV HSV range) for
+    some of its objects, written beside it."""
+    cell = yaml.safe_load(case.cell.read_text(encoding="utf-8"))
+    for object_id, colour in hsv.items():
+        cell["objects"][object_id]["appearance"] = {"hsv": list(colour)}
+    path = case.cell.with_name(case.cell.stem + "-appearances.yaml")
+    path.write_text(yaml.safe_dump(cell, sort_keys=False), encoding="utf-8")
+    return path
+
+
 def _variant(example: Path, scenario, parts: list[str], tracked: bool) -> dict:
     """The example's cell with its ontologies found from anywhere and the parts declared
     by class alone; the fixtures at their layout poses unless the recording still
