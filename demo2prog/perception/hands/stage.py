@@ -175,7 +175,7 @@ def camera_poses(demo: str, recording: Recording, stream: CameraStream, cell: Ce
         demo,
         f"the camera '{stream.frame_id}' has no pose in the world frame '{recording.world_frame}': the recording has no /tf_static "
         "transform to it, the cell's 'cameras' section names no calibration for it and the cell has no world_marker; "
-        "the estimated hands need one of them",
+        "hands estimated from the images and objects found in them need one of them",
         Location(topic=stream.topic),
     )
 
