@@ -13,7 +13,13 @@ operator first takes them (tests/untracked_parts.py):
   screwdriver stays tracked: the cell says nothing of how a hand holds it); alike blocks
   are ambiguous to the hand alone (a located error, counted), so they compile with
   sightings, as perception/appearance.py gives them, here made from the generator's truth
-  at 3 images a second with 3 mm of noise.
+  at 3 images a second with 3 mm of noise;
+- lid-box: the toy blocks and cups untracked (the lid, carried by both hands, stays
+  tracked), in RGB-D images rendered at 3 a second (synth --render), each part in a
+  colour of its own that the cell gives as its appearance: the sightings are the
+  compile's own (the appearance stage, perception/appearance.py). To the hand alone the
+  first grasp could be any of them (no grasp type tells a block from a cup: a located
+  error, counted).
 
 Per part: the position error (mm) of its inferred start pose (before its first grasp) and
 end pose (after its last release) against where the generator put it, horizontal and
@@ -38,7 +44,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from untracked_parts import UntrackedCase, planned, sightings_from_truth, untracked_case  # noqa: E402
+from synthetic_objects import GREEN, GREEN_HSV, MAGENTA, MAGENTA_HSV, RED, RED_HSV, YELLOW, YELLOW_HSV  # noqa: E402
+from untracked_parts import UntrackedCase, planned, sightings_from_truth, untracked_case, with_appearances  # noqa: E402
 
 from demo2prog.diagnostics import DemoError  # noqa: E402
 from demo2prog.ir.geometry import Pose, yaw_of  # noqa: E402
@@ -46,8 +53,11 @@ from demo2prog.perception.objects_from_hand import INFERRED_FROM_HAND  # noqa: E
 from demo2prog.pipeline import CompileOptions, compile_demo  # noqa: E402
 from demo2prog.synth.layouts import draw_layout  # noqa: E402
 
-SCENARIOS = ("kitchen", "control-cabinet")
+RIGHT_PART_MM = 20.0  # lid-box: a part found within this of its own start is nearer it than any other (their footprints, 4 cm or more across, do not overlap)
+SCENARIOS = ("kitchen", "control-cabinet", "lid-box")
 TRACKED_TOOLS = {"sd1"}  # control-cabinet: the screwdriver keeps its track
+TRACKED_TOGETHER = {"lid1"}  # lid-box: two hands carrying one part together is not found (docs/perception.md)
+COLOURS = [(RED, RED_HSV), (GREEN, GREEN_HSV), (YELLOW, YELLOW_HSV), (MAGENTA, MAGENTA_HSV)]  # lid-box: a part's, in the order taken
 
 
 @dataclass
@@ -78,24 +88,35 @@ def pose_error(found: Pose, truth: Pose, size: tuple[float, float, float]) -> tu
     return float(np.hypot(d[0], d[1])), float(abs(d[2])), float(abs((turn + alike / 2) % alike - alike / 2))
 
 
-def case_for(scenario: str, seed: int, folder: Path) -> UntrackedCase:
+def case_for(scenario: str, seed: int, folder: Path) -> tuple[UntrackedCase, Path]:
+    """The case, and the cell its parts are found with (lid-box: with their appearances)."""
     if scenario == "kitchen":
-        return untracked_case(scenario, seed, folder)
-    moved = {step.obj for step in draw_layout(scenario, seed).scenario.steps} - TRACKED_TOOLS
-    return untracked_case(scenario, seed, folder, only=moved)
+        case = untracked_case(scenario, seed, folder)
+        return case, case.cell
+    moved = list(dict.fromkeys(step.obj for step in draw_layout(scenario, seed).scenario.steps))
+    if scenario == "lid-box":
+        moved = [part for part in moved if part not in TRACKED_TOGETHER]
+        if len(moved) > len(COLOURS):
+            raise SystemExit(f"lid-box seed {seed}: {len(moved)} parts to colour, colours for {len(COLOURS)}")
+        colours = dict(zip(moved, COLOURS))
+        case = untracked_case(scenario, seed, folder, only=set(moved), colours={part: rgba for part, (rgba, _) in colours.items()})
+        return case, with_appearances(case, {part: hsv for part, (_, hsv) in colours.items()})
+    case = untracked_case(scenario, seed, folder, only=set(moved) - TRACKED_TOOLS)
+    return case, case.cell
 
 
-def run_seed(scenario: str, case: UntrackedCase, lower: bool) -> SeedResult:
+def run_seed(scenario: str, case: UntrackedCase, cell: Path, lower: bool) -> SeedResult:
     result = SeedResult(case.seed)
     options, sightings = CompileOptions(assume_order=True), None
     if scenario != "kitchen":
-        options, sightings = CompileOptions(), sightings_from_truth(case.tracked, case.parts, case.seed)
+        options = CompileOptions()
+        sightings = sightings_from_truth(case.tracked, case.parts, case.seed) if scenario == "control-cabinet" else None
         try:
             planned(case.untracked, case.cell)
         except DemoError as error:
             result.hand_alone = error.message
     try:
-        found = planned(case.untracked, case.cell, options, sightings)
+        found = planned(case.untracked, cell, options, sightings)
     except DemoError as error:
         result.refused = str(error)
         return result
@@ -110,9 +131,10 @@ def run_seed(scenario: str, case: UntrackedCase, lower: bool) -> SeedResult:
     if result.same_tasks:
         for a, b in zip(found.tasks, tracked.tasks):
             result.task_offsets += [float(np.linalg.norm(a.pick_pose.p - b.pick_pose.p) * 1000), float(np.linalg.norm(a.place_pose.p - b.place_pose.p) * 1000)]
-    if lower and sightings is None:  # compile_demo takes no sightings
+    if lower and sightings is None:  # compile_demo takes the images' sightings, not the generator's
         try:
-            compile_demo(str(case.untracked), str(case.cell), CompileOptions(targets=("urscript",), assume_order=True))
+            target = "rapid" if scenario == "lid-box" else "urscript"  # the lid-box cell's arms are ABB's
+            compile_demo(str(case.untracked), str(cell), CompileOptions(targets=(target,), assume_order=scenario == "kitchen"))
             result.lowered = ""
         except DemoError as error:
             result.lowered = str(error)
@@ -133,7 +155,10 @@ def report(scenario: str, results: list[SeedResult]) -> None:
     print(f"\n{scenario}, {len(results)} seeds; tasks from the inferred poses: {len(compiled)}")
     if scenario != "kitchen":
         refused = sum(1 for r in results if r.hand_alone)
-        print(f"the hand alone (no sightings): a located error in {refused} of {len(results)} (alike parts)")
+        print(f"the hand alone (no sightings): a located error in {refused} of {len(results)} (parts nothing else tells apart)")
+    if scenario == "lid-box":
+        right = [r for r in compiled if all(p.horizontal[0] <= RIGHT_PART_MM for p in r.parts)]
+        print(f"every part the right one (each start within {RIGHT_PART_MM:.0f} mm of its own): {len(right)} of {len(results)}")
     print(f"{'part':10s} {'n':>4s} | {'start xy mm':>18s} | {'end xy mm':>18s} | {'start z':>8s} {'end z':>8s} | {'yaw deg (start, end)':>22s}")
     print(f"{'':10s} {'':>4s} | {'median':>8s} {'max':>9s} | {'median':>8s} {'max':>9s} | {'max':>8s} {'max':>8s} | {'median':>10s} {'max':>11s}")
     for group in sorted({_class_of(p.part) for r in compiled for p in r.parts}):
@@ -169,7 +194,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--first-seed", type=int, default=1)
     parser.add_argument("--scenario", action="append", choices=SCENARIOS)
-    parser.add_argument("--lower", action="store_true", help="kitchen: also compile the inferred tasks into programs (lowering's checks)")
+    parser.add_argument("--lower", action="store_true", help="kitchen, lid-box: also compile the inferred tasks into programs (lowering's checks)")
     parser.add_argument("--keep", help="keep the recordings and cells in this folder")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="demo2prog-objects-from-hand-") as scratch:
@@ -177,7 +202,7 @@ def main() -> None:
         for scenario in args.scenario or SCENARIOS:
             results = []
             for seed in range(args.first_seed, args.first_seed + args.seeds):
-                results.append(run_seed(scenario, case_for(scenario, seed, folder / scenario / str(seed)), args.lower))
+                results.append(run_seed(scenario, *case_for(scenario, seed, folder / scenario / str(seed)), args.lower))
                 print(f"{scenario} seed {seed} done", file=sys.stderr)
             report(scenario, results)
 
