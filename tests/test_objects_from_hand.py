@@ -226,6 +226,23 @@ def test_a_carry_where_the_images_saw_no_part_is_a_located_error_saying_how_far_
     assert 250 <= min(int(far.group(2)), int(far.group(4))) <= 350
 
 
+def test_a_part_lying_still_lies_where_the_images_saw_it(folder):
+    """Every sighting 15 mm off along y, as if the hand were placed 15 mm off (a hand placed
+    without depth errs along the camera's rays): before its grasp and after its release the
+    part lies where the images saw it, not where the hand's grasp frame puts it."""
+    only = frozenset({"lid1", "sponge1"})
+    case = _case(folder, "kitchen", 1, only)
+    sightings = sightings_from_truth(case.tracked, sorted(only), 1)
+    shift = np.array([0.0, 0.015, 0.0])
+    for seen in sightings.values():
+        seen.position[:] += shift
+    found = planned(case.untracked, case.cell, sightings=sightings)
+    for part, track in _inferred(found).items():
+        for position, truth in ((track.position[0], case.start[part]), (track.position[-1], case.end[part])):
+            error = (position - truth.p - shift)[:2] * 1000
+            assert np.hypot(*error) <= 6.0, (part, error)
+
+
 def test_a_carry_no_declared_part_is_left_for_is_a_located_error(folder):
     """The lid and the spoon untracked, only the spoon declared: one of the two carries has no part."""
     case = _case(folder, "kitchen", 1, frozenset({"spoon1", "lid1"}))

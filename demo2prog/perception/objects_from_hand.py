@@ -25,6 +25,11 @@ once the grasps are read and before the interacted objects are (perception.perce
   the offset. Before its first grasp it rests where that grasp began, after each
   release where it was let go: upright (its yaw kept), dropped onto the table plane, the
   top of the object under it, or, let go inside a box it fits in, that box's floor.
+  Where the images saw it lying still then (before the grasp; after the release, until
+  the next grasp of either hand), it lies where they saw it (the median of its
+  sightings, if within its half footprint and `sighting_reach` of the hand's): a hand
+  placed without depth errs along the camera's rays by centimetres, a part on the table
+  seen in the images by millimetres.
 
 Every pose found so has the source `inferred-from-hand`.
 """
@@ -55,6 +60,7 @@ TO_TCP = tuple(quat_from_axis_angle([0.0, 0.0, 1.0], np.pi / 2))  # palm axes ->
 PUT_DOWN_REACH = 0.01  # m beyond a put-down part's inscribed disc a grasp may close to take it again
 ROTATED = np.radians(5.0)  # a tracked object turned this far moved (a crank turned in place)
 SIGHTING_MARGIN = 0.01  # m: two parts seen under the hand this close to equally far are both candidates
+MIN_LYING_SIGHTINGS = 2  # sightings of a part lying still that place it where the images saw it
 
 
 @dataclass(frozen=True)
@@ -160,7 +166,9 @@ def objects_from_hand(
     part or several parts could be is a DemoError at the hand's `topic` and time."""
     options = options or HandInferenceOptions()
     finder = _Finder(features, parts, geometry, table, options, sightings or {})
-    for grasp in _carries(features, geometry, options):
+    grasps = _carries(features, geometry, options)
+    finder.grasp_starts = [g.start_ns for g in grasps]
+    for grasp in grasps:
         try:
             finder.take(grasp)
         except _Untied as problem:
@@ -274,23 +282,50 @@ class _Finder:
         self.options = options
         self.sightings = sightings
         self.resting: dict[str, Pose] = {}  # part -> where it lies now (once a hand has taken it)
+        self.left_at: dict[str, np.ndarray] = {}  # part -> where the hand's grasp frame left it (its sightings aside)
+        self.grasp_starts: list[int] = []  # when each carry of either hand begins
         self.held_until: dict[str, int] = {}  # part -> when the hand holding it lets go
         self.carries: dict[str, list[_Carry]] = {}
         self.warnings: list[str] = []
 
     def take(self, grasp: _Grasp) -> None:
         part = self._put_down_here(grasp) or self._free_part(grasp)
-        start = self.resting[part.id] if part.id in self.resting else self._at_rest(part, grasp.start.compose(part.grasp.inverse()), grasp.start_ns)
+        if part.id in self.resting:
+            start = self.resting[part.id]
+        else:
+            start = self._at_rest(part, self._as_seen(part, grasp.start.compose(part.grasp.inverse()), self.features.start_ns, grasp.start_ns), grasp.start_ns)
         in_hand = grasp.start.inverse().compose(start)  # the part in the grasp frame, while held
         turned = quat_to_matrix(grasp.orientation)
         position = grasp.position + turned @ np.asarray(in_hand.position)
         orientation = quat_multiply(grasp.orientation, in_hand.q)
         released_ns = int(grasp.hand.t_ns[grasp.held[-1]]) + 1
-        end = self._at_rest(part, grasp.end.compose(in_hand), released_ns)
+        let_go = grasp.end.compose(in_hand)
+        end = self._at_rest(part, self._as_seen(part, let_go, released_ns, self._next_grasp_after(released_ns)), released_ns)
         t_ns = grasp.hand.t_ns[grasp.held[1:]]
         self.carries.setdefault(part.id, []).append(_Carry(grasp, start, t_ns, position[1:], orientation[1:], end, released_ns))
         self.resting[part.id] = end
+        self.left_at[part.id] = self._at_rest(part, let_go, released_ns).compose(Pose(part.grasp.position)).p
         self.held_until[part.id] = released_ns
+
+    def _as_seen(self, part: DeclaredPart, pose: Pose, from_ns: int, to_ns: int) -> Pose:
+        """`pose` (where the hand puts a part lying still from `from_ns` to `to_ns`) moved
+        horizontally to where the images saw it then: the median of its sightings, when
+        there are MIN_LYING_SIGHTINGS and they lie within the part's half footprint and
+        `sighting_reach` of the hand's. Unchanged where the images did not see it so."""
+        sightings = self.sightings.get(part.id)
+        if sightings is None:
+            return pose
+        rows = (sightings.t_ns >= from_ns) & (sightings.t_ns <= to_ns) & (sightings.score > 0)
+        if rows.sum() < MIN_LYING_SIGHTINGS:
+            return pose
+        seen = np.median(sightings.position[rows], axis=0)
+        if not self._under_hand(part, float(np.linalg.norm((seen - pose.p)[:2]))):
+            return pose
+        return Pose((float(seen[0]), float(seen[1]), pose.position[2]), pose.orientation)
+
+    def _next_grasp_after(self, t_ns: int) -> int:
+        """When the first grasp of either hand after `t_ns` begins (the recording's end if none)."""
+        return min((start for start in self.grasp_starts if start > t_ns), default=self.features.end_ns)
 
     def _free(self, part: DeclaredPart, t_ns: int) -> bool:
         return self.held_until.get(part.id, -1) < t_ns
@@ -302,8 +337,7 @@ class _Finder:
         near = []
         for part in self.parts:
             if part.id in self.resting and self._free(part, grasp.start_ns):
-                lying = self.resting[part.id].compose(Pose(part.grasp.position)).p
-                distance = float(np.linalg.norm((grasp.start.p - lying)[:2]))
+                distance = float(np.linalg.norm((grasp.start.p - self.left_at[part.id])[:2]))
                 if distance <= _inscribed(part.size) + PUT_DOWN_REACH:
                     near.append((distance, part.id))
         return next(p for p in self.parts if p.id == min(near)[1]) if near else None
