@@ -36,6 +36,18 @@ def test_merging_keeps_grasps_for_move_grasped_and_replaces_them_for_turns(compi
     assert len(merged) == 1 and merged[0].motion == "MoveGrasped" and merged[0].pick_object == "stage1"
 
 
+def test_a_move_grasped_interval_without_a_grasp_episode_is_no_action(compiled_panel):
+    """On real footage the segmenter read a resting hand beside a mug the other hand carried
+    as MoveGrasped: with no grasp of that hand it moved nothing."""
+    result = compiled_panel
+    hand = result.features.hand("right")
+    t = hand.t_ns
+    far_from_it = _action(int(t[300]), int(t[360]))
+    slide = MotionInterval("MoveGrasped", "right", 98, 158)
+    merged = merge_motions([far_from_it], [slide], hand, result.features, SegmentationOptions())
+    assert merged == [far_from_it]
+
+
 def test_panel_actions_are_classified_by_the_reasoner(compiled_panel):
     result = compiled_panel
     labels = [l.label for l in result.recording.labels if l.level == "action"]

@@ -61,7 +61,8 @@ def merge_motions(actions: list[CompositeAction], intervals, hand: HandFeatures,
 
     A MoveGrasped interval gives its motion to the grasp episode it overlaps (the stage
     slid along its rail was grasped and put down), unless the episode tilted its object
-    (the track's Tilt stays). A Flip, Push or Turn interval becomes
+    (the track's Tilt stays); one that overlaps none is dropped (a hand resting by a part
+    the other hand carries grasps nothing). A Flip, Push or Turn interval becomes
     an action of its own, acting on the object near the fingers, and replaces grasp
     episodes it overlaps (grasping a crank knob is not picking the crank up), unless one of
     them carried its object (put it down elsewhere, or tilted it): then the hand moved the
@@ -71,10 +72,10 @@ def merge_motions(actions: list[CompositeAction], intervals, hand: HandFeatures,
     for interval in intervals:
         start, end = int(hand.t_ns[interval.first]), int(hand.t_ns[interval.last])
         overlapping = [a for a in out if overlap_share(a.start_ns, a.end_ns, start, end) >= 0.5]
-        if interval.motion == "MoveGrasped" and overlapping:
+        if interval.motion == "MoveGrasped":
             for action in overlapping:
                 action.motion = action.motion if action.tilt is not None else interval.motion
-            continue
+            continue  # without a grasp episode of this hand there is nothing it moved grasped
         if any(_carried(a, options) for a in overlapping):
             continue  # the object went with the hand: a carry (a pour), not a turn of something that stays
         manipulation = _manipulation(interval, hand, features, options)
