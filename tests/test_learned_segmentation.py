@@ -26,26 +26,25 @@ def _action(start: int, end: int, pick: str | None = "stage1") -> CompositeActio
     return CompositeAction("", "right", start, end, [], "Tripod", pick, "rail1", "rail1", [], Pose(), Pose(), Pose())
 
 
-def test_merging_keeps_grasps_for_move_grasped_and_replaces_them_for_turns(compiled_panel):
-    result = compiled_panel
+def _slid_over(result, episode_frames: tuple[int, int]) -> tuple[CompositeAction, list[CompositeAction]]:
+    """A grasp episode of the panel's right hand over `episode_frames`, and what merging a
+    MoveGrasped interval over frames 98-158 into it gives."""
     hand = result.features.hand("right")
-    t = hand.t_ns
-    a = _action(int(t[100]), int(t[160]))
+    episode = _action(int(hand.t_ns[episode_frames[0]]), int(hand.t_ns[episode_frames[1]]))
     slide = MotionInterval("MoveGrasped", "right", 98, 158)
-    merged = merge_motions([a], [slide], hand, result.features, SegmentationOptions())
+    return episode, merge_motions([episode], [slide], hand, result.features, SegmentationOptions())
+
+
+def test_merging_keeps_grasps_for_move_grasped_and_replaces_them_for_turns(compiled_panel):
+    _, merged = _slid_over(compiled_panel, (100, 160))
     assert len(merged) == 1 and merged[0].motion == "MoveGrasped" and merged[0].pick_object == "stage1"
 
 
 def test_a_move_grasped_interval_without_a_grasp_episode_is_no_action(compiled_panel):
     """On real footage the segmenter read a resting hand beside a mug the other hand carried
     as MoveGrasped: with no grasp of that hand it moved nothing."""
-    result = compiled_panel
-    hand = result.features.hand("right")
-    t = hand.t_ns
-    far_from_it = _action(int(t[300]), int(t[360]))
-    slide = MotionInterval("MoveGrasped", "right", 98, 158)
-    merged = merge_motions([far_from_it], [slide], hand, result.features, SegmentationOptions())
-    assert merged == [far_from_it]
+    far_from_it, merged = _slid_over(compiled_panel, (300, 360))
+    assert merged == [far_from_it] and far_from_it.motion is None
 
 
 def test_panel_actions_are_classified_by_the_reasoner(compiled_panel):
