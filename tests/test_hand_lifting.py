@@ -187,6 +187,52 @@ def test_a_hand_placed_under_the_table_without_depth_rests_on_its_top():
     assert floored.counts["right"].on_table == 3 and "moved onto it: right 3" in floored.note("test")
 
 
+def _palm_turns(lifted: np.ndarray, truth: np.ndarray, side: str) -> np.ndarray:
+    """Degrees between the lifted hands' palm frames and the true ones, per frame."""
+    from demo2prog import handmodel
+
+    relative = np.einsum("nji,njk->nik", handmodel.palm_frames(lifted, side), handmodel.palm_frames(truth, side))
+    return np.degrees(np.arccos(np.clip((np.trace(relative, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)))
+
+
+def _turning_hand(rng, frames: int, mirrored: range) -> tuple[np.ndarray, list]:
+    """A right hand 0.8 m away turning 1 degree and moving 3 mm a frame at 30 frames a
+    second, the estimator's world landmarks mirrored in depth in the `mirrored` frames (as
+    MediaPipe's are in runs of frames on real footage)."""
+    from demo2prog.perception.hands.depth_sign import mirrored_in_depth
+
+    start = posed_hand(rng, HD_CAMERA, HD, 0.8, "SmallDiameter", "right", margin=0.35)
+    centre = start.mean(axis=0)
+    truths, hands = [], []
+    for k in range(frames):
+        turn = Pose.from_arrays(np.zeros(3), quat_from_rpy(np.radians(k), np.radians(0.5 * k), 0.0)).matrix()[:3, :3]
+        truth = (start - centre) @ turn.T + centre + np.array([0.003 * k, 0.0, 0.0])
+        hand = estimated(truth, HD_CAMERA, rng, "right", pixel_noise=0.5, shape_noise=0.001)
+        if k in mirrored:
+            hand.world_landmarks[:] = mirrored_in_depth(hand.world_landmarks)
+        truths.append(truth)
+        hands.append((frame(k * SECOND // 30, [hand], HD), None))
+    return np.array(truths), hands
+
+
+def test_a_run_of_frames_mirrored_in_depth_is_turned_back_by_continuity():
+    rng = np.random.default_rng(3)
+    truths, frames = _turning_hand(rng, 40, range(12, 22))
+    result = lift_hands(frames, HD_CAMERA, _still(frames), LiftingOptions(hand_length=0.18))
+    lifted = _lifted_in_order(result, frames)
+    assert _palm_turns(lifted, truths, "right").max() < 15.0
+    mirrored = result.counts["right"].mirrored  # the ten, and any frame whose mirror is alike (a hand seen flat)
+    assert 10 <= mirrored <= 12 and f"shapes taken mirrored in depth: right {mirrored}" in result.note("test")
+
+
+def test_a_hand_the_estimator_never_mirrors_keeps_its_shape():
+    rng = np.random.default_rng(4)
+    truths, frames = _turning_hand(rng, 40, range(0))
+    result = lift_hands(frames, HD_CAMERA, _still(frames), LiftingOptions(hand_length=0.18))
+    assert result.counts["right"].mirrored == 0 and "mirrored" not in result.note("test")
+    assert _palm_turns(_lifted_in_order(result, frames), truths, "right").max() < 15.0
+
+
 # ------------------------------------------------------------------ RGB-D
 
 

@@ -19,6 +19,8 @@ frame, as /demo/hands gives it, so the rest of the pipeline is unchanged.
 3. Per hand and frame: the scaled shape's pose in the camera (PnP, hands/pnp.py); each
    landmark on its viewing ray at the placed shape's depth (so across the image it stays
    where the image shows it); with depth, fused with the measured depths (hands/depth.py).
+   Without depth, the shape mirrored in depth is placed too, and per side the choices
+   that keep the palm turning least from frame to frame are kept (hands/depth_sign.py).
 4. Into the world frame with the camera's pose at that frame. A hand placed without depth
    whose lowest landmark lies under the table's top (within its footprint) is moved along
    the viewing rays towards the camera until it rests on the top: a hand does not go
@@ -42,6 +44,7 @@ from demo2prog.perception.filters import hampel, moving_average
 from demo2prog.perception.hands import depth as depth_lifting
 from demo2prog.perception.hands.bounds import HAND_LENGTH_RANGE
 from demo2prog.perception.hands.depth import BONES, NOMINAL_HAND_LENGTH, DepthOptions
+from demo2prog.perception.hands.depth_sign import mirrored_in_depth, smoothest
 from demo2prog.perception.hands.estimator import HandFrame
 from demo2prog.perception.hands.pnp import PnpOptions, hand_pose
 from demo2prog.perception.markers import CameraModel
@@ -97,6 +100,7 @@ class SideCounts:
     lifted: int = 0
     with_depth: int = 0  # of them, frames with at least half the landmarks from depth
     on_table: int = 0  # of them, frames placed under the table without depth, moved onto it
+    mirrored: int = 0  # of them, frames whose shape was taken mirrored in depth (hands/depth_sign.py)
     no_camera_pose: int = 0  # dropped: the camera's pose unknown at that frame
     no_solution: int = 0  # dropped: PnP found the hand in front of the camera nowhere
 
@@ -115,7 +119,21 @@ class LiftedHands:
         )
         rested = [f"{side} {c.on_table}" for side, c in sorted(self.counts.items()) if c.on_table]
         table = f"; frames under the table moved onto it: {', '.join(rested)}" if rested else ""
-        return f"hands lifted into the world frame ({camera}; hand length {self.hand_length:.3f} m, {self.hand_length_source}): {sides or 'none seen'}{table}"
+        turned = [f"{side} {c.mirrored}" for side, c in sorted(self.counts.items()) if c.mirrored]
+        mirrored = f"; shapes taken mirrored in depth: {', '.join(turned)}" if turned else ""
+        return f"hands lifted into the world frame ({camera}; hand length {self.hand_length:.3f} m, {self.hand_length_source}): {sides or 'none seen'}{table}{mirrored}"
+
+
+@dataclass
+class _Placed:
+    """One hand in one frame placed in the world: the readings to choose from (hands/depth_sign.py)."""
+
+    t_ns: int
+    score: float
+    candidates: list[np.ndarray]  # (21, 3) world: the estimator's shape, and without depth its mirror in depth
+    errors: np.ndarray  # (len(candidates),) px, each one's reprojection error
+    depth_placed: bool  # at least half the landmarks from depth
+    camera_position: np.ndarray  # (3,) world
 
 
 @dataclass
@@ -144,7 +162,7 @@ def lift_hands(
     rays = _rays(sightings, camera)
     size, warnings = hand_size(sightings, rays, options)
     counts: dict[str, SideCounts] = {}
-    lifted: dict[str, list[tuple[int, float, np.ndarray]]] = {}
+    placed: dict[str, list[_Placed]] = {}
     for sighting, ray in zip(sightings, rays):
         count = counts.setdefault(sighting.side, SideCounts())
         count.seen += 1
@@ -152,19 +170,27 @@ def lift_hands(
         if world_camera is None:
             count.no_camera_pose += 1
             continue
-        result = _in_camera(sighting, ray, size, camera, options)
-        if result is None:
+        readings = _in_camera(sighting, ray, size, camera, options)
+        if not readings:
             count.no_solution += 1
             continue
-        points, from_depth = result
-        count.lifted += 1
-        depth_placed = from_depth.sum() * 2 >= len(from_depth)
-        count.with_depth += int(depth_placed)
-        world = points @ world_camera[:3, :3].T + world_camera[:3, 3]
-        if table is not None and not depth_placed:
-            world, moved = rest_on_table(world, world_camera[:3, 3], table)
-            count.on_table += int(moved)
-        lifted.setdefault(sighting.side, []).append((sighting.t_ns, sighting.score, world))
+        in_world = [points @ world_camera[:3, :3].T + world_camera[:3, 3] for points, _, _ in readings]
+        depth_placed = readings[0][1].sum() * 2 >= len(readings[0][1])
+        errors = np.array([rms for _, _, rms in readings])
+        placed.setdefault(sighting.side, []).append(_Placed(sighting.t_ns, sighting.score, in_world, errors, depth_placed, world_camera[:3, 3]))
+    lifted: dict[str, list[tuple[int, float, np.ndarray]]] = {}
+    for side, frames_of_side in placed.items():
+        count = counts[side]
+        choices = smoothest(side, np.array([f.t_ns for f in frames_of_side]), [f.candidates for f in frames_of_side], [f.errors for f in frames_of_side], options.max_gap_s)
+        for frame, choice in zip(frames_of_side, choices):
+            world = frame.candidates[choice]
+            count.lifted += 1
+            count.with_depth += int(frame.depth_placed)
+            count.mirrored += int(choice)
+            if table is not None and not frame.depth_placed:
+                world, moved = rest_on_table(world, frame.camera_position, table)
+                count.on_table += int(moved)
+            lifted.setdefault(side, []).append((frame.t_ns, frame.score, world))
     tracks = [_track(side, rows, options) for side, rows in sorted(lifted.items())]
     return LiftedHands(tracks, size.length, size.source, counts, warnings)
 
@@ -254,15 +280,23 @@ def _palm_ratio(sighting: _Sighting, rays: np.ndarray) -> float | None:
 # ------------------------------------------------------------------ one hand in one frame
 
 
-def _in_camera(sighting: _Sighting, rays: np.ndarray, size: HandSize, camera: CameraModel, options: LiftingOptions) -> tuple[np.ndarray, np.ndarray] | None:
-    """Landmarks (21, 3) in the camera frame and which of them came from depth, or None."""
+def _in_camera(sighting: _Sighting, rays: np.ndarray, size: HandSize, camera: CameraModel, options: LiftingOptions) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The readings of the hand in the camera frame: landmarks (21, 3), which of them came
+    from depth, the reprojection error (px). Without depth, the shape and its mirror in
+    depth (hands/depth_sign.py); none without a pose."""
     shape = sighting.world * size.scale(sighting.world)
     pose = hand_pose(sighting.pixels, shape, camera, rays, options.pnp)
     if pose is None:
-        return None
+        return []
     if sighting.skin is not None:
-        return depth_lifting.fused(rays, sighting.skin, shape, pose, size.length, options.depth)
-    return pose.on_rays(shape, rays), np.zeros(len(shape), dtype=bool)
+        return [(*depth_lifting.fused(rays, sighting.skin, shape, pose, size.length, options.depth), pose.rms_px)]
+    no_depth = np.zeros(len(shape), dtype=bool)
+    readings = [(pose.on_rays(shape, rays), no_depth, pose.rms_px)]
+    mirror = mirrored_in_depth(shape)
+    other = hand_pose(sighting.pixels, mirror, camera, rays, options.pnp)
+    if other is not None:
+        readings.append((other.on_rays(mirror, rays), no_depth, other.rms_px))
+    return readings
 
 
 def rest_on_table(points: np.ndarray, camera_position: np.ndarray, table: TableSurface) -> tuple[np.ndarray, bool]:
