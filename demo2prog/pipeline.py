@@ -343,7 +343,8 @@ def perception_stage(
             found.append(objects_from_hand(demo, options.topics.hands, features, parts, geometry, taxonomy.table, inference, seen))
             return found[0].tracks
 
-        features = timer.run("perception", lambda: perceive(recording, sizes, options.perception, by_hand if parts else None))
+        features = timer.run("perception", lambda: perceive(recording, sizes, options.perception, by_hand if parts else None, options.topics.hands))
+        warnings += features.warnings
         if found:
             recording.objects = features.objects
             recording.notes.extend(found[0].notes)

@@ -1,7 +1,8 @@
 """A self-contained HTML report of one compile: what was recognised, what became of it.
 
-Sections: a timeline (hand speed, grasp type per frame, primitives, actions and the
-ground-truth labels where the recording has them) as inline SVG, keyframes (the colour
+Sections: a timeline (hand speed, grasp type per frame and the grasp classifier's
+probability band, primitives, actions and the ground-truth labels where the recording
+has them) as inline SVG, keyframes (the colour
 frames at grasps and releases with the hands drawn, demo2prog/keyframes.py, where the
 recording has images and the caller drew them), the scores against those labels, the
 objects (where their poses came from), the classified actions, the tasks, the programs
@@ -19,7 +20,7 @@ import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple, Sequence
 
 import numpy as np
 
@@ -228,12 +229,12 @@ def timeline_svg(data: ReportData) -> str:
     rows = max(1, len(hands))
     with matplotlib.rc_context({"svg.hashsalt": "demo2prog", "svg.fonttype": "none", "font.size": 8}):
         figure, axes = plt.subplots(rows, 1, figsize=(11, 3.2 * rows), squeeze=False, sharex=True)
-        names = sorted({g for *_, grasp in hands for g in grasp} | {p.kind.value for p in data.segments.primitives} | {a.owl_class for a in data.actions.actions}
+        names = sorted({g for track in hands for g in track.grasp} | {p.kind.value for p in data.segments.primitives} | {a.owl_class for a in data.actions.actions}
                        | {label.label for label in data.recording.labels})
         palette = {name: PRIMITIVE_COLOURS.get(name, _colour(i)) for i, name in enumerate(names)}
-        for axis, (side, t_s, speed, grasp) in zip(axes[:, 0], hands):
-            _hand_panel(axis, data, side, t_s, speed, grasp, start, palette)
-        shown = sorted({g for *_, grasp in hands for g in grasp} | {p.kind.value for p in data.segments.primitives})
+        for axis, track in zip(axes[:, 0], hands):
+            _hand_panel(axis, data, track, start, palette)
+        shown = sorted({g for track in hands for g in track.grasp} | {p.kind.value for p in data.segments.primitives})
         if shown:
             from matplotlib.patches import Patch
 
@@ -250,20 +251,33 @@ def timeline_svg(data: ReportData) -> str:
     return svg[svg.index("<svg"):]
 
 
-def _tracks(data: ReportData) -> list[tuple[str, np.ndarray, np.ndarray, list[str]]]:
+class _Track(NamedTuple):
+    """What a panel of the timeline shows of a hand (or of the robot led by hand)."""
+
+    side: str
+    t_s: np.ndarray
+    speed: np.ndarray
+    grasp: list[str]  # per frame: its grasp type (the gripper's state for a robot)
+    top_probability: np.ndarray  # per frame: the grasp classifier's probability of its most probable class (empty: none)
+    grasp_probability: np.ndarray  # per frame: its probability of the frame's grasp type
+
+
+def _tracks(data: ReportData) -> list[_Track]:
     start = data.recording.start_ns
     features = data.features
     tracks = []
     for hand in features.hands:
         grasp = [features.grasp_classes[i] for i in hand.grasp]
-        tracks.append((hand.side, (hand.t_ns - start) / 1e9, hand.speed, grasp))
+        tracks.append(_Track(hand.side, (hand.t_ns - start) / 1e9, hand.speed, grasp, hand.top_probability(), hand.grasp_probability()))
     if features.tcp is not None:
         tcp = features.tcp
-        tracks.append((f"robot {tcp.robot}", (tcp.t_ns - start) / 1e9, tcp.speed, ["closed" if c else "open" for c in tcp.closed]))
+        closed = ["closed" if c else "open" for c in tcp.closed]
+        tracks.append(_Track(f"robot {tcp.robot}", (tcp.t_ns - start) / 1e9, tcp.speed, closed, np.zeros(0), np.zeros(0)))
     return tracks
 
 
-def _hand_panel(axis, data: ReportData, side: str, t_s: np.ndarray, speed: np.ndarray, grasp: list[str], start: int, palette: dict[str, str]) -> None:
+def _hand_panel(axis, data: ReportData, track: _Track, start: int, palette: dict[str, str]) -> None:
+    side, t_s, speed, grasp = track.side, track.t_s, track.speed, track.grasp
     axis.plot(t_s, speed, color="#333333", linewidth=0.8)
     axis.set_ylabel(f"{side}: speed (m/s)")
     peak = float(np.nanmax(speed)) if len(speed) else 1.0
@@ -271,7 +285,8 @@ def _hand_panel(axis, data: ReportData, side: str, t_s: np.ndarray, speed: np.nd
     top = peak * 1.35  # room for the legend
     band = top * 0.12
     hand = side if side in ("left", "right") else None
-    lanes = [("grasp", _runs(t_s, grasp)), ("primitives", _primitive_runs(data, hand, start)), ("actions", _action_runs(data, hand, start))]
+    confidence = [("p(grasp)", [])] if len(track.top_probability) else []
+    lanes = [("grasp", _runs(t_s, grasp)), *confidence, ("primitives", _primitive_runs(data, hand, start)), ("actions", _action_runs(data, hand, start))]
     truth = [(l.label, _seconds(l.start_ns, start), _seconds(l.end_ns, start)) for l in data.recording.labels if l.level == "action" and (hand is None or l.hand == hand)]
     if truth:
         lanes.append(("labels", truth))
@@ -283,9 +298,21 @@ def _hand_panel(axis, data: ReportData, side: str, t_s: np.ndarray, speed: np.nd
             axis.broken_barh([(begin, max(end - begin, 1e-3))], (low, band), facecolors=palette[name], edgecolors="white", linewidth=0.3)
             if title in ("actions", "labels") and end - begin > 0.8:
                 axis.text((begin + end) / 2, low + band / 2, name, ha="center", va="center", fontsize=6, clip_on=True)
+    if confidence:
+        _probability_band(axis, track, -band * (lanes.index(confidence[0]) + 1) * 1.3, band)
     axis.set_yticks([t for t, _ in ticks] + [0, peak], [n for _, n in ticks] + ["0", f"{peak:.2f}"])
     axis.set_ylim(-band * (len(lanes) + 1) * 1.3, top * 1.05)
     axis.grid(axis="x", color="#eeeeee")
+
+
+def _probability_band(axis, track: _Track, low: float, height: float) -> None:
+    """The grasp classifier's confidence in a lane from `low`, `height` high for probability
+    1: shaded up to the top class's probability, a line at that of the grasp type shown
+    (below the shading where the decoding held a type through doubtful frames)."""
+    key = track.side.replace(" ", "-")
+    axis.fill_between(track.t_s, low, low + height * track.top_probability, color="#9fb3c8", linewidth=0, step="mid", gid=f"grasp-probability-{key}")
+    axis.plot(track.t_s, low + height * track.grasp_probability, color="#1f3b57", linewidth=0.5, drawstyle="steps-mid", gid=f"grasp-shown-probability-{key}")
+    axis.hlines([low, low + height], track.t_s[0], track.t_s[-1], colors="#dddddd", linewidth=0.3)
 
 
 def _runs(t_s: np.ndarray, values: list[str]) -> list[tuple[str, float, float]]:

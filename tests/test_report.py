@@ -52,6 +52,17 @@ def test_report_of_a_hand_demonstration(compiled, tmp_path):
     assert str(ROOT) not in html and str(tmp_path) not in html
 
 
+def test_report_shows_each_hands_grasp_probability_band(compiled):
+    html = render(ReportData.from_result("examples/control_cabinet/demo.mcap", "control-cabinet", compiled))
+    assert "p(grasp)" in html
+    for hand in compiled.features.hands:
+        for band in (f"grasp-probability-{hand.side}", f"grasp-shown-probability-{hand.side}"):
+            drawn = re.search(rf'<g id="{band}">(.*?)</g>', html, re.S)
+            assert drawn is not None and "<path" in drawn.group(1), band
+        # the band's outline has a point per frame (step-wise: two), from 0 up to the top class's probability
+        assert len(hand.top_probability()) == len(hand.t_ns) and hand.top_probability().min() > 0
+
+
 def test_report_shows_a_validation_result(compiled, tmp_path):
     folder = tmp_path / "validation"
     folder.mkdir()

@@ -33,6 +33,11 @@ class HandFeatures:
     # landmarks (data/grasp_shapes.yaml), (N, 3) world frame, for the objects found by the
     # hand (perception/objects_from_hand.py); the grasp point where not given. In memory only.
     held_point: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)), metadata={"ir": "skip"})
+    # The grasp classifier's own class probabilities per frame, (N, len(Features.grasp_classes)),
+    # rows summing to 1; `grasp` is the best path through them over time
+    # (perception/grasp_decoding.py), so a frame's grasp need not be its most probable
+    # class. In memory only (features.json would grow by N x C numbers); empty if not given.
+    grasp_probabilities: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.float32), metadata={"ir": "skip"})
 
     def __post_init__(self) -> None:
         self.t_ns = np.asarray(self.t_ns, dtype=np.int64).reshape(-1)
@@ -49,6 +54,19 @@ class HandFeatures:
             self.skeleton = np.zeros((n, 60), dtype=np.float32)
         if len(self.held_point) != n:
             self.held_point = self.grasp_point.copy()
+        self.grasp_probabilities = np.asarray(self.grasp_probabilities, dtype=np.float32)
+        if len(self.grasp_probabilities) != n:
+            self.grasp_probabilities = np.zeros((0, 0), dtype=np.float32)
+
+    def top_probability(self) -> np.ndarray:
+        """(N,) the probability of each frame's most probable grasp class (empty if not given)."""
+        return self.grasp_probabilities.max(axis=1) if self.grasp_probabilities.size else np.zeros(0, dtype=np.float32)
+
+    def grasp_probability(self) -> np.ndarray:
+        """(N,) the probability the classifier gave each frame's grasp (empty if not given)."""
+        if not self.grasp_probabilities.size:
+            return np.zeros(0, dtype=np.float32)
+        return self.grasp_probabilities[np.arange(len(self.grasp)), self.grasp]
 
 
 @dataclass
@@ -85,6 +103,7 @@ class Features:
     objects: list[ObjectTrack] = field(default_factory=list)
     classifier: str = ""  # which grasp classifier produced `grasp`
     tcp: TcpTrack | None = None  # kinesthetic teaching: the robot's own motion
+    warnings: list[str] = field(default_factory=list, metadata={"ir": "skip"})  # e.g. a hand whose side label its landmarks contradict
 
     def holding(self, hand: HandFeatures):
         """(N,) bool: frames in which the hand's shape is a grasp."""

@@ -3,7 +3,8 @@
 For each hand, frames under the confidence threshold are abandoned; the palm centre is
 smoothed (Hampel filter, then a moving average) and differentiated over the real frame
 stamps; the grasp type comes from the trained LSTM over landmark windows (frames under
-the threshold are shown to it as lost); the interacted object is the one nearest to the
+the threshold are shown to it as lost), decoded over time (grasp_decoding.py), for the
+side the landmarks show (handedness.py); the interacted object is the one nearest to the
 thumb and index tips, with hysteresis.
 """
 
@@ -19,7 +20,9 @@ from demo2prog.ir.features import NO_OBJECT, Features, HandFeatures
 from demo2prog.ir.recording import HandTrack, ObjectTrack, Recording
 from demo2prog.perception.filters import derivative, hampel, moving_average
 from demo2prog.perception.grasp import default_classifier
+from demo2prog.perception.grasp_decoding import SWITCH_COST
 from demo2prog.perception.grasp_model import normalise
+from demo2prog.perception.handedness import check_side, side_warning
 from demo2prog.perception.interaction import interacted_objects
 
 PALM_POINTS = [0, 5, 9, 13, 17]
@@ -37,6 +40,7 @@ class PerceptionOptions:
     average_window: int = 3
     interaction_distance: float = 0.03  # m from a fingertip to an object's box to start interacting
     release_distance: float = 0.05  # m beyond which the interaction ends
+    grasp_switch_cost: float = SWITCH_COST  # nats the frames must favour a new grasp type by to change to it
 
 
 def grasp_classifier(name: str):
@@ -55,15 +59,19 @@ def perceive(
     object_sizes: dict[str, tuple[float, float, float]],
     options: PerceptionOptions | None = None,
     found_by_hand: FoundByHand | None = None,
+    topic: str = "/demo/hands",
 ) -> Features:
     """The per-frame features of the recording's hands. `found_by_hand` (the objects the
     cell declares, found by the hand: perception/objects_from_hand.py) gets the features
     once the grasps are read, before the interacted objects are, and gives the tracks of
-    objects no tracker followed; they join the recording's objects in the features."""
+    objects no tracker followed; they join the recording's objects in the features. A hand
+    whose landmarks show the other side than its label is warned about (`topic` names
+    where the hands came from) and read as the side they show."""
     options = options or PerceptionOptions()
     classifier = grasp_classifier(options.grasp_classifier)
     prehensile = np.array([_prehensile(c) for c in classifier.classes])
-    readings = [_hand_readings(h, options, classifier) for h in recording.hands]
+    sides, warnings = _hand_sides(recording, options, topic)
+    readings = [_hand_readings(h, options, classifier, *side) for h, side in zip(recording.hands, sides)]
     features = Features(
         source=recording.source,
         start_ns=recording.start_ns,
@@ -74,6 +82,7 @@ def perceive(
         hands=[hand for hand, _ in readings],
         objects=recording.objects,
         classifier=classifier.name,
+        warnings=warnings,
     )
     if found_by_hand is not None:
         features.objects = [*recording.objects, *found_by_hand(features)]
@@ -85,8 +94,27 @@ def perceive(
     return features
 
 
-def _hand_readings(track: HandTrack, options: PerceptionOptions, classifier) -> tuple[HandFeatures, np.ndarray]:
-    """One hand's features but the interacted objects, and its thumb and index tips (N, 2, 3)."""
+def _hand_sides(recording: Recording, options: PerceptionOptions, topic: str) -> tuple[list[tuple[str, str]], list[str]]:
+    """Per hand track (its name, the side its landmarks show), and the warnings about
+    tracks whose landmarks show the other side. A corrected track keeps its label as its
+    name if another track has the side it shows."""
+    checks = [check_side(h, h.score >= options.confidence_threshold) for h in recording.hands]
+    names = [c.side for c in checks]
+    warnings = []
+    for index, (track, check) in enumerate(zip(recording.hands, checks)):
+        taken = check.corrected and any(n == check.side for i, n in enumerate(names) if i != index)
+        if taken:
+            names[index] = check.label
+        span = ((track.t_ns[0] - recording.start_ns) / 1e9, (track.t_ns[-1] - recording.start_ns) / 1e9) if len(track.t_ns) else (0.0, 0.0)
+        warning = side_warning(check, topic, span, f"another track is the {check.side} hand" if taken else None)
+        if warning is not None:
+            warnings.append(warning)
+    return [(name, check.side) for name, check in zip(names, checks)], warnings
+
+
+def _hand_readings(track: HandTrack, options: PerceptionOptions, classifier, name: str, side: str) -> tuple[HandFeatures, np.ndarray]:
+    """One hand's features but the interacted objects, and its thumb and index tips (N, 2, 3).
+    `name` is the hand's side in the features, `side` the one its landmarks are read as."""
     keep = track.score >= options.confidence_threshold
     t_ns = track.t_ns[keep]
     landmarks = track.landmarks[keep]
@@ -94,20 +122,22 @@ def _hand_readings(track: HandTrack, options: PerceptionOptions, classifier) -> 
     smoothed = moving_average(hampel(palm, options.hampel_window, options.hampel_sigmas), options.average_window)
     velocity = derivative(smoothed, t_ns)
     tips = landmarks[:, [handmodel.THUMB_TIP, handmodel.INDEX_TIP]]
-    grasp = classifier.predict_track(track.t_ns, track.landmarks, keep, track.side)[keep]
+    reading = classifier.read_track(track.t_ns, track.landmarks, keep, side, options.grasp_switch_cost)
+    grasp = reading.labels[keep]
     hand = HandFeatures(
-        side=track.side,
+        side=name,
         t_ns=t_ns,
         position=smoothed,
-        orientation=_palm_quaternions(landmarks, track.side),
+        orientation=_palm_quaternions(landmarks, side),
         speed=np.linalg.norm(velocity, axis=1),
         grasp_point=tips.mean(axis=1),
         grasp=grasp,
         nearest_object=np.full(len(t_ns), NO_OBJECT),
         frames_total=int(len(track.t_ns)),
         frames_dropped=int((~keep).sum()),
-        skeleton=normalise(landmarks, track.side).astype(np.float32),
+        skeleton=normalise(landmarks, side).astype(np.float32),
         held_point=_held_points(landmarks, grasp, classifier.classes),
+        grasp_probabilities=reading.probabilities[keep].astype(np.float32),
     )
     return hand, tips
 

@@ -16,6 +16,7 @@ from functools import lru_cache
 import numpy as np
 
 from demo2prog import handmodel
+from demo2prog.perception.grasp_decoding import GraspReading, normalised
 
 SAMPLES_PER_CLASS = 400
 JOINT_SPREAD_DEG = 6.0
@@ -60,10 +61,19 @@ class PrototypeGraspClassifier:
 
     def predict_track(self, t_ns: np.ndarray, landmarks: np.ndarray, valid: np.ndarray, side: str) -> np.ndarray:
         """Class index per row of a hand track; rows that are not valid repeat the last valid one."""
-        out = np.zeros(len(landmarks), dtype=np.int64)
-        out[valid] = self.predict(landmarks[valid])
+        return self.read_track(t_ns, landmarks, valid, side).labels
+
+    def read_track(self, t_ns: np.ndarray, landmarks: np.ndarray, valid: np.ndarray, side: str, switch_cost: float = 0.0) -> GraspReading:
+        """The majority-filtered labels and the per-frame posteriors of a hand track (equal
+        class priors); rows that are not valid repeat the last valid one. The baseline
+        keeps its own filter: `switch_cost` is not used."""
+        labels = np.zeros(len(landmarks), dtype=np.int64)
+        probabilities = np.full((len(landmarks), len(self.classes)), 1.0 / len(self.classes))
+        if valid.any():
+            labels[valid] = self.predict(landmarks[valid])
+            probabilities[valid] = np.exp(normalised(self.log_likelihood(landmarks[valid])))
         last_valid = np.maximum.accumulate(np.where(valid, np.arange(len(valid)), 0))
-        return out[last_valid]
+        return GraspReading(labels[last_valid], probabilities[last_valid])
 
     def predict(self, landmarks: np.ndarray) -> np.ndarray:
         """(N,) class indices, majority-filtered over time."""

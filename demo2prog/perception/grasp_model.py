@@ -3,7 +3,8 @@
 Each frame's 21 landmarks are normalised (wrist at the origin, axes of the palm frame,
 palm length 1, left hands mirrored into right hands), flattened and given a validity
 flag (0 for frames the tracker lost or scored under the threshold). A bidirectional LSTM
-(sequence_model.Tagger) labels every frame of 30-frame windows.
+(sequence_model.Tagger) gives every frame of 30-frame windows its class probabilities;
+the labels are the best path through them (grasp_decoding.py).
 
 The weights ship in demo2prog/models/; `demo2prog train grasp` writes them.
 """
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from demo2prog import handmodel
+from demo2prog.perception.grasp_decoding import SWITCH_COST, GraspReading, decode, normalised
 from demo2prog.sequence_model import Tagger, on_grid
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -67,15 +69,22 @@ class GraspLSTMClassifier:
         return self.tagger.window_log_probabilities(windows)
 
     def predict_track(self, t_ns: np.ndarray, landmarks: np.ndarray, valid: np.ndarray, side: str) -> np.ndarray:
-        """Class index for every row of a hand track (rows in time order).
+        """Class index for every row of a hand track (rows in time order)."""
+        return self.read_track(t_ns, landmarks, valid, side).labels
+
+    def read_track(self, t_ns: np.ndarray, landmarks: np.ndarray, valid: np.ndarray, side: str, switch_cost: float = SWITCH_COST) -> GraspReading:
+        """Every row's class probabilities and its class on the best path through them
+        (grasp_decoding.py).
 
         The rows are placed on a regular frame grid (the median frame period), so the
-        frames the tracker lost appear to the network as invalid frames.
+        frames the tracker lost appear to the network as invalid frames; the path runs
+        over the whole grid, lost frames included.
         """
         if len(t_ns) == 0:
-            return np.zeros(0, dtype=np.int64)
+            return GraspReading(np.zeros(0, dtype=np.int64), np.zeros((0, len(self.classes))))
         grid, slot = on_grid(t_ns, frame_features(landmarks, side, valid))
-        return np.argmax(self.tagger.log_probabilities(grid)[slot], axis=1).astype(np.int64)
+        log_probabilities = normalised(self.tagger.log_probabilities(grid))
+        return GraspReading(decode(log_probabilities, switch_cost)[slot], np.exp(log_probabilities[slot]))
 
 
 @lru_cache(maxsize=1)
