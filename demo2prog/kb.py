@@ -306,6 +306,19 @@ class KnowledgeBase:
     def is_subclass(self, name: str, ancestor: str) -> bool:
         return self.owl_class(ancestor) in self.owl_class(name).ancestors()
 
+    def grasp_type(self, name: str) -> Any | None:
+        """The grasp type class of a grasp classifier's class name (grasp.owl, or a user's
+        class under grasp:GraspType); None for a name that is no grasp type."""
+        root = self.world[NS["grasp"] + "GraspType"]
+        found = [c for c in self._classes.get(name, []) if root in c.ancestors() and c is not root]
+        return found[0] if len(found) == 1 else None
+
+    def grasp_types_under(self, owl_class: Any) -> list[str]:
+        """The names of the grasp types that are `owl_class` or below it (native SPARQL over
+        the class hierarchy: `Power` gives SmallDiameter, MediumWrap, ...)."""
+        rows = self.world.sparql(f"SELECT ?g WHERE {{ ?g <http://www.w3.org/2000/01/rdf-schema#subClassOf>* <{owl_class.iri}> }}")
+        return sorted({g.name for (g,) in rows if isinstance(g, self._owl.ThingClass)})
+
     # -- asserting facts
 
     def _fresh_name(self, prefix: str, key: str) -> str:
@@ -397,8 +410,9 @@ class KnowledgeBase:
                 if action.place_object is not None:
                     individual.hasPlaceObject = [self._objects[action.place_object]]
                 individual.actsOn = [self._objects[o] for o in action.acts_on]
-                if action.grasp_type in self._individuals:
-                    individual.hasGraspType = [self.individual(action.grasp_type, "grasp type")]
+                grasp_type = self.grasp_type(action.grasp_type)
+                if grasp_type is not None:  # the hand's grasp in this action: an instance of its type
+                    individual.hasGraspType = [grasp_type(self._fresh_name("grasp", action.id))]
                 if action.motion is not None:
                     individual.hasMotion = [self.individual(action.motion, "motion")]
                 individual.hand = action.hand
@@ -440,9 +454,42 @@ class KnowledgeBase:
     @contextlib.contextmanager
     def _reasoner_view(self):
         """The KB as the reasoner gets it (and the explanation): without the skill
-        nominals, and with a class disjoint with itself said the way HermiT reads."""
-        with self._without_skill_nominals(), self._self_disjointness_as_complement():
+        nominals, with a class disjoint with itself said the way HermiT reads, and a
+        grasp type named as a value said as the type it is."""
+        with self._without_skill_nominals(), self._self_disjointness_as_complement(), self._grasp_values_as_types():
             yield
+
+    @contextlib.contextmanager
+    def _grasp_values_as_types(self):
+        """`hasGraspType value G` with G a grasp type class reads `hasGraspType some G`.
+
+        Grasp types were individuals, and ontologies written then (kitchen.owl's
+        SqueezeSponge) say `value SmallDiameter`; they are classes now, and an action's
+        grasp is an instance of its type, so under OWL's punning that value would be an
+        individual of the same name that no action has. While the reasoner runs the
+        restriction says what it meant; the KB keeps it as written."""
+        restrictions = self._grasp_values()
+        for restriction in restrictions:
+            _ = restriction.value  # read while it is a value: owlready2 reads it lazily, by the restriction's type
+            restriction.type = self._owl.SOME  # owlready2 rewrites the restriction's triples
+        try:
+            yield
+        finally:
+            for restriction in restrictions:
+                restriction.type = self._owl.VALUE
+
+    def _grasp_values(self) -> list[Any]:
+        """The restrictions `hasGraspType value G`, G a grasp type class, wherever they are."""
+        prop, root = self.world[NS["act"] + "hasGraspType"], self.world[NS["grasp"] + "GraspType"]
+        if prop is None or root is None:
+            return []
+        types = {c.storid for c in root.descendants()}
+        found = []
+        for ontology in list(self.world.ontologies.values()):
+            for bnode, _, _ in ontology._get_obj_triples_spo_spo(None, self._owl.owl_onproperty, prop.storid):
+                if ontology._get_obj_triple_sp_o(bnode, self._owl.VALUE) in types:
+                    found.append(ontology._parse_bnode(bnode))
+        return found
 
     @contextlib.contextmanager
     def _self_disjointness_as_complement(self):
@@ -593,21 +640,32 @@ class KnowledgeBase:
         """The grasp types the ontologies' defined actions take an object of this class
         with. Of the classes defined as an intersection with `hasPickObject some C` (the
         object's class a kind of C), those with the most specific C count: each names its
-        `hasGraspType value G`. Empty if one of them names none (PutTeabag takes a teabag
-        in any grasp), or if no definition is more specific than PickAndPlace's."""
+        `hasGraspType some G` or `value G`, G a grasp type or a category of them (`some
+        Power`: every power grasp type). Empty if one of them names none (PutTeabag takes
+        a teabag in any grasp), or if no definition is more specific than PickAndPlace's."""
         owl = self._owl
-        pick, grasp = self.world[NS["act"] + "hasPickObject"], self.world[NS["act"] + "hasGraspType"]
+        pick = self.world[NS["act"] + "hasPickObject"]
         kinds = set(self.owl_class(class_name).ancestors())
         definitions: list[tuple[Any, list[str]]] = []  # (picked class, grasp types named)
         for definition in (e for c in self.world.classes() for e in c.equivalent_to if isinstance(e, owl.And)):
             restrictions = [r for r in definition.Classes if isinstance(r, owl.Restriction)]
-            grasps = [r.value.name for r in restrictions if r.property is grasp and r.type == owl.VALUE]
+            grasps = [g for r in restrictions for g in self._grasps_named(r)]
             definitions += [(r.value, grasps) for r in restrictions if r.property is pick and r.type == owl.SOME and r.value in kinds]
         picked = {c for c, _ in definitions}
         specific = [(c, grasps) for c, grasps in definitions if not any(c in other.ancestors() and c is not other for other in picked)]
         if not specific or any(not grasps for _, grasps in specific):
             return []
         return sorted({g for _, grasps in specific for g in grasps})
+
+    def _grasps_named(self, restriction: Any) -> list[str]:
+        """The grasp types a `hasGraspType` restriction takes: those under the class it
+        names (`some G`, or `value G` said of a class), or the individual it names."""
+        owl = self._owl
+        if restriction.property is not self.world[NS["act"] + "hasGraspType"] or restriction.type not in (owl.SOME, owl.VALUE):
+            return []
+        if isinstance(restriction.value, owl.ThingClass):
+            return self.grasp_types_under(restriction.value)
+        return [restriction.value.name] if restriction.type == owl.VALUE and hasattr(restriction.value, "name") else []
 
     def object_class(self, object_id: str) -> str:
         """The most specific class of a cell or recording object."""
